@@ -1,0 +1,855 @@
+"""Monolithic reference simulations of the motorcycle's closed loops.
+
+Two references of the same closed loop -- plant, controller, optional
+Luenberger observer and disturbance signals -- both built from the one
+definition of the dynamics and control laws in :mod:`moto_cosim.model` and
+the signals of :mod:`moto_cosim.signals`:
+
+:func:`simulate_continuous`
+    the continuous-time loop: the control law is evaluated continuously and
+    plant and observer are integrated together by :func:`scipy.integrate.solve_ivp`
+    at tight tolerances (rtol 1e-10, atol 1e-12 by default). This is "the
+    truth" a co-simulation converges to as its macro step shrinks.
+:func:`simulate_sampled`
+    the discrete-equivalent loop: controller and observer inputs are sampled
+    at ``t_k = t0 + k h`` and held over ``[t_k, t_k + h]``; plant and observer
+    are advanced with :func:`moto_cosim.model.rk4_step`, exactly as the FMUs
+    do. A co-simulation of the same loop with the ``sampled`` coupling must
+    agree with it to round-off.
+
+Both return a :class:`Result` whose ``data`` is a structured numpy array, one
+row per output time, with the fields (units in :data:`FIELDS`)::
+
+    time, beta, psi_beta, alpha, psi_alpha, u,
+    [beta_hat, psi_beta_hat, alpha_hat, psi_alpha_hat,]   (observer only)
+    dv, w1, w2, w3, w4, n1, n2, n3, n4
+
+The disturbance columns hold the values of the signal source
+(:func:`moto_cosim.signals.evaluate`) whether or not a channel reaches the
+plant; :attr:`ClosedLoop.use_dv`, ``use_w`` and ``use_n`` say which do.
+
+Wiring of the disturbance channels (the same as the co-simulation's):
+
+* ``dv`` (``use_dv``): speed deviation input of the plant, speed ``v + dv``;
+* ``w1..w4`` (``use_w``): added to the plant's four state derivatives;
+* ``n1..n4`` (``use_n``): measurement noise. Without an observer the
+  controller acts on ``x + n``; with an observer the observer measures
+  ``y = (beta + n1, alpha + n3)`` and the controller acts on its estimate.
+
+A run ends early, keeping every row computed so far, when the motorcycle falls
+(``|alpha|`` reaches :data:`FALL_THRESHOLD` = pi/2 - 1e-3 rad; status
+``'fell'``) or the loop diverges (``|psi_beta| > rate_bound`` 1/m,
+``|psi_alpha| > rate_bound`` rad/s, any state or estimate beyond
+``state_bound`` in magnitude, or a non-finite value; status ``'diverged'``).
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from . import model, signals
+
+__all__ = [
+    "ClosedLoop",
+    "Result",
+    "LoopError",
+    "PLANTS",
+    "CONTROLLERS",
+    "STATUSES",
+    "FIELDS",
+    "FALL_THRESHOLD",
+    "DEFAULT_METHOD",
+    "RATE_BOUND",
+    "STATE_BOUND",
+    "field_names",
+    "simulate_continuous",
+    "simulate_sampled",
+]
+
+#: Plant kinds -> right-hand side ``f(t, x, u, params, dv, w)`` in model.py.
+PLANTS = {
+    "reduced": model.reduced_dynamics,
+    "linear": model.linear_dynamics,
+}
+
+#: Control laws of the thesis: chapter 3 (u = -K x), chapter 4 (u = +K x),
+#: chapter 5 (nested saturations (5.43)).
+CONTROLLERS = ("state-feedback", "hinf", "forwarding")
+
+#: The default ``solve_ivp`` method of :func:`simulate_continuous`. Measured
+#: on this project's loops at rtol 1e-10, atol 1e-12 (20 s runs): LSODA was
+#: the fastest of RK45, DOP853, LSODA and Radau on every loop (state feedback,
+#: observer, forwarding, and the H-infinity loop whose pole at -681 1/s makes
+#: explicit methods step-limited) and within 1e-10 of Radau and of the
+#: matrix-exponential solution; DOP853's dense output was off by up to 6e-7
+#: on the H-infinity loop, Radau was 10-30 times slower.
+DEFAULT_METHOD = "LSODA"
+
+#: Outcomes of a run.
+STATUSES = ("completed", "fell", "diverged", "failed")
+
+#: |alpha| (rad) at which a run stops with status 'fell'.
+FALL_THRESHOLD = model.FALL_ANGLE - 1e-3
+
+#: Default divergence bound on |psi_beta| (1/m) and |psi_alpha| (rad/s).
+RATE_BOUND = 1e3
+
+#: Default divergence bound on the magnitude of any state or estimate.
+STATE_BOUND = 1e6
+
+_HAT_NAMES = tuple(name + "_hat" for name in model.STATE_NAMES)
+
+#: Every field of a result: name -> (unit, description).
+FIELDS = {
+    "time": ("s", "time t"),
+    "beta": ("rad", "yaw angle of the line through the contact points"),
+    "psi_beta": ("1/m", "path curvature tan(phi)/b"),
+    "alpha": ("rad", "roll angle from the vertical"),
+    "psi_alpha": ("rad/s", "roll rate"),
+    "u": ("1/(m.s)", "steering input d psi_beta/dt applied to the plant"),
+    "beta_hat": ("rad", "observer estimate of beta"),
+    "psi_beta_hat": ("1/m", "observer estimate of psi_beta"),
+    "alpha_hat": ("rad", "observer estimate of alpha"),
+    "psi_alpha_hat": ("rad/s", "observer estimate of psi_alpha"),
+    "dv": ("m/s", "speed deviation signal (reaches the plant if use_dv)"),
+    "w1": ("rad/s", "process disturbance on d beta/dt (if use_w)"),
+    "w2": ("1/(m.s)", "process disturbance on d psi_beta/dt (if use_w)"),
+    "w3": ("rad/s", "process disturbance on d alpha/dt (if use_w)"),
+    "w4": ("rad/s2", "process disturbance on d psi_alpha/dt (if use_w)"),
+    "n1": ("rad", "measurement noise on beta (if use_n)"),
+    "n2": ("1/m", "measurement noise on psi_beta (if use_n)"),
+    "n3": ("rad", "measurement noise on alpha (if use_n)"),
+    "n4": ("rad/s", "measurement noise on psi_alpha (if use_n)"),
+}
+
+_FORWARDING_KEYS = ("L1", "L2", "lambda1", "lambda2", "k2", "k3")
+_SOLVERS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
+_ZERO4 = (0.0, 0.0, 0.0, 0.0)
+
+
+class LoopError(ValueError):
+    """A closed loop or a simulation argument is invalid."""
+
+
+def _vector(name, value, n):
+    """``value`` as a tuple of ``n`` finite Python floats, or LoopError."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise LoopError("%s must be %d real numbers, got %r" % (name, n, value)) from None
+    if arr.shape != (n,):
+        raise LoopError(
+            "%s must have shape (%d,), got shape %s" % (name, n, arr.shape)
+        )
+    if not np.all(np.isfinite(arr)):
+        raise LoopError("%s must be finite, got %s" % (name, arr.tolist()))
+    return tuple(float(a) for a in arr)
+
+
+def _real(name, value, positive=False):
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise LoopError("%s must be a real number, got %r" % (name, value)) from None
+    if not math.isfinite(value):
+        raise LoopError("%s must be finite, got %r" % (name, value))
+    if positive and not value > 0.0:
+        raise LoopError("%s must be > 0, got %r" % (name, value))
+    return value
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """A closed loop of the thesis: plant, control law, observer, disturbances.
+
+    The instance is validated on construction (arrays are converted to tuples
+    of Python floats, so that the model functions see exactly the numbers an
+    FMU would see).
+
+    Parameters
+    ----------
+    plant : {'reduced', 'linear'}
+        The plant model: the nonlinear reduced Getz model (2.2), or the
+        speed-varying linearization (2.5) (see :data:`PLANTS`).
+    params : model.Params
+        Motorcycle constants of plant, controller and observer.
+    controller : {'state-feedback', 'hinf', 'forwarding'}
+        ``'state-feedback'``: ``u = -K x`` (chapter 3); ``'hinf'``:
+        ``u = +K x`` (chapter 4, ERRATA 2); ``'forwarding'``: the nested
+        saturation law :func:`moto_cosim.model.forwarding_control`.
+    K : array_like, shape (4,), or None
+        Gain of the linear laws, required for them; must be None for
+        ``'forwarding'``.
+    u_max : float or None
+        Saturation of the linear laws' output, 1/(m s) (> 0), or None.
+        Not available for ``'forwarding'``.
+    forwarding : dict or None
+        Required for ``'forwarding'``: ``L1, L2, lambda1, lambda2`` (floats,
+        lambdas > 0), ``k2`` (3 floats), ``k3`` (4 floats), the arguments of
+        :func:`moto_cosim.model.forwarding_control`.
+    Ke : array_like, shape (4, 2), or None
+        Observer gain. If given, a Luenberger observer
+        (:func:`moto_cosim.model.observer_dynamics`) measuring
+        ``(beta, alpha)`` runs in the loop and the controller acts on its
+        estimate.
+    xhat0 : array_like, shape (4,), or None
+        Initial estimate (only with ``Ke``; default zeros). With the initial
+        error ``e0 = x0 - xhat0`` of chapter 3, ``xhat0 = x0 - e0``.
+    disturbance : dict or None
+        ``profile`` (one of :data:`moto_cosim.signals.PROFILES`) and further
+        keyword arguments of :func:`moto_cosim.signals.evaluate`. ``c`` and
+        ``p`` default to ``params.c`` and ``params.p``. None means
+        ``{'profile': 'none'}``.
+    use_dv : bool
+        The ``dv`` channel drives the plant's speed (default False: the
+        Appendix C profiles carry dv for plotting and fold it into ``w4``).
+    use_w : bool
+        The ``w1..w4`` channels are added to the plant's derivatives
+        (default True).
+    use_n : bool
+        The ``n1..n4`` channels corrupt the measurements (default True).
+
+    Raises
+    ------
+    LoopError
+        (a ValueError) naming the field that is wrong.
+    """
+
+    plant: str = "reduced"
+    params: model.Params = field(default_factory=model.Params)
+    controller: str = "state-feedback"
+    K: object = None
+    u_max: object = None
+    forwarding: object = None
+    Ke: object = None
+    xhat0: object = None
+    disturbance: object = None
+    use_dv: bool = False
+    use_w: bool = True
+    use_n: bool = True
+
+    def __post_init__(self):
+        def put(name, value):
+            object.__setattr__(self, name, value)
+
+        if self.plant not in PLANTS:
+            raise LoopError(
+                "unknown plant %r: use one of %s" % (self.plant, ", ".join(PLANTS))
+            )
+        if not isinstance(self.params, model.Params):
+            raise LoopError(
+                "params must be a moto_cosim.model.Params, got %r" % (self.params,)
+            )
+        if self.controller not in CONTROLLERS:
+            raise LoopError(
+                "unknown controller %r: use one of %s"
+                % (self.controller, ", ".join(CONTROLLERS))
+            )
+        if self.controller == "forwarding":
+            if self.K is not None:
+                raise LoopError("K must be None for the 'forwarding' controller")
+            if self.u_max is not None:
+                raise LoopError("u_max is not available for the 'forwarding' controller")
+            put("forwarding", self._forwarding_gains(self.forwarding))
+        else:
+            if self.K is None:
+                raise LoopError("K is required for the %r controller" % self.controller)
+            if self.forwarding is not None:
+                raise LoopError(
+                    "forwarding gains given for the %r controller" % self.controller
+                )
+            put("K", _vector("K", self.K, 4))
+            if self.u_max is not None:
+                put("u_max", _real("u_max", self.u_max, positive=True))
+        if self.Ke is None:
+            if self.xhat0 is not None:
+                raise LoopError("xhat0 given without an observer gain Ke")
+        else:
+            try:
+                ke = np.asarray(self.Ke, dtype=float)
+            except (TypeError, ValueError):
+                raise LoopError("Ke must be a (4, 2) real array, got %r" % (self.Ke,)) from None
+            if ke.shape != (4, 2):
+                raise LoopError("Ke must have shape (4, 2), got shape %s" % (ke.shape,))
+            if not np.all(np.isfinite(ke)):
+                raise LoopError("Ke must be finite, got %s" % ke.tolist())
+            put("Ke", tuple((float(r[0]), float(r[1])) for r in ke))
+            put("xhat0", _ZERO4 if self.xhat0 is None else _vector("xhat0", self.xhat0, 4))
+        put("disturbance", self._disturbance_spec(self.disturbance))
+        for name in ("use_dv", "use_w", "use_n"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise LoopError(
+                    "%s must be a bool, got %r" % (name, getattr(self, name))
+                )
+            put(name, bool(getattr(self, name)))
+
+    @staticmethod
+    def _forwarding_gains(gains):
+        if not isinstance(gains, dict):
+            raise LoopError(
+                "forwarding must be a dict with keys %s, got %r"
+                % (", ".join(_FORWARDING_KEYS), gains)
+            )
+        missing = [k for k in _FORWARDING_KEYS if k not in gains]
+        extra = sorted(set(gains) - set(_FORWARDING_KEYS))
+        if missing or extra:
+            raise LoopError(
+                "forwarding gains: missing %s, unknown %s (keys are %s)"
+                % (missing, extra, ", ".join(_FORWARDING_KEYS))
+            )
+        out = {}
+        for k in ("L1", "L2"):
+            out[k] = _real("forwarding %s" % k, gains[k])
+        for k in ("lambda1", "lambda2"):
+            out[k] = _real("forwarding %s" % k, gains[k], positive=True)
+        out["k2"] = _vector("forwarding k2", gains["k2"], 3)
+        out["k3"] = _vector("forwarding k3", gains["k3"], 4)
+        return out
+
+    def _disturbance_spec(self, spec):
+        if spec is None:
+            spec = {"profile": "none"}
+        if not isinstance(spec, dict) or "profile" not in spec:
+            raise LoopError(
+                "disturbance must be a dict with a 'profile' key, got %r" % (spec,)
+            )
+        spec = dict(spec)
+        spec.setdefault("c", self.params.c)
+        spec.setdefault("p", self.params.p)
+        kwargs = {k: v for k, v in spec.items() if k != "profile"}
+        try:  # one evaluation checks the profile, the channel and the keywords
+            values = signals.evaluate(spec["profile"], 0.0, **kwargs)
+        except TypeError as exc:
+            raise LoopError("disturbance: %s" % exc) from None
+        except signals.SignalError as exc:
+            raise LoopError("disturbance: %s" % exc) from None
+        if not all(math.isfinite(v) for v in values):
+            raise LoopError("disturbance %r gives non-finite values" % (spec,))
+        return spec
+
+    # -- the loop's pieces, shared by both references -----------------------
+
+    @property
+    def has_observer(self):
+        """True if a Luenberger observer is in the loop."""
+        return self.Ke is not None
+
+    @property
+    def dynamics(self):
+        """The plant's right-hand side ``f(t, x, u, params, dv, w)``."""
+        return PLANTS[self.plant]
+
+    def signal(self, t):
+        """The nine disturbance channels (:data:`signals.CHANNELS`) at ``t``."""
+        spec = self.disturbance
+        return signals.evaluate(
+            spec["profile"], t, **{k: v for k, v in spec.items() if k != "profile"}
+        )
+
+    def law(self, xc):
+        """The control law evaluated on ``xc`` (a state or its estimate)."""
+        if self.controller == "state-feedback":
+            return model.linear_feedback(xc, self.K, -1.0, self.u_max)
+        if self.controller == "hinf":
+            return model.linear_feedback(xc, self.K, 1.0, self.u_max)
+        return model.forwarding_control(xc, self.params, **self.forwarding)
+
+    def measure(self, x, xhat, d):
+        """Control input and observer measurement for state ``x``.
+
+        Parameters
+        ----------
+        x : sequence of 4 floats
+            Plant state.
+        xhat : sequence of 4 floats or None
+            Observer estimate (None without an observer).
+        d : sequence of 9 floats
+            Disturbance channels at the same time.
+
+        Returns
+        -------
+        u : float
+            The control input, 1/(m s).
+        y : tuple of 2 floats or None
+            The measured (beta, alpha) the observer receives (None without
+            an observer).
+        """
+        if self.has_observer:
+            if self.use_n:
+                y = (x[0] + d[5], x[2] + d[7])
+            else:
+                y = (x[0], x[2])
+            return self.law(xhat), y
+        if self.use_n:
+            xc = [x[0] + d[5], x[1] + d[6], x[2] + d[7], x[3] + d[8]]
+        else:
+            xc = x
+        return self.law(xc), None
+
+    def plant_inputs(self, d):
+        """``(dv, w)`` that reach the plant for disturbance channels ``d``."""
+        dv = d[0] if self.use_dv else 0.0
+        w = (d[1], d[2], d[3], d[4]) if self.use_w else _ZERO4
+        return dv, w
+
+
+@dataclass
+class Result:
+    """Outcome of a reference simulation.
+
+    Attributes
+    ----------
+    data : numpy structured array, shape (n,)
+        One row per output time, fields :func:`field_names` (units in
+        :data:`FIELDS`), time first.
+    status : str
+        ``'completed'``, ``'fell'`` (|alpha| reached :data:`FALL_THRESHOLD`),
+        ``'diverged'`` (a divergence bound was crossed) or ``'failed'`` (the
+        ODE solver gave up; see ``message``).
+    event_time : float or None
+        Time of the fall or divergence, s (None if completed).
+    message : str
+        A one-line human-readable description of the outcome.
+    """
+
+    data: np.ndarray
+    status: str
+    event_time: object = None
+    message: str = ""
+
+    def __getitem__(self, name):
+        """The column ``name`` of :attr:`data`."""
+        return self.data[name]
+
+    def __len__(self):
+        return len(self.data)
+
+
+def field_names(loop):
+    """Names of the result columns of ``loop``, time first."""
+    names = ["time", *model.STATE_NAMES, "u"]
+    if loop.has_observer:
+        names += list(_HAT_NAMES)
+    return names + list(signals.CHANNELS)
+
+
+def _dtype(loop):
+    return np.dtype([(name, np.float64) for name in field_names(loop)])
+
+
+def _row(loop, t, x, xhat):
+    """One result row at ``t``: state, input and disturbances re-evaluated."""
+    d = loop.signal(t)
+    u, _ = loop.measure(x, xhat, d)
+    row = [t, *x, u]
+    if xhat is not None:
+        row += list(xhat)
+    return tuple(row + list(d))
+
+
+def _check_common(loop, x0, t0, t_stop, rate_bound, state_bound):
+    if not isinstance(loop, ClosedLoop):
+        raise LoopError("loop must be a ClosedLoop, got %r" % (loop,))
+    x0 = _vector("x0", x0, 4)
+    t0 = _real("t0", t0)
+    t_stop = _real("t_stop", t_stop)
+    if not t_stop > t0:
+        raise LoopError("t_stop must be > t0 = %r, got %r" % (t0, t_stop))
+    rate_bound = _real("rate_bound", rate_bound, positive=True)
+    state_bound = _real("state_bound", state_bound, positive=True)
+    if abs(x0[2]) >= FALL_THRESHOLD:
+        raise LoopError(
+            "x0: |alpha| = %r rad is already at or beyond the fall angle %r"
+            % (abs(x0[2]), FALL_THRESHOLD)
+        )
+    states = list(x0) + (list(loop.xhat0) if loop.has_observer else [])
+    if _diverged(states, rate_bound, state_bound):
+        raise LoopError(
+            "x0/xhat0 already beyond the divergence bounds (rate %r, state %r)"
+            % (rate_bound, state_bound)
+        )
+    return x0, t0, t_stop, rate_bound, state_bound
+
+
+def _diverged(z, rate_bound, state_bound):
+    return (
+        abs(z[1]) > rate_bound
+        or abs(z[3]) > rate_bound
+        or max(abs(v) for v in z) > state_bound
+    )
+
+
+def _segments(loop, t0, t_stop):
+    """Integration intervals split where the disturbance is not smooth.
+
+    Returns a list of ``(a, b, hold)``: ``hold`` is True where the signal is
+    piecewise constant and must be evaluated inside ``(a, b)`` (at the
+    midpoint) so that the solver never sees the value of the next piece.
+    """
+    spec = loop.disturbance
+    profile = spec["profile"]
+    hold = False
+    points = []
+    if profile in ("step", "sine"):
+        points = [float(spec.get("start_time", 0.0))]
+        hold = profile == "step"
+    elif profile == "gaussian":
+        period = float(spec.get("noise_period", 0.01))
+        k_first = math.floor(t0 / period) + 1
+        k_last = math.ceil(t_stop / period) - 1
+        points = [k * period for k in range(k_first, k_last + 1)]
+        hold = True
+    elif profile != "none":
+        # the thesis profiles: smooth except for the hold of dv (a kink)
+        points = [signals._DV_HOLD]
+    edges = [t0] + [p for p in points if t0 < p < t_stop] + [t_stop]
+    return [(edges[i], edges[i + 1], hold) for i in range(len(edges) - 1)]
+
+
+def _auto_max_step(loop):
+    """A step bound that resolves the fastest component of the disturbance."""
+    spec = loop.disturbance
+    profile = spec["profile"]
+    if profile == "sine":
+        return 0.05 / abs(float(spec.get("frequency", 1.0)) or 1.0)
+    if profile in ("none", "step", "gaussian"):
+        return np.inf
+    # thesis profiles: fastest component sin(333.3 t), period 18.9 ms
+    return 0.05 * 2.0 * math.pi / 333.3
+
+
+def simulate_continuous(
+    loop,
+    x0,
+    t_stop,
+    t0=0.0,
+    t_eval=None,
+    rtol=1e-10,
+    atol=1e-12,
+    method=None,
+    max_step=None,
+    rate_bound=RATE_BOUND,
+    state_bound=STATE_BOUND,
+):
+    """Simulate the continuous-time closed loop with ``solve_ivp``.
+
+    The control law and the disturbances are evaluated at every time the
+    solver asks for; plant state and observer estimate (if any) are
+    integrated together. The integration is split where the disturbance
+    jumps (``step``, ``gaussian``) or has a kink (the held ``dv`` of the
+    thesis profiles at 17.99 s), so that the tolerances hold across them.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The closed loop.
+    x0 : array_like, shape (4,)
+        Initial plant state (beta, psi_beta, alpha, psi_alpha) in
+        (rad, 1/m, rad, rad/s); the observer starts from ``loop.xhat0``.
+    t_stop : float
+        Stop time, s (> t0).
+    t0 : float
+        Start time, s.
+    t_eval : array_like or None
+        Output times in [t0, t_stop], increasing. None: the solver's own
+        steps. If the run stops early, the rows up to the event are kept and
+        a last row at the event time is added.
+    rtol, atol : float
+        Tolerances of ``solve_ivp``.
+    method : str or None
+        ``solve_ivp`` method; None means :data:`DEFAULT_METHOD` ('LSODA').
+    max_step : float or None
+        Largest solver step, s. None: 1/20 of the shortest period of the
+        disturbance profile (no bound without a periodic disturbance).
+    rate_bound : float
+        Divergence bound on |psi_beta| (1/m) and |psi_alpha| (rad/s).
+    state_bound : float
+        Divergence bound on the magnitude of every state and estimate.
+
+    Returns
+    -------
+    Result
+        ``data`` with the fields of :func:`field_names`; ``status`` and
+        ``event_time`` report a fall or a divergence.
+
+    Raises
+    ------
+    LoopError
+        (a ValueError) for an invalid argument, before any integration.
+    """
+    x0, t0, t_stop, rate_bound, state_bound = _check_common(
+        loop, x0, t0, t_stop, rate_bound, state_bound
+    )
+    rtol = _real("rtol", rtol, positive=True)
+    atol = _real("atol", atol, positive=True)
+    if method is None:
+        method = DEFAULT_METHOD
+    elif method not in _SOLVERS:
+        raise LoopError("unknown method %r: use one of %s" % (method, ", ".join(_SOLVERS)))
+    if max_step is None:
+        max_step = _auto_max_step(loop)
+    else:
+        max_step = float(max_step)
+        if not max_step > 0.0 or math.isnan(max_step):
+            raise LoopError("max_step must be > 0, got %r" % (max_step,))
+    if t_eval is not None:
+        t_eval = np.asarray(t_eval, dtype=float)
+        if t_eval.ndim != 1 or t_eval.size == 0:
+            raise LoopError("t_eval must be a non-empty 1-D array of times")
+        if not np.all(np.isfinite(t_eval)):
+            raise LoopError("t_eval must be finite")
+        if np.any(np.diff(t_eval) <= 0.0):
+            raise LoopError("t_eval must be strictly increasing")
+        if t_eval[0] < t0 or t_eval[-1] > t_stop:
+            raise LoopError(
+                "t_eval must lie in [t0, t_stop] = [%r, %r], got [%r, %r]"
+                % (t0, t_stop, t_eval[0], t_eval[-1])
+            )
+
+    f = loop.dynamics
+    params = loop.params
+    observer = loop.has_observer
+    Ke = loop.Ke
+    hold_time = [None]  # evaluation time of a piecewise-constant signal
+
+    def rhs(t, z):
+        d = loop.signal(t if hold_time[0] is None else hold_time[0])
+        x = z[:4].tolist()
+        xhat = z[4:].tolist() if observer else None
+        u, y = loop.measure(x, xhat, d)
+        dv, w = loop.plant_inputs(d)
+        dx = f(t, x, u, params, dv, w)
+        if observer:
+            dx += model.observer_dynamics(xhat, u, y, params, Ke)
+        return dx
+
+    def fell(t, z):
+        return FALL_THRESHOLD - abs(z[2])
+
+    fell.terminal = True
+    fell.direction = -1.0
+
+    def diverged(t, z):
+        return min(
+            rate_bound - abs(z[1]),
+            rate_bound - abs(z[3]),
+            state_bound - float(np.max(np.abs(z))),
+        )
+
+    diverged.terminal = True
+    diverged.direction = -1.0
+
+    z = np.array(list(x0) + (list(loop.xhat0) if observer else []), dtype=float)
+    times, states = [], []
+    status, event_time, message = "completed", None, "completed at t = %g s" % t_stop
+    for a, b, hold in _segments(loop, t0, t_stop):
+        hold_time[0] = 0.5 * (a + b) if hold else None
+        if t_eval is None:
+            seg_eval = None
+        else:  # the requested times in (a, b], and b to continue from
+            wanted = t_eval[(t_eval > a) & (t_eval <= b)]
+            if not times and t_eval[0] == a:
+                wanted = np.concatenate([[a], wanted])
+            keep_end = wanted.size > 0 and wanted[-1] == b
+            seg_eval = wanted if keep_end else np.concatenate([wanted, [b]])
+        sol = solve_ivp(
+            rhs,
+            (a, b),
+            z,
+            method=method,
+            t_eval=seg_eval,
+            rtol=rtol,
+            atol=atol,
+            max_step=max_step,
+            events=(fell, diverged),
+        )
+        seg_t = list(sol.t)
+        # (solve_ivp returns y as [] if an event stops it before any t_eval)
+        seg_y = list(np.asarray(sol.y, dtype=float).reshape(z.size, -1).T)
+        if t_eval is None:
+            if times:  # drop the duplicated segment start
+                seg_t, seg_y = seg_t[1:], seg_y[1:]
+        elif sol.status == 0 and not keep_end:  # b was only needed to go on
+            seg_t, seg_y = seg_t[:-1], seg_y[:-1]
+        times += seg_t
+        states += seg_y
+        if sol.status == -1:
+            status, message = "failed", "solver %s failed: %s" % (method, sol.message)
+            event_time = float(sol.t[-1]) if len(sol.t) else a
+            break
+        if sol.status == 1:
+            which = 0 if sol.t_events[0].size else 1
+            event_time = float(sol.t_events[which][0])
+            z_event = sol.y_events[which][0]
+            if not times or times[-1] < event_time:
+                times.append(event_time)
+                states.append(z_event)
+            status = ("fell", "diverged")[which]
+            message = (
+                "fell: |alpha| reached %.6g rad at t = %.10g s"
+                % (FALL_THRESHOLD, event_time)
+                if which == 0
+                else "diverged: a bound (rate %g, state %g) was crossed at t = %.10g s"
+                % (rate_bound, state_bound, event_time)
+            )
+            break
+        z = sol.y[:, -1]  # the state at b (b is always an output time)
+
+    rows = []
+    for t, s in zip(times, states):
+        s = np.asarray(s, dtype=float)
+        if not np.all(np.isfinite(s)):
+            status, event_time = "failed", float(t)
+            message = "non-finite state at t = %.10g s" % t
+            break
+        x = s[:4].tolist()
+        xhat = s[4:].tolist() if observer else None
+        rows.append(_row(loop, float(t), x, xhat))
+    data = np.array(rows, dtype=_dtype(loop))
+    return Result(data=data, status=status, event_time=event_time, message=message)
+
+
+def _grid_steps(t0, t_stop, h):
+    n = (t_stop - t0) / h
+    steps = int(round(n))
+    if steps < 1 or abs(n - steps) > 1e-9 * max(1.0, n):
+        raise LoopError(
+            "h = %r does not divide t_stop - t0 = %r into whole steps"
+            % (h, t_stop - t0)
+        )
+    return steps
+
+
+def simulate_sampled(
+    loop,
+    x0,
+    t_stop,
+    h,
+    t0=0.0,
+    substeps=4,
+    observer_substeps=None,
+    rate_bound=RATE_BOUND,
+    state_bound=STATE_BOUND,
+):
+    """Simulate the sampled-data closed loop on the grid ``t_k = t0 + k h``.
+
+    At each ``t_k``: the disturbance ``d_k = signals.evaluate(profile, t_k)``;
+    the measurement ``y_k`` of ``x_k`` (plus noise); the input
+    ``u_k = law(xhat_k)`` or ``law(x_k + n_k)``. Then, with ``u_k``,
+    ``dv_k``, ``w_k`` and ``y_k`` held, the plant advances over
+    ``[t_k, t_k + h]`` by ``model.rk4_step(..., substeps)`` and the observer
+    by ``model.rk4_step(..., observer_substeps)``. This is the ``sampled``
+    coupling of the co-simulation master, step for step.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The closed loop.
+    x0 : array_like, shape (4,)
+        Initial plant state, (rad, 1/m, rad, rad/s).
+    t_stop : float
+        Stop time, s; ``t_stop - t0`` must be a whole number of steps ``h``.
+    h : float
+        Sample period (the co-simulation's macro step), s (> 0).
+    t0 : float
+        Start time, s.
+    substeps : int
+        RK4 substeps of the plant per step (>= 1; the plant FMU's
+        ``substeps`` parameter).
+    observer_substeps : int or None
+        RK4 substeps of the observer per step (default: ``substeps``).
+    rate_bound, state_bound : float
+        Divergence bounds as in :func:`simulate_continuous`.
+
+    Returns
+    -------
+    Result
+        ``data`` has one row per grid time ``t_k`` reached: row ``k`` holds
+        ``x_k``, ``u_k``, ``xhat_k`` and ``d_k``. A fall or divergence is
+        reported at the first grid time where it is seen; that row is kept
+        (unless a value is non-finite).
+
+    Raises
+    ------
+    LoopError
+        (a ValueError) for an invalid argument, before any step.
+    """
+    x0, t0, t_stop, rate_bound, state_bound = _check_common(
+        loop, x0, t0, t_stop, rate_bound, state_bound
+    )
+    h = _real("h", h, positive=True)
+    steps = _grid_steps(t0, t_stop, h)
+    if observer_substeps is None:
+        observer_substeps = substeps
+    for name, n in (("substeps", substeps), ("observer_substeps", observer_substeps)):
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise LoopError("%s must be an integer >= 1, got %r" % (name, n))
+    substeps, observer_substeps = int(substeps), int(observer_substeps)
+
+    f = loop.dynamics
+    params = loop.params
+    observer = loop.has_observer
+    Ke = loop.Ke
+    rk4_step = model.rk4_step
+    observer_dynamics = model.observer_dynamics
+
+    x = list(x0)
+    xhat = list(loop.xhat0) if observer else None
+    rows = []
+    status, event_time = "completed", None
+    message = "completed at t = %g s" % (t0 + steps * h)
+    for k in range(steps + 1):
+        tk = t0 + k * h
+        d = loop.signal(tk)
+        try:
+            u, y = loop.measure(x, xhat, d)
+        except (ArithmeticError, ValueError) as exc:
+            status, event_time = "diverged", tk
+            message = "control law failed at t = %.10g s: %s" % (tk, exc)
+            break
+        if not math.isfinite(u):
+            status, event_time = "diverged", tk
+            message = "non-finite control input at t = %.10g s" % tk
+            break
+        row = [tk, *x, u]
+        if observer:
+            row += xhat
+        rows.append(tuple(row + list(d)))
+        if status != "completed" or k == steps:
+            break
+        dv, w = loop.plant_inputs(d)
+        x_next = rk4_step(
+            lambda t, s: f(t, s, u, params, dv, w), tk, x, h, substeps
+        )
+        if observer:
+            xhat = rk4_step(
+                lambda t, s: observer_dynamics(s, u, y, params, Ke),
+                tk,
+                xhat,
+                h,
+                observer_substeps,
+            )
+        x = x_next
+        t_next = t0 + (k + 1) * h
+        z = x + (xhat if observer else [])
+        if not all(math.isfinite(v) for v in z):
+            status, event_time = "diverged", t_next
+            message = "non-finite state at t = %.10g s" % t_next
+            break
+        if abs(x[2]) >= FALL_THRESHOLD:
+            status, event_time = "fell", t_next
+            message = "fell: |alpha| >= %.6g rad at t = %.10g s" % (
+                FALL_THRESHOLD,
+                t_next,
+            )
+        elif _diverged(z, rate_bound, state_bound):
+            status, event_time = "diverged", t_next
+            message = "diverged: a bound (rate %g, state %g) was crossed at t = %.10g s" % (
+                rate_bound,
+                state_bound,
+                t_next,
+            )
+    data = np.array(rows, dtype=_dtype(loop))
+    return Result(data=data, status=status, event_time=event_time, message=message)
