@@ -47,6 +47,7 @@ __all__ = [
     "linear_feedback",
     "observer_dynamics",
     "forwarding_transform",
+    "forwarding_input",
     "forwarding_control",
     "MEASURED",
 ]
@@ -446,15 +447,46 @@ def forwarding_control(x, params, L1, L2, lambda1, lambda2, k2, k3):
     float
         The steering input u, 1/(m s).
     """
-    beta, psi_b, alpha, psi_a = x
     z2, z1, xi11, xi12 = forwarding_transform(x)
     inner = lambda2 * saturate(
         (k3[0] * z2 + k3[1] * z1 + k3[2] * xi11 + k3[3] * xi12) / lambda2
     )
     v1 = -(k2[0] * z1 + k2[1] * xi11 + k2[2] * xi12) + inner
     u2 = -L1 * xi11 - L2 * xi12 + lambda1 * saturate(v1 / lambda1)
-    sec2 = 1.0 + xi11 * xi11
-    u1 = (u2 - 2.0 * xi11 * sec2 * psi_a * psi_a) / sec2
+    return forwarding_input(x, u2, params)
+
+
+def forwarding_input(x, u2, params):
+    """The steering input that gives ``d xi12 / dt = u2`` (inverse of (5.28), (5.25)).
+
+    The two input transformations of Lemma 5.3.1 in their corrected form
+    (ERRATA 5 and 6)::
+
+        u1 = (u2 - 2 tan(a) (1 + tan(a)^2) psi_a^2) / (1 + tan(a)^2)
+        u  = (p u1 - g sin(a) - (1 + p psi_b sin(a)) cos(a) psi_b v^2) / (c v cos(a))
+
+    With this ``u`` the reduced model (2.2) at the nominal speed becomes, in
+    the coordinates of :func:`forwarding_transform`, the upper-triangular
+    system (5.29) whose last equation is ``xi12' = u2``.
+
+    Parameters
+    ----------
+    x : sequence of 4 floats
+        State (beta, psi_beta, alpha, psi_alpha), |alpha| < pi/2.
+    u2 : float
+        The new input, d xi12 / dt, in 1/s^2.
+    params : Params
+        Motorcycle constants (p, c, v, g are used).
+
+    Returns
+    -------
+    float
+        The steering input u, 1/(m s).
+    """
+    _, psi_b, alpha, psi_a = x
+    ta = math.tan(alpha)
+    sec2 = 1.0 + ta * ta
+    u1 = (u2 - 2.0 * ta * sec2 * psi_a * psi_a) / sec2
     p, c, v, g = params.p, params.c, params.v, params.g
     sa = math.sin(alpha)
     ca = math.cos(alpha)
