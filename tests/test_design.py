@@ -280,7 +280,25 @@ def test_hinf_norm_first_order_and_unstable():
         design.hinf_norm(np.eye(2), np.ones((3, 1)), np.ones((1, 2)))
 
 
-def test_hinf_scs_fallback_agrees(hinf):
+def test_hinf_falls_back_to_scs(monkeypatch):
+    import cvxpy
+
+    real_solve = cvxpy.Problem.solve
+
+    def broken_clarabel(self, *args, **kwargs):
+        if kwargs.get("solver") == "CLARABEL":
+            raise cvxpy.error.SolverError("CLARABEL broken for this test")
+        return real_solve(self, *args, **kwargs)
+
+    monkeypatch.setattr(cvxpy.Problem, "solve", broken_clarabel)
+    h = design.design_hinf(u_max=17.0)  # arguments not in the cache
+    assert h.solver == "SCS"
+    assert h.lmi_max_eig < 0 and h.hinf_norm < h.gamma
+    with pytest.raises(design.DesignError, match="CLARABEL broken"):
+        design.design_hinf(u_max=16.0, solver="CLARABEL")
+
+
+def test_hinf_scs_agrees_with_clarabel(hinf):
     scs = design.design_hinf(solver="SCS")
     assert scs.solver == "SCS" and hinf.solver == "CLARABEL"
     np.testing.assert_allclose(scs.K, hinf.K, rtol=0.01)
