@@ -125,6 +125,9 @@ def main(argv=None):
     except KeyboardInterrupt:
         sys.stderr.write("moto-cosim %s: interrupted\n" % args.command)
         return 130
+    except BrokenPipeError:  # e.g. `moto-cosim design --json | head`
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover
