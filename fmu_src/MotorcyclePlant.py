@@ -1,0 +1,252 @@
+"""FMU ``MotorcyclePlant``: the Getz motorcycle, a thin adapter over moto_cosim.model.
+
+Standard library, pythonfmu and the embedded ``moto_cosim`` package only.
+"""
+
+import math
+
+import moto_cosim_fmu as base
+from moto_cosim import model
+from pythonfmu.enums import Fmi2Status
+
+#: Values of the ``model`` parameter -> thesis equation.
+MODELS = {"reduced": "(2.2)", "full": "(2.1)", "linear": "(2.5)"}
+
+_STATE_UNITS = dict(zip(model.STATE_NAMES, model.STATE_UNITS))
+#: position of (beta, psi_beta, alpha, psi_alpha) in the stored state
+#: (x, y, beta, psi_beta, v, alpha, psi_alpha) = model.FULL_STATE_NAMES
+_IN_FULL = tuple(model.FULL_STATE_NAMES.index(n) for n in model.STATE_NAMES)
+_W_UNITS = ("rad/s", "1/(m.s)", "rad/s", "rad/s2")
+
+
+class MotorcyclePlant(base.MotoSlave):
+    description = (
+        "The Getz motorcycle of Yuan (2007), chapter 2: the reduced model (2.2) "
+        "(default, model='reduced'), the full model (2.1) (model='full', the "
+        "speed v is a state driven by tau) or the linearization (2.5) at the "
+        "current speed v + dv (model='linear'), with state (beta, psi_beta, "
+        "alpha, psi_alpha). Each communication step integrates the model with "
+        "'substeps' classic RK4 substeps (moto_cosim.model.rk4_step), inputs held "
+        "over the step; the reduced and linear models also integrate the rear "
+        "contact position x' = (v + dv) cos(beta), y' = (v + dv) sin(beta) (first "
+        "rows of (2.1)). w1..w4 are added to the four state derivatives, n1..n4 "
+        "to the measured outputs *_meas. When |alpha| reaches pi/2 during a step "
+        "(fallen) or |psi_beta| > psi_beta_max, |psi_alpha| > psi_alpha_max or a "
+        "state is not finite (diverged), the step is discarded (fmi2Discard), "
+        "the flag is set, the log says when and where, and the outputs keep the "
+        "state of the last communication point. The parameter v is the nominal "
+        "speed (the initial speed in the full model); the output 'speed' is the "
+        "actual speed."
+    )
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        d = model.Params()
+        P = self._parameter
+        P("p", d.p, "m", "height of the centre of mass above the ground (> 0)")
+        P("c", d.c, "m", "horizontal distance rear contact - centre of mass (> 0)")
+        P("b", d.b, "m", "wheel base (> 0)")
+        P("v", d.v, "m/s", "nominal forward speed (> 0); initial speed of the full model")
+        P("g", d.g, "m/s2", "gravitational acceleration")
+        P("model", "reduced", None,
+          "model: 'reduced' (2.2), 'full' (2.1) or 'linear' (2.5)",
+          kind="String", variability="fixed")
+        P("substeps", 4, None,
+          "number of RK4 substeps per communication step (>= 1)", kind="Integer")
+        for name, desc in zip(
+            model.STATE_NAMES,
+            ("yaw angle", "path curvature tan(phi)/b", "roll angle", "roll rate"),
+        ):
+            P(name + "0", 0.0, _STATE_UNITS[name], "initial " + desc,
+              variability="fixed")
+        P("x0", 0.0, "m", "initial x of the rear contact point", variability="fixed")
+        P("y0", 0.0, "m", "initial y of the rear contact point", variability="fixed")
+        P("psi_beta_max", 1e3, "1/m",
+          "divergence bound: the step is discarded when |psi_beta| exceeds it (> 0)")
+        P("psi_alpha_max", 1e3, "rad/s",
+          "divergence bound: the step is discarded when |psi_alpha| exceeds it (> 0)")
+
+        I = self._input
+        I("u", "1/(m.s)", "steering input u = d psi_beta/dt")
+        I("dv", "m/s", "speed deviation: the speed is v + dv (reduced and linear models)")
+        I("tau", "m/s2", "normalized longitudinal force dv/dt (full model only)")
+        for i, unit in enumerate(_W_UNITS):
+            I("w%d" % (i + 1), unit,
+              "process disturbance added to d%s/dt" % model.STATE_NAMES[i])
+        for i, name in enumerate(model.STATE_NAMES):
+            I("n%d" % (i + 1), model.STATE_UNITS[i],
+              "measurement noise added to %s_meas" % name)
+
+        O = self._output
+        initial = {
+            name: (name + "0",) for name in model.STATE_NAMES
+        }
+        for j, name in enumerate(model.STATE_NAMES):
+            O(name, self._state_getter(_IN_FULL[j]), _STATE_UNITS[name],
+              "state %s (no direct feedthrough)" % name,
+              initial_depends=initial[name])
+        O("phi", lambda: model.steer_angle(self._state()[3], self._checked()),
+          "rad", "steering angle phi = atan(b psi_beta)",
+          initial_depends=("psi_beta0", "b"))
+        O("x", self._state_getter(0), "m", "x of the rear contact point",
+          initial_depends=("x0",))
+        O("y", self._state_getter(1), "m", "y of the rear contact point",
+          initial_depends=("y0",))
+        O("speed", self._speed, "m/s",
+          "forward speed: v + dv (reduced, linear) or the state v (full)",
+          depends=("dv",), initial_depends=("v", "dv"))
+        O("fallen", lambda: self._fallen, None,
+          "true when the last step was discarded because |alpha| reached pi/2",
+          kind="Boolean")
+        O("diverged", lambda: self._diverged, None,
+          "true when the last step was discarded because the state diverged",
+          kind="Boolean")
+        for j, name in enumerate(model.STATE_NAMES):
+            noise = "n%d" % (j + 1)
+            O(name + "_meas", self._measured_getter(_IN_FULL[j], noise),
+              _STATE_UNITS[name], "measured %s = %s + %s" % (name, name, noise),
+              depends=(noise,), initial_depends=(name + "0", noise))
+
+        self._s = None
+        self._fallen = False
+        self._diverged = False
+
+    # ------------------------------------------------------------ outputs
+    def _state_getter(self, k):
+        return lambda: self._state()[k]
+
+    def _measured_getter(self, k, noise):
+        return lambda: self._state()[k] + self._input_value(noise)
+
+    def _state(self):
+        """(x, y, beta, psi_beta, v, alpha, psi_alpha) now."""
+        if self._s is None:
+            return self._initial_state()
+        return self._s
+
+    def _initial_state(self):
+        v = self._values
+        return [v["x0"], v["y0"], v["beta0"], v["psi_beta0"], v["v"],
+                v["alpha0"], v["psi_alpha0"]]
+
+    def _speed(self):
+        if self._values["model"] == "full":
+            return self._state()[4]
+        return self._values["v"] + self._input_value("dv")
+
+    # ----------------------------------------------------------- checking
+    def _configure(self):
+        v = self._values
+        if v["model"] not in MODELS:
+            raise self._parameter_error(
+                "parameter 'model' must be one of %s, got %r"
+                % (", ".join(repr(m) for m in MODELS), v["model"])
+            )
+        if v["substeps"] < 1:
+            raise self._parameter_error(
+                "parameter 'substeps' must be >= 1, got %r" % v["substeps"]
+            )
+        for name in ("psi_beta_max", "psi_alpha_max"):
+            if not v[name] > 0.0:
+                raise self._parameter_error(
+                    "parameter %r must be > 0, got %r" % (name, v[name])
+                )
+        if not abs(v["alpha0"]) < model.FALL_ANGLE:
+            raise self._parameter_error(
+                "parameter 'alpha0' must satisfy |alpha0| < pi/2, got %r" % v["alpha0"]
+            )
+        return model.Params(p=v["p"], c=v["c"], b=v["b"], v=v["v"], g=v["g"])
+
+    # ------------------------------------------------------------ stepping
+    def _initialize(self):
+        self._s = self._initial_state()
+        self._fallen = False
+        self._diverged = False
+
+    def do_step(self, current_time, step_size):
+        self._ensure_initialized()
+        params = self._checked()
+        val = self._values
+        kind = val["model"]
+        n = val["substeps"]
+        u = self._input_value("u")
+        w = [self._input_value("w%d" % (i + 1)) for i in range(4)]
+        s = self._s
+        if kind == "full":
+            tau = self._input_value("tau")
+
+            def f(t, z):
+                return model.full_dynamics(t, z, u, tau, params, w)
+
+            z = list(s)
+            idx = _IN_FULL
+        else:
+            dv = self._input_value("dv")
+            speed = params.v + dv
+            dyn = model.reduced_dynamics if kind == "reduced" else model.linear_dynamics
+
+            def f(t, z):
+                d = dyn(t, z[:4], u, params, dv, w)
+                d.extend(model.position_rates(z[0], speed))
+                return d
+
+            z = [s[2], s[3], s[5], s[6], s[0], s[1]]
+            idx = (0, 1, 2, 3)
+        dt = step_size / n
+        for i in range(n):
+            t_i = current_time + i * dt
+            z = model.rk4_step(f, t_i, z, dt)
+            problem = self._problem([z[k] for k in idx], z)
+            if problem is not None:
+                self._discard(problem, current_time, step_size, t_i + dt,
+                              [z[k] for k in idx])
+                return False
+        if kind == "full":
+            self._s = z
+        else:
+            self._s = [z[4], z[5], z[0], z[1], s[4], z[2], z[3]]
+        self._fallen = False
+        self._diverged = False
+        self._time = current_time + step_size
+        return True
+
+    def _problem(self, x, z):
+        if not all(math.isfinite(q) for q in z):
+            return "diverged", "a state is not finite"
+        if abs(x[2]) >= model.FALL_ANGLE:
+            return "fallen", "|alpha| = %r rad reached pi/2" % abs(x[2])
+        val = self._values
+        if abs(x[1]) > val["psi_beta_max"]:
+            return "diverged", "|psi_beta| = %r 1/m exceeds psi_beta_max = %r" % (
+                abs(x[1]), val["psi_beta_max"])
+        if abs(x[3]) > val["psi_alpha_max"]:
+            return "diverged", "|psi_alpha| = %r rad/s exceeds psi_alpha_max = %r" % (
+                abs(x[3]), val["psi_alpha_max"])
+        return None
+
+    def _discard(self, problem, t, h, t_event, x):
+        what, why = problem
+        self._fallen = what == "fallen"
+        self._diverged = what == "diverged"
+        state = ", ".join("%s = %r" % kv for kv in zip(model.STATE_NAMES, x))
+        self.log(
+            "MotorcyclePlant '%s': %s at t = %r s (%s) in the step [%r, %r] s; "
+            "state there: %s; the step is discarded and the outputs keep the "
+            "state at t = %r s" % (self.instance_name,
+                                   "the motorcycle fell" if self._fallen else "diverged",
+                                   t_event, why, t, t + h, state, t),
+            Fmi2Status.discard,
+        )
+
+    # ----------------------------------------------------------- FMU state
+    def _internal_state(self):
+        return {
+            "s": None if self._s is None else list(self._s),
+            "fallen": self._fallen,
+            "diverged": self._diverged,
+        }
+
+    def _restore_internal(self, internal):
+        self._s = None if internal["s"] is None else list(internal["s"])
+        self._fallen = internal["fallen"]
+        self._diverged = internal["diverged"]
