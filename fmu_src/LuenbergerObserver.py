@@ -85,6 +85,7 @@ class LuenbergerObserver(base.MotoSlave):
         self._xhat = self._estimate()[:]
 
     def do_step(self, current_time, step_size):
+        self._check_step(current_time, step_size)
         self._ensure_initialized()
         params, Ke = self._checked()
         u = self._input_value("u")

@@ -78,13 +78,10 @@ class MotorcyclePlant(base.MotoSlave):
               "measurement noise added to %s_meas" % name)
 
         O = self._output
-        initial = {
-            name: (name + "0",) for name in model.STATE_NAMES
-        }
         for j, name in enumerate(model.STATE_NAMES):
             O(name, self._state_getter(_IN_FULL[j]), _STATE_UNITS[name],
               "state %s (no direct feedthrough)" % name,
-              initial_depends=initial[name])
+              initial_depends=(name + "0",))
         O("phi", lambda: model.steer_angle(self._state()[3], self._checked()),
           "rad", "steering angle phi = atan(b psi_beta)",
           initial_depends=("psi_beta0", "b"))
@@ -94,7 +91,7 @@ class MotorcyclePlant(base.MotoSlave):
           initial_depends=("y0",))
         O("speed", self._speed, "m/s",
           "forward speed: v + dv (reduced, linear) or the state v (full)",
-          depends=("dv",), initial_depends=("v", "dv"))
+          depends=("dv",), initial_depends=("v", "dv", "model"))
         O("fallen", lambda: self._fallen, None,
           "true when the last step was discarded because |alpha| reached pi/2",
           kind="Boolean")
@@ -164,6 +161,7 @@ class MotorcyclePlant(base.MotoSlave):
         self._diverged = False
 
     def do_step(self, current_time, step_size):
+        self._check_step(current_time, step_size)
         self._ensure_initialized()
         params = self._checked()
         val = self._values

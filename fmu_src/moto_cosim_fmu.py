@@ -333,6 +333,16 @@ class MotoSlave(Fmi2Slave):
         """Check the parameters; return the configuration used by the FMU."""
         raise NotImplementedError
 
+    def _check_step(self, current_time, step_size):
+        """Raise :class:`FmuInputError` for a step the FMU cannot take."""
+        if not (math.isfinite(current_time) and step_size > 0.0
+                and math.isfinite(step_size)):
+            raise FmuInputError(
+                "%s '%s': doStep needs a finite time and a step size > 0, got "
+                "t = %r s, h = %r s"
+                % (type(self).__name__, self.instance_name, current_time, step_size)
+            )
+
     def _input_value(self, name):
         """The value of input ``name``; :class:`FmuInputError` if not finite."""
         value = self._values[name]

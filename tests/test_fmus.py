@@ -6,7 +6,6 @@ into build/fmu and reused while their sources do not change.
 
 import json
 import math
-import os
 import shutil
 import subprocess
 import sys
@@ -248,6 +247,27 @@ def test_hinf_gain_stabilizes_with_plus_sign(unzipped):
     for dv in (-0.3, 0.0, 0.3):
         A, B = _AB(dv)
         assert np.linalg.eigvals(A + B @ K[None, :]).real.max() < 0
+
+
+def test_hinf_gain_is_near_the_printed_gain(unzipped):
+    """(4.27) prints K = (189.1086, -228.9145, -220.8756, -55.8949)."""
+    K = gains(unzipped["HinfController"][1], ["K1", "K2", "K3", "K4"])
+    np.testing.assert_allclose(K, [189.1086, -228.9145, -220.8756, -55.8949], rtol=0.1)
+
+
+def test_forwarding_gains_place_the_linearized_loop(unzipped):
+    """The FMU's law with its baked gains: eig of d/dx f(x, law(x)) at 0."""
+    md = unzipped["ForwardingController"][1]
+
+    def closed(x):
+        return np.array(model.reduced_dynamics(
+            0.0, x, _law("ForwardingController", md, x), PARAMS))
+
+    e = 1e-6
+    J = np.column_stack([(closed(e * np.eye(4)[i]) - closed(-e * np.eye(4)[i])) / (2 * e)
+                         for i in range(4)])
+    np.testing.assert_allclose(np.sort(np.linalg.eigvals(J).real), [-8, -6, -4, -2],
+                               atol=1e-4)
 
 
 def test_forwarding_k2_is_the_thesis_value(unzipped):
@@ -634,8 +654,9 @@ def test_two_plants_in_one_process_do_not_share_state(unzipped):
                             k * H, xa, H, 4)
         xb = model.rk4_step(lambda t, z: model.linear_dynamics(t, z, -0.3, PARAMS),
                             k * H, xb, H, 4)
-    np.testing.assert_allclose(a.get(*STATES), xa, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(b.get(*STATES), xb, rtol=0, atol=1e-12)
+    # bit for bit the 4-state model.rk4_step (as reference.simulate_sampled)
+    assert a.get(*STATES) == xa
+    assert b.get(*STATES) == xb
     a.free()
     b.free()
 
@@ -672,6 +693,29 @@ def test_reset_restores_the_start_values(unzipped):
     assert s.get(*STATES) == fresh.get(*STATES)
     s.free()
     fresh.free()
+
+
+def test_plant_rejects_a_non_positive_step(unzipped):
+    s = Slave(unzipped, "MotorcyclePlant")
+    s.init()
+    with pytest.raises(FMICallException):
+        s.step(0.0, 0.0)
+    assert "step size > 0" in s.text()
+
+
+def test_other_embedded_versions_are_reported(unzipped, tmp_path):
+    """All pythonfmu FMUs share one interpreter: a stale copy is logged."""
+    folder = tmp_path / "stale"
+    shutil.copytree(unzipped["StateFeedbackController"][0], folder)
+    with open(folder / "resources" / "moto_cosim" / "model.py", "a") as fh:
+        fh.write("# another version\n")
+    s = Slave({"StateFeedbackController": (folder, unzipped["StateFeedbackController"][1])},
+              "StateFeedbackController")
+    s.init()
+    assert "moto_cosim.model (imported from" in s.text()
+    clean = Slave(unzipped, "StateFeedbackController")
+    clean.init()
+    assert clean.log == []
 
 
 # ------------------------------------- standard-library-only runtime
