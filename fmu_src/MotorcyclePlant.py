@@ -30,7 +30,8 @@ class MotorcyclePlant(base.MotoSlave):
         "over the step; the reduced and linear models also integrate the rear "
         "contact position x' = (v + dv) cos(beta), y' = (v + dv) sin(beta) (first "
         "rows of (2.1)). w1..w4 are added to the four state derivatives, n1..n4 "
-        "to the measured outputs *_meas. When |alpha| reaches pi/2 during a step "
+        "to the measured outputs *_meas. When |alpha| reaches fall_angle (default "
+        "pi/2) during a step "
         "(fallen) or |psi_beta| > psi_beta_max, |psi_alpha| > psi_alpha_max or a "
         "state is not finite (diverged), the step is discarded (fmi2Discard), "
         "the flag is set, the log says when and where, and the outputs keep the "
@@ -61,6 +62,8 @@ class MotorcyclePlant(base.MotoSlave):
               variability="fixed")
         P("x0", 0.0, "m", "initial x of the rear contact point", variability="fixed")
         P("y0", 0.0, "m", "initial y of the rear contact point", variability="fixed")
+        P("fall_angle", model.FALL_ANGLE, "rad",
+          "the motorcycle has fallen when |alpha| reaches it (0 < fall_angle <= pi/2)")
         P("psi_beta_max", 1e3, "1/m",
           "divergence bound: the step is discarded when |psi_beta| exceeds it (> 0)")
         P("psi_alpha_max", 1e3, "rad/s",
@@ -93,7 +96,7 @@ class MotorcyclePlant(base.MotoSlave):
           "forward speed: v + dv (reduced, linear) or the state v (full)",
           depends=("dv",), initial_depends=("v", "dv", "model"))
         O("fallen", lambda: self._fallen, None,
-          "true when the last step was discarded because |alpha| reached pi/2",
+          "true when the last step was discarded because |alpha| reached fall_angle",
           kind="Boolean")
         O("diverged", lambda: self._diverged, None,
           "true when the last step was discarded because the state diverged",
@@ -148,9 +151,14 @@ class MotorcyclePlant(base.MotoSlave):
                 raise self._parameter_error(
                     "parameter %r must be > 0, got %r" % (name, v[name])
                 )
-        if not abs(v["alpha0"]) < model.FALL_ANGLE:
+        if not 0.0 < v["fall_angle"] <= model.FALL_ANGLE:
             raise self._parameter_error(
-                "parameter 'alpha0' must satisfy |alpha0| < pi/2, got %r" % v["alpha0"]
+                "parameter 'fall_angle' must be in (0, pi/2], got %r" % v["fall_angle"]
+            )
+        if not abs(v["alpha0"]) < v["fall_angle"]:
+            raise self._parameter_error(
+                "parameter 'alpha0' must satisfy |alpha0| < fall_angle = %r, got %r"
+                % (v["fall_angle"], v["alpha0"])
             )
         return model.Params(p=v["p"], c=v["c"], b=v["b"], v=v["v"], g=v["g"])
 
@@ -211,9 +219,10 @@ class MotorcyclePlant(base.MotoSlave):
     def _problem(self, x, z):
         if not all(math.isfinite(q) for q in z):
             return "diverged", "a state is not finite"
-        if abs(x[2]) >= model.FALL_ANGLE:
-            return "fallen", "|alpha| = %r rad reached pi/2" % abs(x[2])
         val = self._values
+        if abs(x[2]) >= val["fall_angle"]:
+            return "fallen", "|alpha| = %r rad reached fall_angle = %r rad" % (
+                abs(x[2]), val["fall_angle"])
         if abs(x[1]) > val["psi_beta_max"]:
             return "diverged", "|psi_beta| = %r 1/m exceeds psi_beta_max = %r" % (
                 abs(x[1]), val["psi_beta_max"])

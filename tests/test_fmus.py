@@ -200,7 +200,7 @@ def test_variable_names_of_the_contract(unzipped):
 
     plant = names("MotorcyclePlant", "parameter")
     assert {"p", "c", "b", "v", "g", "beta0", "psi_beta0", "alpha0", "psi_alpha0",
-            "model", "substeps", "psi_beta_max", "psi_alpha_max"} <= plant
+            "model", "substeps", "psi_beta_max", "psi_alpha_max", "fall_angle"} <= plant
     assert names("MotorcyclePlant", "input") == {
         "u", "dv", "tau", "w1", "w2", "w3", "w4", "n1", "n2", "n3", "n4"}
     for ctrl in ("StateFeedbackController", "HinfController"):
@@ -416,6 +416,22 @@ def test_plant_falls_with_a_discard_and_no_nan(unzipped):
     discard = [m for st, m in s.log if st == FMI_DISCARD]
     assert discard and "fell at t = %r s" % fell_at in discard[-1]
     assert "alpha = " in discard[-1]
+    s.free()
+
+
+def test_plant_fall_angle_parameter(unzipped):
+    s = Slave(unzipped, "MotorcyclePlant")
+    s.init(alpha0=0.1, fall_angle=0.5)
+    k = 0
+    while s.step(k * H, H):
+        k += 1
+    assert abs(s.get("alpha")[0]) < 0.5
+    x = [0.0, 0.0, 0.1, 0.0]
+    for j in range(k + 1):
+        x = model.rk4_step(lambda t, z: model.reduced_dynamics(t, z, 0.0, PARAMS),
+                           j * H, x, H, 4)
+    assert abs(x[2]) >= 0.5  # the reference passes 0.5 in the discarded step
+    assert "fall_angle = 0.5 rad" in s.text()
     s.free()
 
 
@@ -778,6 +794,7 @@ BAD_PARAMETERS = [
     ("MotorcyclePlant", "model", "bicycle"),
     ("MotorcyclePlant", "alpha0", 2.0),
     ("MotorcyclePlant", "psi_alpha_max", 0.0),
+    ("MotorcyclePlant", "fall_angle", 2.0),
     ("ForwardingController", "v", 0.0),
     ("ForwardingController", "lambda2", -1.0),
     ("ForwardingController", "k3_2", float("inf")),
