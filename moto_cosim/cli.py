@@ -131,4 +131,8 @@ def main(argv=None):
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    # Run the imported module's main so that `python -m moto_cosim.cli` and the
+    # console script share one UsageError class.
+    from moto_cosim.cli import main as _main
+
+    sys.exit(_main())
