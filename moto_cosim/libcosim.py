@@ -1,0 +1,225 @@
+"""Running a moto_cosim system in libcosim, the Open Simulation Platform engine.
+
+libcosim (DNV, PyPI package ``libcosimpy``) loads the SSP system description
+that :func:`moto_cosim.ssp.write_system` writes (the ``.ssd`` file, or the
+folder that holds it as ``SystemStructure.ssd``) directly: no
+``OspSystemStructure.xml`` is needed. :func:`simulate` loads it with a fixed
+communication step, runs it and returns the trajectories of the requested
+variables on the grid ``t0 + k h``.
+
+libcosim's fixed-step algorithm is a Jacobi scheme: every simulator steps
+from ``t_k`` with the inputs it received at ``t_k``, and the outputs are
+exchanged after all of them stepped. An output that an FMU computes from its
+inputs (a static controller's ``u``) therefore reflects the inputs of the
+previous exchange. libcosim steps the FMUs on its own threads; the pythonfmu
+FMUs take the Python GIL on every call, which is safe because ctypes releases
+it while :meth:`CosimExecution.step` runs.
+
+libcosim counts time in integer nanoseconds: the step must be a whole number
+of nanoseconds and the stop time a whole number of steps.
+"""
+
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["LibcosimError", "LibcosimResult", "simulate"]
+
+#: libcosim's time unit, s.
+NANOSECOND = 1e-9
+
+_LOG_LEVELS = ("trace", "debug", "info", "warning", "error", "fatal")
+
+
+class LibcosimError(ValueError):
+    """libcosim cannot load the system, or an argument of :func:`simulate` is wrong."""
+
+
+@dataclass
+class LibcosimResult:
+    """Trajectories of a libcosim run.
+
+    Attributes
+    ----------
+    data : numpy structured array, shape (n_samples,)
+        Field ``time`` (s, ``t0 + k h``) first, then one float field per
+        requested variable, named ``"component.variable"``, in the units of
+        the FMU's variable. Rows up to the last completed step.
+    status : str
+        ``"completed"``, or ``"error"`` when a step failed (``data`` then
+        holds every sample up to the failure).
+    message : str
+        libcosim's last error message when ``status`` is ``"error"``, else "".
+    steps : int
+        Number of completed communication steps.
+    """
+
+    data: np.ndarray
+    status: str = "completed"
+    message: str = ""
+    steps: int = 0
+
+
+def _steps(stop_time, step):
+    """Validate the grid and return (step in ns, number of steps)."""
+    for name, value in (("stop_time", stop_time), ("step", step)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise LibcosimError("%s must be a number, got %r" % (name, value))
+        if not (math.isfinite(value) and value > 0):
+            raise LibcosimError("%s must be a positive finite number, got %r" % (name, value))
+    step_ns = int(round(step / NANOSECOND))
+    if step_ns < 1 or abs(step_ns * NANOSECOND - step) > 1e-9 * step:
+        raise LibcosimError(
+            "step %r s is not a whole number of nanoseconds (libcosim's time unit)" % step
+        )
+    n = int(round(stop_time / step))
+    if n < 1 or abs(n * step - stop_time) > 1e-9 * step:
+        raise LibcosimError(
+            "stop_time %r s is not a whole number of steps of %r s" % (stop_time, step)
+        )
+    return step_ns, n
+
+
+def _ssd_path(path):
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        if not os.path.isfile(os.path.join(path, "SystemStructure.ssd")):
+            raise LibcosimError("%s holds no SystemStructure.ssd" % path)
+        return path
+    if not os.path.isfile(path):
+        raise LibcosimError("SSP system %s does not exist" % path)
+    if not path.endswith(".ssd"):
+        raise LibcosimError("%s is not an .ssd file or a folder holding one" % path)
+    return path
+
+
+def _samples(observer, slave, ref, n):
+    """Real samples of steps 0..n of one variable from a time-series observer.
+
+    libcosimpy 0.0.6 trims the returned arrays by counting step numbers equal
+    to 0, which also drops the last sample of a request that starts at step
+    0; the samples are therefore fetched until every step is there, and their
+    step numbers are checked.
+    """
+    values = []
+    while len(values) < n + 1:
+        first = len(values)
+        _, step_numbers, chunk = observer.time_series_real_samples(
+            slave, ref, from_step=first, sample_count=n + 1 - first
+        )
+        if not chunk or step_numbers[0] != first:
+            raise LibcosimError(
+                "libcosim returned no sample of step %d (slave %d, reference %d)"
+                % (first, slave, ref)
+            )
+        if list(step_numbers) != list(range(first, first + len(chunk))):
+            raise LibcosimError("libcosim returned samples out of order")
+        values.extend(chunk)
+    return values
+
+
+def simulate(system_path, stop_time, step, outputs=None, log_level="warning"):
+    """Load an SSP system in libcosim and simulate it with a fixed step.
+
+    Parameters
+    ----------
+    system_path : str or path
+        The ``.ssd`` file written by :func:`moto_cosim.ssp.write_system`, or
+        the folder that holds it as ``SystemStructure.ssd``. The FMUs are
+        found through the components' ``source`` attributes, relative to it.
+    stop_time : float
+        Stop time, s (> 0, a whole number of steps). The run starts at the
+        start time of the system's default experiment (0 if it has none).
+    step : float
+        Fixed communication step h, s (> 0, a whole number of nanoseconds).
+    outputs : sequence of str or None
+        Variables to record, as ``"component.variable"`` (Real variables).
+        None records every output of every component.
+    log_level : str
+        libcosim's log level: one of trace, debug, info, warning (default),
+        error, fatal.
+
+    Returns
+    -------
+    LibcosimResult
+        ``data`` with ``stop_time / step + 1`` rows (fewer if a step failed).
+
+    Raises
+    ------
+    LibcosimError
+        (a ValueError) for a bad argument, a system libcosim cannot load, or
+        an unknown or non-Real variable in ``outputs``; before any step.
+    """
+    step_ns, n = _steps(stop_time, step)
+    path = _ssd_path(system_path)
+    if log_level not in _LOG_LEVELS:
+        raise LibcosimError("log_level must be one of %s, got %r" % (_LOG_LEVELS, log_level))
+
+    from libcosimpy.CosimEnums import CosimVariableCausality, CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy._internal import get_last_error_message
+
+    log_output_level(CosimLogLevel[log_level.upper()])
+    try:
+        execution = CosimExecution.from_ssp_file(path, step_size=step_ns)
+    except AssertionError:
+        raise LibcosimError(
+            "libcosim cannot load %s: %s" % (path, get_last_error_message())
+        ) from None
+
+    slaves = {info.name.decode(): info.index for info in execution.slave_infos()}
+    variables = {}
+    for name, index in slaves.items():
+        for v in execution.slave_variables(index):
+            variables["%s.%s" % (name, v.name.decode())] = (index, v)
+
+    if outputs is None:
+        outputs = sorted(
+            key
+            for key, (_, v) in variables.items()
+            if CosimVariableCausality(v.causality) == CosimVariableCausality.OUTPUT
+        )
+    outputs = list(outputs)
+    for key in outputs:
+        if key not in variables:
+            raise LibcosimError(
+                "%s: no variable %r in the system (components: %s)"
+                % (path, key, ", ".join(sorted(slaves)))
+            )
+        if CosimVariableType(variables[key][1].type) != CosimVariableType.REAL:
+            raise LibcosimError("%s: variable %r is not a Real" % (path, key))
+
+    observer = CosimObserver.create_time_series()
+    execution.add_observer(observer)
+    for key in outputs:
+        index, v = variables[key]
+        observer.start_time_series(index, v.reference, CosimVariableType.REAL)
+
+    status, message, done = "completed", "", 0
+    for _ in range(n):
+        if not execution.step(1):
+            status, message = "error", get_last_error_message()
+            break
+        done += 1
+
+    t0 = (execution.status().current_time - done * step_ns) * NANOSECOND
+    dtype = [("time", "f8")] + [(key, "f8") for key in outputs]
+    columns = {}
+    try:
+        for key in outputs:
+            index, v = variables[key]
+            columns[key] = _samples(observer, index, v.reference, done)
+    except LibcosimError:
+        if status == "completed":
+            raise
+        columns = None  # the failure happened before the initial values existed
+    data = np.zeros(0 if columns is None else done + 1, dtype=dtype)
+    if len(data):
+        data["time"] = t0 + np.arange(done + 1) * step
+        for key in outputs:
+            data[key] = columns[key]
+    return LibcosimResult(data=data, status=status, message=message, steps=done)
