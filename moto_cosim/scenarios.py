@@ -570,3 +570,189 @@ def get_scenario(name):
         "unknown scenario %r (see 'moto-cosim list' for the %d scenarios)"
         % (key, len(SCENARIOS))
     )
+
+
+# ---------------------------------------------------------------------------
+# Outcome, settling time and agreement of one run
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """The states and input of one run on its time grid.
+
+    Parameters
+    ----------
+    label : str
+        What produced it (``"co-simulation"``, ``"continuous"``, ``"sampled"``).
+    time : ndarray, shape (n,)
+        Time, s.
+    states : ndarray, shape (n, 4)
+        (beta, psi_beta, alpha, psi_alpha) in (rad, 1/m, rad, rad/s).
+    u : ndarray, shape (n,)
+        Control input, 1/(m s).
+    status : str
+        How the run ended: ``"completed"``, ``"fell"``, ``"diverged"``,
+        ``"error"`` or ``"interrupted"``.
+    message : str
+        The simulator's message, if any.
+    signals : dict of str to ndarray (n,)
+        Other columns worth plotting (estimates, disturbance channels).
+    """
+
+    label: str
+    time: object
+    states: object
+    u: object
+    status: str = "completed"
+    message: str = ""
+    signals: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        import numpy as np
+
+        time = np.asarray(self.time, dtype=float).reshape(-1)
+        states = np.asarray(self.states, dtype=float).reshape(len(time), 4)
+        u = np.asarray(self.u, dtype=float).reshape(len(time))
+        object.__setattr__(self, "time", time)
+        object.__setattr__(self, "states", states)
+        object.__setattr__(self, "u", u)
+
+
+def _outcome(traj, stop):
+    """(outcome, fall_time) of a trajectory under the rules of the module."""
+    import numpy as np
+
+    x = traj.states
+    t = traj.time
+    finite = np.all(np.isfinite(x), axis=1)
+    alpha = np.where(finite, np.abs(x[:, 2]), np.inf)
+    fallen = np.nonzero(alpha >= model.FALL_ANGLE - 1e-3)[0]
+    big = np.nonzero(~finite | np.any(np.abs(np.where(np.isfinite(x), x, np.inf))
+                                      > DIVERGENCE_BOUND, axis=1))[0]
+    if traj.status == "fell" or (len(fallen) and (not len(big) or fallen[0] <= big[0])):
+        if len(fallen):
+            return "fell", float(t[fallen[0]])
+        return "fell", float(t[-1])
+    if traj.status == "diverged" or len(big):
+        return "diverged", None
+    if traj.status != "completed" or len(t) == 0:
+        return "bounded", None
+    window = t >= t[0] + (1.0 - CONVERGED_FRACTION) * (stop - t[0]) - 1e-12
+    if t[-1] >= stop - 1e-9 and np.all(np.abs(x[window]) < CONVERGED_TOL):
+        return "converged", None
+    return "bounded", None
+
+
+def settling_time(time, states):
+    """Settling time of a trajectory, s, or None.
+
+    The time of the first sample after which every state ``x_i`` stays
+    within ``max(SETTLING_FRACTION * max|x_i|, SETTLING_FLOOR)`` to the end;
+    None when the last sample is outside the band.
+
+    Parameters
+    ----------
+    time : array_like, shape (n,)
+        Time, s.
+    states : array_like, shape (n, m)
+        The states (any units; each column has its own band).
+    """
+    import numpy as np
+
+    t = np.asarray(time, dtype=float)
+    x = np.abs(np.asarray(states, dtype=float))
+    if len(t) == 0 or not np.all(np.isfinite(x)):
+        return None
+    band = np.maximum(SETTLING_FRACTION * x.max(axis=0), SETTLING_FLOOR)
+    outside = np.nonzero(np.any(x > band, axis=1))[0]
+    if len(outside) == 0:
+        return float(t[0])
+    last = outside[-1]
+    if last == len(t) - 1:
+        return None
+    return float(t[last + 1])
+
+
+def summarize_trajectory(traj, stop):
+    """Outcome metrics of one run.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        The run.
+    stop : float
+        The stop time it was asked to reach, s.
+
+    Returns
+    -------
+    dict
+        ``outcome`` (one of :data:`OUTCOMES`), ``fall_time`` (s or None),
+        ``settling_time`` (s or None, see :func:`settling_time`; None unless
+        converged or bounded), ``peak_abs_u`` (1/(m s)), ``final_time`` (s),
+        ``final_state`` {state: value}, ``status`` and ``message``.
+    """
+    import numpy as np
+
+    outcome, fall_time = _outcome(traj, stop)
+    settle = None
+    if outcome in ("converged", "bounded"):
+        settle = settling_time(traj.time, traj.states)
+    u = traj.u[np.isfinite(traj.u)]
+    return {
+        "outcome": outcome,
+        "fall_time": fall_time,
+        "settling_time": settle,
+        "peak_abs_u": float(np.max(np.abs(u))) if len(u) else None,
+        "final_time": float(traj.time[-1]) if len(traj.time) else None,
+        "final_state": {
+            n: float(v) for n, v in zip(model.STATE_NAMES, traj.states[-1])
+        } if len(traj.time) else None,
+        "status": traj.status,
+        "message": traj.message,
+    }
+
+
+def compare_trajectories(traj, ref, step):
+    """Largest absolute difference of each state between two runs on one grid.
+
+    The comparison covers the common span: the samples of ``traj`` whose
+    time is also a sample time of ``ref`` (within ``1e-6 step``), up to the
+    end of the shorter run.
+
+    Returns
+    -------
+    dict
+        {state name: max |traj - ref|} in state units, plus ``"u"`` and
+        ``"common_end"`` (s, the last compared time); None values when the
+        runs share no sample.
+    """
+    import numpy as np
+
+    idx = np.searchsorted(ref.time, traj.time)
+    idx = np.clip(idx, 0, max(len(ref.time) - 1, 0))
+    if len(ref.time) == 0:
+        match = np.zeros(len(traj.time), dtype=bool)
+    else:
+        lo = np.clip(idx - 1, 0, len(ref.time) - 1)
+        near_hi = np.abs(ref.time[idx] - traj.time)
+        near_lo = np.abs(ref.time[lo] - traj.time)
+        idx = np.where(near_lo < near_hi, lo, idx)
+        match = np.minimum(near_lo, near_hi) <= 1e-6 * step
+    out = {}
+    if not np.any(match):
+        for n in model.STATE_NAMES + ("u",):
+            out[n] = None
+        out["common_end"] = None
+        return out
+    a = traj.states[match]
+    b = ref.states[idx[match]]
+    ok = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
+    diff = np.abs(a[ok] - b[ok])
+    for i, n in enumerate(model.STATE_NAMES):
+        out[n] = float(diff[:, i].max()) if len(diff) else None
+    du = np.abs(traj.u[match][ok] - ref.u[idx[match]][ok])
+    du = du[np.isfinite(du)]
+    out["u"] = float(du.max()) if len(du) else None
+    out["common_end"] = float(traj.time[match][ok][-1]) if np.any(ok) else None
+    return out
