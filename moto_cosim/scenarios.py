@@ -30,7 +30,10 @@ end of the run (``None`` when the last sample is outside the band or the
 motorcycle fell).
 """
 
+import copy
+import functools
 import math
+import os
 from dataclasses import dataclass, field
 
 from . import model
@@ -756,3 +759,394 @@ def compare_trajectories(traj, ref, step):
     out["u"] = float(du.max()) if len(du) else None
     out["common_end"] = float(traj.time[match][ok][-1]) if np.any(ok) else None
     return out
+
+
+# ---------------------------------------------------------------------------
+# Gains, FMU parameters and overrides
+# ---------------------------------------------------------------------------
+
+#: FMU class of each component, by scenario field.
+_CONTROLLER_FMUS = {
+    "state-feedback": "StateFeedbackController",
+    "hinf": "HinfController",
+    "forwarding": "ForwardingController",
+}
+
+#: The motorcycle constants an FMU may carry.
+_PHYSICAL = ("p", "c", "b", "v", "g")
+
+
+def fmu_names(scenario):
+    """{component: FMU class name} of a scenario."""
+    s = get_scenario(scenario)
+    out = {"plant": "MotorcyclePlant", "controller": _CONTROLLER_FMUS[s.controller]}
+    if s.observer is not None:
+        out["observer"] = "LuenbergerObserver"
+    if s.profile != "none":
+        out["disturbance"] = "Disturbance"
+    return out
+
+
+@functools.lru_cache(maxsize=None)
+def _design_gains(gains, observer):
+    """The gains of a scenario, designed at the nominal constants (cached)."""
+    from . import design
+
+    params = model.Params()
+    out = {}
+    if gains == "pole-set1":
+        out["K"] = tuple(float(k) for k in design.place_state_feedback(params, design.POLES_SET1))
+    elif gains == "pole-set2":
+        out["K"] = tuple(float(k) for k in design.place_state_feedback(params, design.POLES_SET2))
+    elif gains == "hinf":
+        out["K"] = tuple(float(k) for k in design.design_hinf(params).K)
+    else:
+        f = design.design_forwarding(params)
+        out["forwarding"] = {
+            "L1": float(f.L1),
+            "L2": float(f.L2),
+            "lambda1": float(f.lambda1),
+            "lambda2": float(f.lambda2),
+            "k2": tuple(float(k) for k in f.k2),
+            "k3": tuple(float(k) for k in f.k3),
+        }
+    if observer is not None:
+        poles = design.OBSERVER_POLES_SET1 if observer == "set1" else design.OBSERVER_POLES_SET2
+        Ke = design.place_observer(params, poles)
+        out["Ke"] = tuple(tuple(float(v) for v in row) for row in Ke)
+    return out
+
+
+def scenario_gains(scenario):
+    """The gains of a scenario: ``K`` (4,), ``forwarding`` (dict) and/or ``Ke`` (4, 2).
+
+    Designed by :mod:`moto_cosim.design` at the nominal constants
+    (``model.Params()``); cached.
+    """
+    s = get_scenario(scenario)
+    return copy.deepcopy(_design_gains(s.gains, s.observer))
+
+
+def component_parameters(scenario):
+    """The FMU parameters a scenario sets, {component: {parameter: value}}.
+
+    Every value the scenario depends on is set explicitly (constants,
+    initial state, gains, profile), so that the system file describes the
+    case on its own.
+    """
+    s = get_scenario(scenario)
+    g = scenario_gains(s)
+    nominal = model.Params().as_dict()
+    plant = {k: nominal[k] for k in _PHYSICAL}
+    plant["model"] = s.plant
+    plant["substeps"] = 4
+    for name, value in zip(model.STATE_NAMES, s.x0):
+        plant[name + "0"] = float(value)
+    out = {"plant": plant}
+    if s.controller == "forwarding":
+        f = g["forwarding"]
+        ctl = {k: nominal[k] for k in ("p", "c", "v", "g")}
+        ctl.update(L1=f["L1"], L2=f["L2"], lambda1=f["lambda1"], lambda2=f["lambda2"])
+        for i, k in enumerate(f["k2"]):
+            ctl["k2_%d" % (i + 1)] = k
+        for i, k in enumerate(f["k3"]):
+            ctl["k3_%d" % (i + 1)] = k
+    else:
+        ctl = {"K%d" % (i + 1): k for i, k in enumerate(g["K"])}
+        ctl["u_max"] = 0.0
+    out["controller"] = ctl
+    if s.observer is not None:
+        obs = {k: nominal[k] for k in ("p", "c", "v", "g")}
+        for i in range(4):
+            for j in range(2):
+                obs["Ke%d%d" % (i + 1, j + 1)] = g["Ke"][i][j]
+        for name, value in zip(model.STATE_NAMES, s.xhat0):
+            obs[name + "_hat0"] = float(value)
+        obs["substeps"] = 4
+        out["observer"] = obs
+    if s.profile != "none":
+        out["disturbance"] = {"profile": s.profile, "c": nominal["c"], "p": nominal["p"]}
+    return out
+
+
+def connections(scenario):
+    """The connections of a scenario, a list of ("comp.output", "comp.input")."""
+    s = get_scenario(scenario)
+    out = []
+    meas = "_meas" if s.use_n else ""
+    if s.observer is not None:
+        out.append(("plant.beta" + meas, "observer.y1"))
+        out.append(("plant.alpha" + meas, "observer.y2"))
+        out.append(("controller.u", "observer.u"))
+        for name in model.STATE_NAMES:
+            out.append(("observer.%s_hat" % name, "controller." + name))
+    else:
+        for name in model.STATE_NAMES:
+            out.append(("plant.%s%s" % (name, meas), "controller." + name))
+    out.append(("controller.u", "plant.u"))
+    if s.use_dv:
+        out.append(("disturbance.dv", "plant.dv"))
+    if s.use_w:
+        for i in range(1, 5):
+            out.append(("disturbance.w%d" % i, "plant.w%d" % i))
+    if s.use_n:
+        for i in range(1, 5):
+            out.append(("disturbance.n%d" % i, "plant.n%d" % i))
+    return out
+
+
+def parse_overrides(items):
+    """Parse ``COMPONENT.PARAM=VALUE`` strings.
+
+    Parameters
+    ----------
+    items : iterable of str
+        The ``--set`` arguments.
+
+    Returns
+    -------
+    dict
+        {component: {parameter: float}} (a later item wins).
+
+    Raises
+    ------
+    ScenarioError
+        For a malformed item, an unknown component or a value that is not a
+        finite number; the message names the item.
+    """
+    out = {}
+    for item in items:
+        text = str(item)
+        if "=" not in text:
+            raise ScenarioError(
+                "--set %r: expected COMPONENT.PARAM=VALUE, e.g. controller.K1=-10" % text
+            )
+        target, value_text = text.split("=", 1)
+        target = target.strip()
+        if "." not in target:
+            raise ScenarioError(
+                "--set %r: expected COMPONENT.PARAM=VALUE, e.g. controller.K1=-10" % text
+            )
+        comp, param = target.split(".", 1)
+        if comp not in COMPONENTS:
+            raise ScenarioError(
+                "--set %r: unknown component %r (components are %s)"
+                % (text, comp, ", ".join(COMPONENTS))
+            )
+        try:
+            value = float(value_text)
+        except ValueError:
+            raise ScenarioError(
+                "--set %r: value %r is not a number" % (text, value_text.strip())
+            ) from None
+        if not math.isfinite(value):
+            raise ScenarioError("--set %r: value must be finite" % text)
+        out.setdefault(comp, {})[param] = value
+    return out
+
+
+@functools.lru_cache(maxsize=None)
+def _fmu_parameter_types(fmu_file, mtime):
+    """{parameter name: FMI type} of the parameters of an FMU (cached per file)."""
+    from fmpy import read_model_description
+
+    md = read_model_description(fmu_file)
+    return {v.name: v.type for v in md.modelVariables if v.causality == "parameter"}
+
+
+def validate_overrides(scenario, overrides, fmu_files):
+    """Check overrides against the components and FMU parameters of a scenario.
+
+    Parameters
+    ----------
+    scenario : Scenario or str
+    overrides : dict
+        {component: {parameter: float}} from :func:`parse_overrides`.
+    fmu_files : dict
+        {component: path of its FMU}.
+
+    Returns
+    -------
+    dict
+        The overrides with Integer parameters as int.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the component or parameter that does not exist in this
+        scenario, or a non-integral value of an Integer parameter.
+    """
+    s = get_scenario(scenario)
+    out = {}
+    for comp, params in overrides.items():
+        if comp not in s.components:
+            raise ScenarioError(
+                "--set %s.*: scenario %r has no component %r (it has %s)"
+                % (comp, s.name, comp, ", ".join(s.components))
+            )
+        path = os.fspath(fmu_files[comp])
+        types = _fmu_parameter_types(path, os.path.getmtime(path))
+        numeric = sorted(n for n, t in types.items() if t in ("Real", "Integer"))
+        for name, value in params.items():
+            if name not in types:
+                raise ScenarioError(
+                    "--set %s.%s: unknown parameter %r of %s %r (its parameters are %s)"
+                    % (comp, name, name, comp, fmu_names(s)[comp], ", ".join(numeric))
+                )
+            kind = types[name]
+            if kind not in ("Real", "Integer"):
+                raise ScenarioError(
+                    "--set %s.%s: parameter %r is a %s, not a number"
+                    % (comp, name, name, kind)
+                )
+            if kind == "Integer":
+                if value != int(value):
+                    raise ScenarioError(
+                        "--set %s.%s=%r: parameter %r is an Integer"
+                        % (comp, name, value, name)
+                    )
+                value = int(value)
+            out.setdefault(comp, {})[name] = value
+    return out
+
+
+def effective_parameters(scenario, overrides=None):
+    """The FMU parameters of a scenario with the overrides applied.
+
+    Returns
+    -------
+    dict
+        {component: {parameter: value}}: :func:`component_parameters`
+        updated with ``overrides``.
+    """
+    params = component_parameters(scenario)
+    for comp, values in (overrides or {}).items():
+        params.setdefault(comp, {}).update(values)
+    return params
+
+
+@dataclass(frozen=True)
+class ReferenceSetup:
+    """How the monolithic references reproduce a scenario (with overrides).
+
+    Attributes
+    ----------
+    loop : moto_cosim.reference.ClosedLoop or None
+        The closed loop; None when an override has no counterpart in the
+        monolithic reference (see ``note``).
+    x0 : tuple of 4 floats
+        Initial state.
+    substeps, observer_substeps : int
+        RK4 substeps of plant and observer in the sampled reference.
+    rate_bound : float
+        Divergence bound on |psi_beta|, |psi_alpha| (the plant's).
+    note : str
+        Why the reference is skipped ('' if it is not).
+    """
+
+    loop: object
+    x0: tuple
+    substeps: int = 4
+    observer_substeps: int = 4
+    rate_bound: float = 1e3
+    note: str = ""
+
+
+def _mapped_parameters():
+    """{FMU class: parameters with a counterpart in the monolithic reference}."""
+    states = tuple(n + "0" for n in model.STATE_NAMES)
+    linear = ("K1", "K2", "K3", "K4", "u_max")
+    return {
+        # x0, y0 (the contact point's position) do not act on the four states
+        "MotorcyclePlant": _PHYSICAL + states
+        + ("substeps", "x0", "y0", "psi_beta_max", "psi_alpha_max"),
+        "StateFeedbackController": linear,
+        "HinfController": linear,
+        "ForwardingController": ("p", "c", "v", "g", "L1", "L2", "lambda1", "lambda2")
+        + tuple("k2_%d" % i for i in (1, 2, 3)) + tuple("k3_%d" % i for i in (1, 2, 3, 4)),
+        "LuenbergerObserver": ("p", "c", "v", "g", "substeps")
+        + tuple("Ke%d%d" % (i, j) for i in (1, 2, 3, 4) for j in (1, 2))
+        + tuple(n + "_hat0" for n in model.STATE_NAMES),
+        "Disturbance": ("amplitude", "frequency", "start_time", "seed",
+                        "noise_period", "c", "p"),
+    }
+
+
+_MAPPED = _mapped_parameters()
+
+
+def reference_setup(scenario, overrides=None):
+    """Translate a scenario and its overrides into a reference closed loop.
+
+    Every FMU parameter the scenario sets has a counterpart in
+    :class:`moto_cosim.reference.ClosedLoop` except two situations, in
+    which the reference is skipped (``loop`` None, the reason in ``note``):
+    the controller or observer uses motorcycle constants that differ from
+    the plant's (the monolithic loop has one set of constants), or the two
+    divergence bounds of the plant differ.
+    """
+    from . import reference
+
+    s = get_scenario(scenario)
+    eff = effective_parameters(s, overrides)
+    plant = eff["plant"]
+    x0 = tuple(float(plant[n + "0"]) for n in model.STATE_NAMES)
+    params = model.Params(**{k: plant[k] for k in _PHYSICAL})
+    notes = []
+    classes = fmu_names(s)
+    for comp, values in (overrides or {}).items():
+        for name in values:
+            if name not in _MAPPED[classes[comp]]:
+                notes.append(
+                    "%s.%s has no counterpart in the monolithic reference" % (comp, name)
+                )
+    for comp in ("controller", "observer"):
+        values = eff.get(comp, {})
+        for k in _PHYSICAL:
+            if k in values and values[k] != plant[k]:
+                notes.append(
+                    "%s.%s = %r differs from plant.%s = %r (the monolithic reference "
+                    "uses one set of constants)" % (comp, k, values[k], k, plant[k])
+                )
+    if plant.get("psi_beta_max", 1e3) != plant.get("psi_alpha_max", 1e3):
+        notes.append(
+            "plant.psi_beta_max and plant.psi_alpha_max differ (the monolithic "
+            "reference has one rate bound)"
+        )
+    rate_bound = float(plant.get("psi_beta_max", reference.RATE_BOUND))
+    ctl = eff["controller"]
+    kwargs = dict(plant=s.plant, params=params, controller=s.controller)
+    if s.controller == "forwarding":
+        kwargs["forwarding"] = {
+            "L1": ctl["L1"],
+            "L2": ctl["L2"],
+            "lambda1": ctl["lambda1"],
+            "lambda2": ctl["lambda2"],
+            "k2": tuple(ctl["k2_%d" % (i + 1)] for i in range(3)),
+            "k3": tuple(ctl["k3_%d" % (i + 1)] for i in range(4)),
+        }
+    else:
+        kwargs["K"] = tuple(ctl["K%d" % (i + 1)] for i in range(4))
+        kwargs["u_max"] = ctl["u_max"] if ctl["u_max"] > 0 else None
+    observer_substeps = 4
+    if "observer" in eff:
+        obs = eff["observer"]
+        kwargs["Ke"] = tuple(
+            tuple(obs["Ke%d%d" % (i + 1, j + 1)] for j in range(2)) for i in range(4)
+        )
+        kwargs["xhat0"] = tuple(obs[n + "_hat0"] for n in model.STATE_NAMES)
+        observer_substeps = int(obs["substeps"])
+    if "disturbance" in eff:
+        dist = dict(eff["disturbance"])
+        kwargs["disturbance"] = dist
+    kwargs.update(use_dv=s.use_dv, use_w=s.use_w, use_n=s.use_n)
+    if notes:
+        return ReferenceSetup(None, x0, note="; ".join(notes))
+    loop = reference.ClosedLoop(**kwargs)
+    return ReferenceSetup(
+        loop,
+        x0,
+        substeps=int(plant["substeps"]),
+        observer_substeps=observer_substeps,
+        rate_bound=rate_bound,
+    )
