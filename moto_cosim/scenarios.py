@@ -1150,3 +1150,636 @@ def reference_setup(scenario, overrides=None):
         observer_substeps=observer_substeps,
         rate_bound=rate_bound,
     )
+
+
+# ---------------------------------------------------------------------------
+# Running a scenario
+# ---------------------------------------------------------------------------
+
+
+def check_grid(stop, step):
+    """The number of macro steps ``stop / step``; ScenarioError if not whole.
+
+    Parameters
+    ----------
+    stop, step : float
+        Stop time and macro step, s (> 0).
+    """
+    for name, value in (("stop time", stop), ("step", step)):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ScenarioError("the %s must be a positive number, got %r" % (name, value))
+    if step > stop:
+        raise ScenarioError("the step %r s is longer than the stop time %r s" % (step, stop))
+    n = int(round(stop / step))
+    if abs(n * step - stop) > 1e-9 * stop:
+        raise ScenarioError(
+            "the stop time %r s is not a whole number of steps of %r s" % (stop, step)
+        )
+    return n
+
+
+def fmu_files(scenario, fmu_dir=None):
+    """{component: FMU path} of a scenario, building missing FMUs.
+
+    Parameters
+    ----------
+    scenario : Scenario or str
+    fmu_dir : str or Path or None
+        Folder of the FMUs (default :data:`moto_cosim.build.DEFAULT_OUT`).
+    """
+    from . import build
+
+    s = get_scenario(scenario)
+    return {
+        comp: build.fmu_path(cls, out=fmu_dir) for comp, cls in fmu_names(s).items()
+    }
+
+
+def to_system(scenario, overrides=None, fmu_dir=None, stop=None, step=None,
+              algorithm="sampled", files=None):
+    """The co-simulation system of a scenario (:class:`moto_cosim.ssp.System`).
+
+    Parameters
+    ----------
+    scenario : Scenario or str
+    overrides : dict or None
+        {component: {parameter: value}} (validated by
+        :func:`validate_overrides`).
+    fmu_dir : path or None
+        Folder of the FMUs (built there if missing).
+    stop, step : float or None
+        Default experiment (default: the scenario's).
+    algorithm : str
+        Coupling scheme written into the experiment.
+    files : dict or None
+        {component: FMU path}, if already known.
+    """
+    from . import ssp
+
+    s = get_scenario(scenario)
+    if files is None:
+        files = fmu_files(s, fmu_dir)
+    experiment = ssp.Experiment(
+        start_time=0.0,
+        stop_time=s.stop if stop is None else stop,
+        step=s.step if step is None else step,
+        algorithm=algorithm,
+    )
+    system = ssp.System(s.name, experiment)
+    for comp, params in effective_parameters(s, overrides).items():
+        system.add_component(comp, files[comp], params)
+    for start, end in connections(s):
+        system.connect(start, end)
+    return system
+
+
+def _plot_outputs(scenario):
+    """The co-simulation columns a scenario records."""
+    s = get_scenario(scenario)
+    out = ["plant.%s" % n for n in model.STATE_NAMES] + ["controller.u"]
+    if s.use_n:
+        out += ["plant.%s_meas" % n for n in model.STATE_NAMES]
+    if s.observer is not None:
+        out += ["observer.%s_hat" % n for n in model.STATE_NAMES]
+    if s.profile != "none":
+        from . import signals
+
+        out += ["disturbance.%s" % c for c in signals.CHANNELS]
+    return out
+
+
+_COSIM_STATUS = {
+    "completed": "completed",
+    "fell": "fell",
+    "diverged": "diverged",
+    "error": "error",
+    "interrupted": "interrupted",
+}
+
+
+def _cosim_trajectory(result):
+    import numpy as np
+
+    data = result.data
+    names = data.dtype.names
+    states = np.column_stack([data["plant." + n] for n in model.STATE_NAMES])
+    signals_ = {n: np.asarray(data[n]) for n in names if n.split(".")[0] in
+                ("observer", "disturbance") or n.endswith("_meas")}
+    status = _COSIM_STATUS.get(result.status, "error")
+    message = str(getattr(result, "message", "") or "")
+    if status == "fell" and "diverged" in message:
+        status = "diverged"
+    return Trajectory("co-simulation", data["time"], states, data["controller.u"],
+                      status=status, message=message, signals=signals_)
+
+
+def _reference_trajectory(label, res):
+    import numpy as np
+
+    data = res.data
+    states = np.column_stack([data[n] for n in model.STATE_NAMES])
+    signals_ = {n: np.asarray(data[n]) for n in data.dtype.names
+                if n.endswith("_hat") or n in ("dv", "w1", "w2", "w3", "w4",
+                                               "n1", "n2", "n3", "n4")}
+    status = {"failed": "error"}.get(res.status, res.status)
+    return Trajectory(label, data["time"], states, data["u"], status=status,
+                      message=str(res.message), signals=signals_)
+
+
+@dataclass
+class ScenarioRun:
+    """Everything one run of a scenario produced.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    stop, step : float
+        Stop time and macro step used, s.
+    algorithm : str
+        Coupling scheme.
+    overrides : dict
+        {component: {parameter: value}} applied.
+    system : moto_cosim.ssp.System
+        The co-simulated system.
+    result : moto_cosim.master.Result
+        The master's result (all recorded columns).
+    cosim : Trajectory
+        The co-simulation.
+    continuous, sampled : Trajectory or None
+        The monolithic references (None when skipped).
+    reference_note : str
+        Why the references were skipped ('' if they ran).
+    wall_time : dict
+        Seconds spent in the co-simulation and each reference.
+    summary : dict
+        See :func:`summarize_run`.
+    """
+
+    scenario: Scenario
+    stop: float
+    step: float
+    algorithm: str
+    overrides: dict
+    system: object
+    result: object
+    cosim: Trajectory
+    continuous: object
+    sampled: object
+    reference_note: str
+    wall_time: dict
+    summary: dict = field(default_factory=dict)
+
+
+def run_scenario(scenario, step=None, stop=None, algorithm="sampled", overrides=None,
+                 fmu_dir=None, references=("continuous", "sampled")):
+    """Co-simulate a scenario and run its monolithic references.
+
+    Parameters
+    ----------
+    scenario : Scenario or str
+        The scenario (or its name).
+    step : float or None
+        Macro step h, s (default: the scenario's).
+    stop : float or None
+        Stop time, s (default: the scenario's); a whole number of steps.
+    algorithm : {'sampled', 'jacobi', 'gauss-seidel'}
+        Coupling scheme of the master.
+    overrides : dict or iterable of str or None
+        {component: {parameter: value}} or ``COMPONENT.PARAM=VALUE``
+        strings; validated against the FMUs before anything runs.
+    fmu_dir : path or None
+        Folder of the FMUs (built there if missing).
+    references : tuple of str
+        Which references to run: ``'continuous'`` (solve_ivp on the grid
+        t0 + k h) and/or ``'sampled'`` (the discrete-equivalent loop).
+
+    Returns
+    -------
+    ScenarioRun
+
+    Raises
+    ------
+    ScenarioError
+        For an unknown scenario, component or parameter, a bad value, or a
+        stop time that is not a whole number of steps -- before any
+        simulation.
+    """
+    import time as _time
+
+    import numpy as np
+
+    from . import master, reference
+
+    s = get_scenario(scenario)
+    step = s.step if step is None else float(step)
+    stop = s.stop if stop is None else float(stop)
+    n = check_grid(stop, step)
+    if algorithm not in ("sampled", "jacobi", "gauss-seidel"):
+        raise ScenarioError(
+            "unknown algorithm %r: use sampled, jacobi or gauss-seidel" % (algorithm,)
+        )
+    for r in references:
+        if r not in ("continuous", "sampled"):
+            raise ScenarioError("unknown reference %r" % (r,))
+    if overrides is None:
+        overrides = {}
+    elif not isinstance(overrides, dict):
+        overrides = parse_overrides(overrides)
+    files = fmu_files(s, fmu_dir)
+    overrides = validate_overrides(s, overrides, files)
+    setup = reference_setup(s, overrides)
+    system = to_system(s, overrides, stop=stop, step=step, algorithm=algorithm,
+                       files=files)
+
+    wall = {}
+    t = _time.perf_counter()
+    result = master.simulate(system, stop_time=stop, step=step, algorithm=algorithm,
+                             outputs=_plot_outputs(s))
+    wall["cosim"] = _time.perf_counter() - t
+    cosim = _cosim_trajectory(result)
+
+    continuous = sampled = None
+    if setup.loop is not None:
+        grid = np.arange(n + 1) * step
+        if "continuous" in references:
+            t = _time.perf_counter()
+            res = reference.simulate_continuous(
+                setup.loop, setup.x0, stop, t_eval=grid, rate_bound=setup.rate_bound
+            )
+            wall["continuous"] = _time.perf_counter() - t
+            continuous = _reference_trajectory("continuous", res)
+        if "sampled" in references:
+            t = _time.perf_counter()
+            res = reference.simulate_sampled(
+                setup.loop, setup.x0, stop, step, substeps=setup.substeps,
+                observer_substeps=setup.observer_substeps, rate_bound=setup.rate_bound,
+            )
+            wall["sampled"] = _time.perf_counter() - t
+            sampled = _reference_trajectory("sampled", res)
+    run = ScenarioRun(s, stop, step, algorithm, overrides, system, result, cosim,
+                      continuous, sampled, setup.note, wall)
+    run.summary = summarize_run(run)
+    return run
+
+
+def summarize_run(run):
+    """The ``summary.json`` object of a run.
+
+    Keys: ``scenario``, ``title``, ``chapter``, ``case``, ``figures``,
+    ``thesis_claim``, ``expected_outcomes``, ``claim_holds`` (the outcome is
+    one the claim allows), ``settings`` (plant, controller, gains, x0,
+    xhat0, profile, connected channels, stop, step, algorithm, overrides),
+    the metrics of :func:`summarize_trajectory` of the co-simulation
+    (``outcome``, ``fall_time``, ``settling_time``, ``peak_abs_u``,
+    ``final_time``, ``final_state``, ``status``, ``message``),
+    ``max_abs_error_vs_continuous`` and ``max_abs_error_vs_sampled`` (per
+    state, see :func:`compare_trajectories`; None when the reference was
+    skipped), ``reference`` (the metrics of each reference and the note why
+    it was skipped), ``gains``, ``partner``, ``wall_time_s``, ``rules`` and
+    ``units``.
+    """
+    s = run.scenario
+    metrics = summarize_trajectory(run.cosim, run.stop)
+    connected = (["dv"] if s.use_dv else []) + (
+        ["w1", "w2", "w3", "w4"] if s.use_w else []) + (
+        ["n1", "n2", "n3", "n4"] if s.use_n else [])
+    eff = effective_parameters(s, run.overrides)
+    x0 = [float(eff["plant"][n + "0"]) for n in model.STATE_NAMES]
+    xhat0 = ([float(eff["observer"][n + "_hat0"]) for n in model.STATE_NAMES]
+             if "observer" in eff else None)
+    out = {
+        "scenario": s.name,
+        "title": s.title,
+        "chapter": s.chapter,
+        "case": s.case,
+        "figures": list(s.figures),
+        "thesis_claim": s.thesis_claim,
+        "expected_outcomes": sorted(s.expected),
+        "notes": s.notes,
+        "settings": {
+            "plant": s.plant,
+            "controller": s.controller,
+            "gains": s.gains,
+            "observer": s.observer,
+            "x0": x0,
+            "xhat0": xhat0,
+            "profile": s.profile,
+            "connected": connected,
+            "controller_reads": "measurements (plant.*_meas)" if s.use_n else (
+                "observer estimates" if s.observer else "plant states"),
+            "stop": run.stop,
+            "step": run.step,
+            "algorithm": run.algorithm,
+            "overrides": {
+                "%s.%s" % (c, k): v for c, vals in sorted(run.overrides.items())
+                for k, v in sorted(vals.items())
+            },
+        },
+    }
+    out.update(metrics)
+    out["claim_holds"] = metrics["outcome"] in s.expected
+    refs = {"note": run.reference_note}
+    for label, traj in (("continuous", run.continuous), ("sampled", run.sampled)):
+        key = "max_abs_error_vs_%s" % label
+        if traj is None:
+            out[key] = None
+            refs[label] = None
+            continue
+        cmp = compare_trajectories(run.cosim, traj, run.step)
+        out[key] = {n: cmp[n] for n in model.STATE_NAMES}
+        m = summarize_trajectory(traj, run.stop)
+        m["max_abs_error_u"] = cmp["u"]
+        m["common_end"] = cmp["common_end"]
+        refs[label] = m
+    out["reference"] = refs
+    gains = scenario_gains(s)
+    out["gains"] = {
+        k: (list(map(list, v)) if k == "Ke" else list(v) if k == "K" else
+            {kk: (list(vv) if isinstance(vv, tuple) else vv) for kk, vv in v.items()})
+        for k, v in gains.items()
+    }
+    out["partner"] = s.partner
+    out["wall_time_s"] = {k: round(v, 3) for k, v in run.wall_time.items()}
+    out["rules"] = {
+        "converged": "every |state| < %g over the last %g%% of the run"
+        % (CONVERGED_TOL, 100 * CONVERGED_FRACTION),
+        "fell": "|alpha| reached pi/2 (plant step discarded) or >= pi/2 - 1e-3",
+        "diverged": "a state not finite, |psi_beta| or |psi_alpha| beyond the plant's "
+        "bound, or |state| > %g" % DIVERGENCE_BOUND,
+        "bounded": "completed, finite, not converged",
+        "settling_time": "time after which every state stays within max(%g * max|x_i|, "
+        "%g) to the end" % (SETTLING_FRACTION, SETTLING_FLOOR),
+    }
+    out["units"] = dict(
+        zip(model.STATE_NAMES, model.STATE_UNITS),
+        u="1/(m s)", time="s", fall_time="s", settling_time="s", peak_abs_u="1/(m s)",
+    )
+    return out
+
+
+# ---------------------------------------------------------------------------
+# Files of a run
+# ---------------------------------------------------------------------------
+
+
+def _csv_columns(run):
+    """(name, values (n,) or None per row, unit) of result.csv."""
+    import numpy as np
+
+    from . import signals
+
+    units = dict(zip(model.STATE_NAMES, model.STATE_UNITS))
+    units.update(u="1/(m.s)", time="s")
+    units.update(zip(signals.CHANNELS, signals.CHANNEL_UNITS))
+    data = run.result.data
+    cols = []
+    for name in data.dtype.names:
+        var = name.split(".", 1)[-1]
+        base = var[:-5] if var.endswith("_meas") else var[:-4] if var.endswith("_hat") else var
+        cols.append((name, np.asarray(data[name], dtype=float), units.get(base, "")))
+    for label, traj in (("continuous", run.continuous), ("sampled", run.sampled)):
+        if traj is None:
+            continue
+        idx = np.searchsorted(traj.time, run.cosim.time)
+        ok = idx < len(traj.time)
+        ok[ok] = np.abs(traj.time[idx[ok]] - run.cosim.time[ok]) <= 1e-6 * run.step
+        for k, n in enumerate(model.STATE_NAMES + ("u",)):
+            values = traj.u if n == "u" else traj.states[:, k]
+            col = np.full(len(run.cosim.time), np.nan)
+            col[ok] = values[idx[ok]]
+            cols.append(("%s.%s" % (label, n), col, units[n]))
+    return cols
+
+
+def write_csv(run, path):
+    """Write the co-simulation and the references, one row per macro step.
+
+    Columns: ``time`` (s), the co-simulation's ``component.variable``
+    columns, and ``continuous.<state>``, ``sampled.<state>`` (and ``.u``)
+    of the references on the same grid; a reference that stopped earlier
+    (it fell or diverged) leaves its cells empty. Units are listed in
+    ``summary.json`` under ``columns``.
+
+    Returns
+    -------
+    dict
+        {column: unit}.
+    """
+    import csv
+    import math as _m
+
+    cols = _csv_columns(run)
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow([c[0] for c in cols])
+        for i in range(len(run.cosim.time)):
+            w.writerow(["" if not _m.isfinite(c[1][i]) else repr(float(c[1][i]))
+                        for c in cols])
+    return {c[0]: c[2] for c in cols}
+
+
+def _extra_panel(run):
+    import numpy as np
+
+    s = run.scenario
+    c = run.cosim
+    if s.observer is not None:
+        curves = [
+            ("e_%s" % n, c.time, c.states[:, k] - c.signals["observer.%s_hat" % n])
+            for k, n in enumerate(model.STATE_NAMES)
+        ]
+        return {"title": "estimation error x - xhat (co-simulation)",
+                "ylabel": "e (state units)", "curves": curves}
+    if s.profile != "none":
+        names = ["dv"] if (s.use_dv or s.use_w) else []
+        names += ["w%d" % i for i in range(1, 5)] if s.use_w else []
+        names += ["n%d" % i for i in range(1, 5)] if s.use_n else []
+        curves = [(n, c.time, np.asarray(c.signals["disturbance." + n])) for n in names]
+        return {"title": "disturbance %s (connected: %s)"
+                % (s.profile, ", ".join(n for n in names if n != "dv" or s.use_dv)),
+                "ylabel": "dv (m/s), w, n", "curves": curves}
+    return None
+
+
+def write_figure(run, path, partner=None):
+    """Draw the scenario's figure (overlaying the ch5 partner run if given)."""
+    from . import plots
+
+    s = run.scenario
+    runs = []
+    pair = [run] if partner is None else sorted(
+        [run, partner], key=lambda r: r.scenario.controller != "forwarding")
+    for r in pair:
+        label = {"forwarding": "forwarding", "hinf": "H-infinity",
+                 "state-feedback": "linear" if r.scenario.chapter == 5 else "state feedback"}[
+            r.scenario.controller]
+        runs.append({
+            "label": label,
+            "cosim": r.cosim,
+            "reference": r.continuous,
+            "outcome": r.summary["outcome"],
+            "fall_time": r.summary["fall_time"],
+        })
+    outcome = "; ".join("%s: %s" % (r["label"], r["outcome"]) for r in runs)
+    title = "%s  (thesis fig. %s)\n%s\n%s, h = %g s: %s" % (
+        s.name if partner is None else s.name.rsplit("-", 1)[0],
+        ", ".join(s.figures), s.title if partner is None else
+        s.title.split(", ", 1)[1], run.algorithm, run.step, outcome)
+    return plots.plot_scenario(path, title, runs, extra=_extra_panel(run))
+
+
+def write_run(run, out_dir, partner=None):
+    """Write ``result.csv``, ``system.ssd``, ``NAME.png`` and ``summary.json``.
+
+    Parameters
+    ----------
+    run : ScenarioRun
+    out_dir : str or Path
+        Folder (created).
+    partner : ScenarioRun or None
+        The other run of a chapter 5 pair, overlaid in the figure and
+        summarized under ``partner_run``.
+
+    Returns
+    -------
+    dict
+        {"csv", "ssd", "figure", "summary": Path}.
+    """
+    import json
+    from pathlib import Path
+
+    from . import ssp
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    name = run.scenario.name
+    paths = {
+        "csv": out / "result.csv",
+        "ssd": out / "system.ssd",
+        "figure": out / ("%s.png" % name),
+        "summary": out / "summary.json",
+    }
+    columns = write_csv(run, paths["csv"])
+    ssp.write_system(run.system, paths["ssd"])
+    write_figure(run, paths["figure"], partner)
+    summary = dict(run.summary)
+    summary["columns"] = columns
+    if partner is not None:
+        p = partner.summary
+        summary["partner_run"] = {
+            k: p[k] for k in ("scenario", "outcome", "fall_time", "settling_time",
+                              "peak_abs_u", "claim_holds")
+        }
+        summary["partner_run"]["overrides"] = p["settings"]["overrides"]
+    summary["files"] = {k: v.name for k, v in paths.items()}
+    with open(paths["summary"], "w") as fh:
+        json.dump(summary, fh, indent=2, sort_keys=False)
+        fh.write("\n")
+    return paths
+
+
+# ---------------------------------------------------------------------------
+# Command line
+# ---------------------------------------------------------------------------
+
+#: Components whose overrides also apply to the other run of a ch5 pair.
+_SHARED_COMPONENTS = ("plant", "disturbance")
+
+
+def _partner_overrides(overrides, partner):
+    """The overrides that carry over to the partner of a chapter 5 pair."""
+    return {c: dict(v) for c, v in overrides.items()
+            if c in _SHARED_COMPONENTS and c in get_scenario(partner).components}
+
+
+def cli_list(args):
+    """``moto-cosim list``: one line per scenario."""
+    for s in SCENARIOS.values():
+        print(s.line())
+    return 0
+
+
+def _usage(exc):
+    from .cli import UsageError
+
+    return UsageError(str(exc))
+
+
+def cli_run(args):
+    """``moto-cosim run NAME | --all``: co-simulate, compare, write the files."""
+    import json
+    import sys
+    from pathlib import Path
+
+    if args.all and args.name:
+        raise _usage("give a scenario name or --all, not both")
+    if not args.all and not args.name:
+        raise _usage("give a scenario name (see 'moto-cosim list') or --all")
+    try:
+        names = scenario_names() if args.all else [get_scenario(args.name).name]
+        overrides = parse_overrides(args.set)
+        plans = []
+        for name in names:
+            s = get_scenario(name)
+            step = s.step if args.step is None else args.step
+            stop = s.stop if args.stop is None else args.stop
+            check_grid(stop, step)
+            files = fmu_files(s)
+            checked = validate_overrides(s, overrides, files)
+            if s.partner is not None:
+                validate_overrides(s.partner, _partner_overrides(checked, s.partner),
+                                   fmu_files(s.partner))
+            plans.append((s, step, stop, checked))
+    except ScenarioError as exc:
+        raise _usage(exc) from None
+
+    root = Path(args.out) if args.out else Path("results")
+    cache = {}
+
+    def run(s, step, stop, ov):
+        if s.name not in cache:
+            cache[s.name] = run_scenario(s, step=step, stop=stop,
+                                         algorithm=args.algorithm, overrides=ov)
+        return cache[s.name]
+
+    report = sys.stderr if args.json else sys.stdout
+    if args.all:
+        from tqdm import tqdm
+
+        bar = tqdm(plans, desc="scenarios", unit="scenario", file=sys.stderr)
+    else:
+        bar = plans
+    summaries = {}
+    for s, step, stop, ov in bar:
+        if args.all:
+            bar.set_postfix_str(s.name)
+        r = run(s, step, stop, ov)
+        partner = None
+        if s.partner is not None:
+            partner = run(get_scenario(s.partner), step, stop,
+                          _partner_overrides(ov, s.partner))
+        out = root / s.name if (args.all or not args.out) else root
+        paths = write_run(r, out, partner)
+        summaries[s.name] = json.loads(paths["summary"].read_text())
+        if not args.all:
+            sm = r.summary
+            print("%s: %s (fall_time %s, settling_time %s, peak |u| %.4g); reference: %s"
+                  % (s.name, sm["outcome"], _fmt_time(sm["fall_time"]),
+                     _fmt_time(sm["settling_time"]), sm["peak_abs_u"] or 0.0,
+                     sm["reference"]["continuous"]["outcome"]
+                     if sm["reference"]["continuous"] else "skipped (%s)"
+                     % sm["reference"]["note"]), file=report)
+            print("results written to %s/ (%s)" % (
+                out, ", ".join(p.name for p in paths.values())), file=report)
+    if args.all:
+        print("results written to %s/<scenario>/ for %d scenarios" % (root, len(plans)),
+              file=report)
+    if args.json:
+        obj = summaries if args.all else summaries[names[0]]
+        json.dump(obj, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    return 0
+
+
+def _fmt_time(t):
+    return "-" if t is None else "%.3f s" % t
