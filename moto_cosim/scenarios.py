@@ -692,7 +692,8 @@ def summarize_trajectory(traj, stop):
     dict
         ``outcome`` (one of :data:`OUTCOMES`), ``fall_time`` (s or None),
         ``settling_time`` (s or None, see :func:`settling_time`; None unless
-        converged or bounded), ``peak_abs_u`` (1/(m s)), ``final_time`` (s),
+        converged or bounded), ``peak_abs_u`` (1/(m s)), ``peak_abs_state``
+        {state: max |x_i|}, ``final_time`` (s),
         ``final_state`` {state: value}, ``status`` and ``message``.
     """
     import numpy as np
@@ -707,6 +708,9 @@ def summarize_trajectory(traj, stop):
         "fall_time": fall_time,
         "settling_time": settle,
         "peak_abs_u": float(np.max(np.abs(u))) if len(u) else None,
+        "peak_abs_state": {
+            n: float(np.max(np.abs(traj.states[:, k]))) for k, n in enumerate(model.STATE_NAMES)
+        } if len(traj.time) else None,
         "final_time": float(traj.time[-1]) if len(traj.time) else None,
         "final_state": {
             n: float(v) for n, v in zip(model.STATE_NAMES, traj.states[-1])

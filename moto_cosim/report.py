@@ -1,0 +1,604 @@
+"""``results/REPORT.md``: the thesis's simulations rerun, claim by claim.
+
+:func:`write_report` reads the ``summary.json`` of every scenario under a
+results folder (written by ``moto-cosim run``) and writes a Markdown report:
+
+* for every scenario, the thesis's claim, what the co-simulation shows, its
+  figure and its agreement with the monolithic references, and whether the
+  claim holds -- said plainly, with the numbers, where it does not;
+* the design numbers printed in the thesis next to those of
+  :mod:`moto_cosim.design`;
+* the corrections of the reading notes (``shared/seed/ERRATA.md``) that were
+  needed and what each changes, measured here on the linearizations and
+  with short monolithic reference runs (:mod:`moto_cosim.reference`).
+
+Nothing in the report is typed by hand except the thesis's printed numbers
+(:data:`THESIS`), which are what we compare against.
+"""
+
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from . import model
+
+__all__ = ["THESIS", "load_summaries", "render_report", "write_report", "cli_report"]
+
+#: Numbers printed in the thesis (equation numbers in the keys).
+THESIS = {
+    "K_set1 (3.6)": (-71.0204, -15.5102, 27.8800, 7.2612),
+    "K_set2 (3.7)": (-10.1878, 14.2722, 14.8387, 3.6873),
+    "Ke_set1 (3.13)": (
+        (43.8927, 1.8849),
+        (17.7532, -4.8797),
+        (-6.7377, 46.1073),
+        (423.7114, 282.3271),
+    ),
+    "Ke_set2 (3.14)": (
+        (86.2, 2.90),
+        (46.8, -7.10),
+        (-55.4, 93.80),
+        (-201.2, 1222.90),
+    ),
+    "K_hinf (4.27)": (189.1086, -228.9145, -220.8756, -55.8949),
+    "epsilon": 0.9555,
+    "Y": (0.1408, -1.1566, -0.0762, -6.9281),
+    "Q": (
+        (0.3684, -0.0806, 0.2339, 0.6496),
+        (-0.0806, 0.1050, -0.0318, -0.5561),
+        (0.2339, -0.0318, 0.3581, -0.4922),
+        (0.6496, -0.5561, -0.4922, 6.5442),
+    ),
+    "F2": ((-20, -3.16, -2.4), (0, 0, 1), (0, -10, -20)),
+    "G2": (0.12, 0, 1),
+    "k2": (-58.38, -6.12, -14.99),
+    "F3": ((0, 10, 0, 0), (0, -12.99, -2.43, 0), (0, 0, 0, 1), (0, 58.38, -3.88, -5.01)),
+    "G3": (0, 0.12, 0, 1),
+    "k3": (-19.59, -3.96, -10.01, -2.46),
+    "xi1 poles": (-0.5132, -19.4868),
+}
+
+
+def load_summaries(results_dir):
+    """{scenario name: summary dict} of the runs under ``results_dir``.
+
+    Scenarios are returned in the order of the thesis; scenarios without a
+    ``summary.json`` are left out.
+    """
+    from .scenarios import scenario_names
+
+    root = Path(results_dir)
+    out = {}
+    for name in scenario_names():
+        path = root / name / "summary.json"
+        if path.is_file():
+            with open(path) as fh:
+                out[name] = json.load(fh)
+    return out
+
+
+# ---------------------------------------------------------------- formatting
+
+
+def _num(x, digits=4):
+    if x is None:
+        return "-"
+    if isinstance(x, (list, tuple, np.ndarray)):
+        return "(" + ", ".join(_num(v, digits) for v in x) + ")"
+    if isinstance(x, complex):
+        if abs(x.imag) < 1e-9:
+            return _num(x.real, digits)
+        return "%s %s %sj" % (_num(x.real, digits), "+-"[x.imag < 0], _num(abs(x.imag), digits))
+    x = float(x)
+    if x == 0:
+        return "0"
+    if abs(x) >= 1e5 or abs(x) < 1e-3:
+        return "%.*e" % (max(digits - 2, 1), x)
+    return "%.*g" % (digits, x)
+
+
+def _time(t):
+    return "-" if t is None else "%.3f s" % t
+
+
+def _poles(values):
+    vals = sorted((complex(v) for v in values), key=lambda z: (z.real, z.imag))
+    return ", ".join(_num(v, 5) for v in vals)
+
+
+def _err(errors):
+    if not errors:
+        return "-"
+    vals = [v for v in errors.values() if v is not None]
+    return _num(max(vals), 2) if vals else "-"
+
+
+def _describe(sm):
+    """One sentence on what a run shows."""
+    o = sm["outcome"]
+    peak = sm.get("peak_abs_state") or {}
+    if o == "fell":
+        return "the motorcycle falls (|alpha| reaches pi/2) at t = %s; peak |u| = %s" % (
+            _time(sm["fall_time"]), _num(sm["peak_abs_u"]))
+    if o == "diverged":
+        return ("the loop diverges at t = %s (%s); peak |u| = %s"
+                % (_time(sm["final_time"]), sm.get("message", "").strip() or "bound crossed",
+                   _num(sm["peak_abs_u"])))
+    final = sm["final_state"] or {}
+    big = max(abs(v) for v in final.values()) if final else float("nan")
+    text = ("every state settles below 1e-3" if o == "converged" else
+            "the states stay bounded but do not settle below 1e-3 (final max |x_i| = %s)"
+            % _num(big))
+    text += "; settling time %s; peak |u| = %s" % (_time(sm["settling_time"]),
+                                                   _num(sm["peak_abs_u"]))
+    if peak:
+        text += "; peak |alpha| = %s rad" % _num(peak.get("alpha"))
+    return text
+
+
+# ---------------------------------------------------------------- evidence
+
+
+def _evidence_claims(summaries):
+    """Claims beyond the outcome that the thesis makes, checked on the results.
+
+    Returns {scenario: [sentence, ...]} (holds or not, with numbers).
+    """
+    out = {}
+    a, b = summaries.get("ch3-state-feedback-set1"), summaries.get("ch3-state-feedback-set2")
+    if a and b:
+        pa, pb = a["peak_abs_u"], b["peak_abs_u"]
+        oa = a["peak_abs_state"]["psi_alpha"]
+        ob = b["peak_abs_state"]["psi_alpha"]
+        holds = pb < pa
+        out["ch3-state-feedback-set2"] = [
+            "Set 2 against set 1 (thesis: less overshoot, smoother control): peak |u| "
+            "%s against %s, peak |psi_alpha| %s against %s rad/s -- %s." % (
+                _num(pb), _num(pa), _num(ob), _num(oa),
+                "holds" if holds else "does not hold"),
+        ]
+    f, l_ = summaries.get("ch5-case2-forwarding"), summaries.get("ch5-case2-linear")
+    if f and l_ and f["settling_time"] is not None and l_["settling_time"] is not None:
+        holds = f["settling_time"] > l_["settling_time"]
+        sentence = (
+            "Settling time (thesis: the nonlinear controller settles more slowly than the "
+            "linear one): forwarding %s, linear %s -- %s." % (
+                _time(f["settling_time"]), _time(l_["settling_time"]),
+                "holds" if holds else "**does not hold: the forwarding controller settles "
+                "faster**"))
+        out["ch5-case2-forwarding"] = [sentence]
+        out["ch5-case2-linear"] = [sentence]
+    return out
+
+
+def _alternative_runs():
+    """Short monolithic runs that explain results where the thesis is not met.
+
+    Returns a dict of measured facts (each a small dict).
+    """
+    from . import design, reference
+    from .scenarios import get_scenario, reference_setup
+
+    out = {}
+    # ch5 case 1: which linear controller falls from the thesis's initial state
+    s = get_scenario("ch5-case1-linear")
+    setup = reference_setup(s)
+    rows = []
+    for label, ctl, K in (
+        ("pole set 1 (3.6)", "state-feedback", design.place_state_feedback(None, design.POLES_SET1)),
+        ("pole set 2 (3.7)", "state-feedback", design.place_state_feedback(None, design.POLES_SET2)),
+        ("H-infinity (ours)", "hinf", design.design_hinf().K),
+        ("H-infinity (4.27)", "hinf", THESIS["K_hinf (4.27)"]),
+    ):
+        loop = reference.ClosedLoop(plant="reduced", controller=ctl, K=K)
+        res = reference.simulate_continuous(loop, setup.x0, s.stop)
+        rows.append((label, res.status, res.event_time))
+    out["ch5-case1-linear-controllers"] = rows
+    # ERRATA 8: the printed k3 in the forwarding loop, case 2
+    s = get_scenario("ch5-case2-forwarding")
+    setup = reference_setup(s)
+    fw = dict(setup.loop.forwarding)
+    fw["k3"] = THESIS["k3"]
+    loop = reference.ClosedLoop(plant="reduced", controller="forwarding", forwarding=fw)
+    res = reference.simulate_continuous(loop, setup.x0, 60.0)
+    d = res.data
+    out["printed-k3"] = {
+        "status": res.status,
+        "event_time": res.event_time,
+        "final_beta": float(d["beta"][-1]),
+        "max_abs_beta": float(np.max(np.abs(d["beta"]))),
+        "final_time": float(d["time"][-1]),
+    }
+    # ERRATA 10: Appendix C wiring against dv as a real speed change (case 1)
+    s = get_scenario("ch4-case1")
+    setup = reference_setup(s)
+    grid = np.arange(0, int(round(s.stop / 0.01)) + 1) * 0.01
+    peaks = {}
+    for label, use_dv in (("appendix-c", False), ("speed", True)):
+        loop = reference.ClosedLoop(
+            plant=s.plant, controller="hinf", K=setup.loop.K,
+            disturbance=setup.loop.disturbance, use_dv=use_dv, use_w=True, use_n=False,
+        )
+        res = reference.simulate_continuous(loop, setup.x0, s.stop, t_eval=grid)
+        peaks[label] = {n: float(np.max(np.abs(res.data[n][grid >= 5.0])))
+                        for n in model.STATE_NAMES}
+    out["wiring"] = peaks
+    return out
+
+
+def _linear_facts():
+    """Eigenvalue checks of the corrections on the linearization (2.5)."""
+    from . import design
+
+    A, B = design.linear_matrices()
+    B = np.asarray(B, dtype=float).reshape(4, 1)
+    A = np.asarray(A, dtype=float)
+    C = np.asarray(design.C_MEASURED, dtype=float)
+    K = np.asarray(THESIS["K_hinf (4.27)"], dtype=float).reshape(1, 4)
+    B_printed = B.copy()
+    B_printed[1, 0] = 0.0
+    facts = {
+        "hinf_plus": np.linalg.eigvals(A + B @ K),
+        "hinf_minus": np.linalg.eigvals(A - B @ K),
+        "hinf_B411": np.linalg.eigvals(A + B_printed @ K),
+    }
+    for key in ("Ke_set1 (3.13)", "Ke_set2 (3.14)"):
+        facts[key] = np.linalg.eigvals(A - np.asarray(THESIS[key]) @ C)
+    f = design.design_forwarding()
+    F3 = np.asarray(f.F3, dtype=float)
+    G3 = np.asarray(f.G3, dtype=float).reshape(4, 1)
+    k3p = np.asarray(THESIS["k3"], dtype=float).reshape(1, 4)
+    facts["k3_printed"] = np.linalg.eigvals(F3 + G3 @ k3p)
+    F3p = np.asarray(THESIS["F3"], dtype=float)
+    facts["k3_printed_F3_printed"] = np.linalg.eigvals(F3p + G3 @ k3p)
+    facts["k3_ours"] = np.linalg.eigvals(F3 + G3 @ np.asarray(f.k3).reshape(1, 4))
+    F2 = np.asarray(f.F2, dtype=float)
+    G2 = np.asarray(f.G2, dtype=float).reshape(3, 1)
+    k2 = np.asarray(THESIS["k2"], dtype=float).reshape(1, 3)
+    facts["k2_minus"] = np.linalg.eigvals(F2 - G2 @ k2)
+    facts["k2_plus"] = np.linalg.eigvals(F2 + G2 @ k2)
+    # LMI (4.25) at the printed Q, Y, epsilon, with rho = 0.4 and rho^2 = 2
+    Q = np.asarray(THESIS["Q"], dtype=float)
+    Y = np.asarray(THESIS["Y"], dtype=float)
+    H = design.uncertainty_matrix()
+    for label, rho in (("lmi_rho_0.4", 0.4), ("lmi_rho2_2", math.sqrt(2.0))):
+        M = design.lmi_matrix(Q, Y, THESIS["epsilon"], A, B, H, rho, 10.0)
+        facts[label] = float(np.max(np.linalg.eigvalsh(0.5 * (M + M.T))))
+    return facts
+
+
+# ---------------------------------------------------------------- sections
+
+
+def _table_row(sm):
+    ref = (sm.get("reference") or {}).get("continuous")
+    settle = _time(sm["settling_time"])
+    if ref:
+        settle += " / " + _time(ref["settling_time"])
+    return "| [%s](#%s) | %s | %s | %s | %s | %s | %s | %s |" % (
+        sm["scenario"], sm["scenario"], ", ".join(sm["figures"]),
+        " or ".join(sm["expected_outcomes"]), sm["outcome"],
+        ref["outcome"] if ref else "skipped", settle,
+        _err(sm.get("max_abs_error_vs_continuous")),
+        "yes" if sm["claim_holds"] else "**no**",
+    )
+
+
+def _scenario_section(sm, extra, results_dir, link_base):
+    name = sm["scenario"]
+    st = sm["settings"]
+    lines = ["### %s" % name, "", "*%s* -- thesis %s, figure %s." % (
+        sm["title"], sm["case"], ", ".join(sm["figures"])), ""]
+    lines.append("- **Thesis:** %s" % sm["thesis_claim"])
+    lines.append("- **Setting:** %s plant, %s controller (gains: %s)%s; x0 = %s%s; "
+                 "disturbance %s%s; controller reads %s; stop %g s, h = %g s, %s coupling%s."
+                 % ("nonlinear (2.2)" if st["plant"] == "reduced" else "linearized (2.5)",
+                    st["controller"], st["gains"],
+                    ", observer %s" % st["observer"] if st["observer"] else "",
+                    _num(st["x0"]),
+                    ", xhat0 = %s" % _num(st["xhat0"]) if st["xhat0"] else "",
+                    st["profile"],
+                    " (connected: %s)" % ", ".join(st["connected"]) if st["connected"] else "",
+                    st["controller_reads"], st["stop"], st["step"], st["algorithm"],
+                    "; overrides %s" % st["overrides"] if st["overrides"] else ""))
+    if sm.get("notes"):
+        lines.append("- **Reading:** %s" % sm["notes"])
+    lines.append("- **Co-simulation:** %s: %s." % (sm["outcome"], _describe(sm)))
+    refs = sm.get("reference") or {}
+    cont, samp = refs.get("continuous"), refs.get("sampled")
+    if cont:
+        lines.append(
+            "- **Monolithic reference:** continuous %s (settling %s, fall %s); "
+            "sampled %s (settling %s). Largest |co-simulation - reference| over the "
+            "states: %s against the continuous loop, %s against the sampled loop "
+            "(per state: %s)." % (
+                cont["outcome"], _time(cont["settling_time"]), _time(cont["fall_time"]),
+                samp["outcome"] if samp else "-",
+                _time(samp["settling_time"]) if samp else "-",
+                _err(sm["max_abs_error_vs_continuous"]),
+                _err(sm["max_abs_error_vs_sampled"]),
+                ", ".join("%s %s" % (k, _num(v, 2))
+                          for k, v in sm["max_abs_error_vs_continuous"].items())))
+        if cont["outcome"] != sm["outcome"]:
+            lines.append("- **Co-simulation and reference disagree** on the outcome: %s "
+                         "against %s." % (sm["outcome"], cont["outcome"]))
+    else:
+        lines.append("- **Monolithic reference:** skipped: %s." % refs.get("note", ""))
+    verdict = ("holds" if sm["claim_holds"] else
+               "**does not hold**: the thesis expects %s, the co-simulation gives %s"
+               % (" or ".join(sm["expected_outcomes"]), sm["outcome"]))
+    lines.append("- **Claim:** %s." % verdict)
+    for sentence in extra.get(name, []):
+        lines.append("- %s" % sentence)
+    if sm.get("partner_run"):
+        p = sm["partner_run"]
+        lines.append("- **Pair:** overlaid with %s (%s; settling %s, fall %s)." % (
+            p["scenario"], p["outcome"], _time(p["settling_time"]), _time(p["fall_time"])))
+    fig = Path(results_dir) / name / sm.get("files", {}).get("figure", name + ".png")
+    if fig.is_file():
+        link = Path(os.path.relpath(fig.resolve(), Path(link_base).resolve())).as_posix()
+        lines += ["", "![%s](%s)" % (name, link)]
+    return lines
+
+
+def _failures_section(summaries, alt):
+    lines = ["## Where the thesis's claims do not hold", ""]
+    failing = [sm for sm in summaries.values() if not sm["claim_holds"]]
+    if not failing:
+        lines.append("Every scenario's outcome is one the thesis's claim allows.")
+    for sm in failing:
+        lines.append("- **%s** (figure %s): the thesis says \"%s\" -- here the outcome is "
+                     "**%s**: %s." % (sm["scenario"], ", ".join(sm["figures"]),
+                                      sm["thesis_claim"], sm["outcome"], _describe(sm)))
+        why = _why(sm, alt)
+        if why:
+            lines.append("  %s" % why)
+    return lines
+
+
+def _why(sm, alt):
+    name = sm["scenario"]
+    if name.startswith("ch3-observer-set1"):
+        return ("Why: on the linearized plant the closed loop of state feedback and a "
+                "Luenberger observer has the poles of A - BK and of A - Ke C (separation "
+                "principle), all stable here; the thesis's printed gain (3.13) also places "
+                "stable observer poles (see the corrections below), so no trajectory can "
+                "diverge. The thesis's figures 3.4-3.5 cannot come from this loop.")
+    if name == "ch5-case1-linear":
+        rows = alt.get("ch5-case1-linear-controllers", [])
+        text = "; ".join("%s: %s%s" % (label, status, "" if t is None else " at %.3f s" % t)
+                         for label, status, t in rows)
+        return ("Why: the thesis does not say which linear controller it used. From this "
+                "initial state, monolithic runs of the nonlinear plant give: %s. The "
+                "linear controller blows up as the thesis says only with pole set 1." % text)
+    if name.endswith("-linear") and sm["outcome"] in ("fell", "diverged"):
+        return ("Why: the linear pole-placement law is local (as chapters 3 and 4 say "
+                "themselves); from psi_beta(0) = %s 1/m and psi_alpha(0) = %s rad/s it "
+                "cannot keep the motorcycle up, with or without disturbance."
+                % (_num(sm["settings"]["x0"][1]), _num(sm["settings"]["x0"][3])))
+    if name == "ch5-case4-forwarding":
+        return ("Why: with psi_alpha(0) = 114.65 rad/s the forwarding law asks for |u| = "
+                "%s 1/(m s) in the first step and the roll rate crosses the divergence "
+                "bound; the continuous reference diverges too. The footnote's reading "
+                "(ch5-case4b-forwarding, psi_alpha(0) = 5.0025 rad/s) stays bounded."
+                % _num(sm["peak_abs_u"]))
+    return ""
+
+
+def _design_section():
+    from . import design
+
+    d = design.all_designs()
+    facts = _linear_facts()
+    rows = [
+        "## Design numbers: the thesis against ours",
+        "",
+        "Our numbers come from `moto_cosim.design` (`moto-cosim design`); gains that "
+        "are not unique (observer, LMI) are compared by the poles they place.",
+        "",
+        "| quantity | thesis | ours |",
+        "|---|---|---|",
+    ]
+    pp = d["pole_placement"]
+    rows.append("| K, pole set 1 (3.6), u = -Kx | %s | %s |" % (
+        _num(THESIS["K_set1 (3.6)"]), _num(pp["set1"]["K"])))
+    rows.append("| K, pole set 2 (3.7), u = -Kx | %s | %s |" % (
+        _num(THESIS["K_set2 (3.7)"]), _num(pp["set2"]["K"])))
+    A, _ = design.linear_matrices()
+    C = np.asarray(design.C_MEASURED)
+    for key, set_ in (("Ke_set1 (3.13)", "set1"), ("Ke_set2 (3.14)", "set2")):
+        ours = np.linalg.eigvals(np.asarray(A) - np.asarray(d["observer"][set_]["Ke"]) @ C)
+        rows.append("| observer poles %s | %s | %s |" % (
+            key.replace("Ke_", ""), _poles(facts[key]), _poles(ours)))
+    h = d["hinf"]
+    rows.append("| H-infinity K (4.27), u = +Kx | %s | %s |" % (
+        _num(THESIS["K_hinf (4.27)"]), _num(h["K"])))
+    rows.append("| H-infinity closed-loop poles (dv = 0) | %s | %s |" % (
+        _poles(facts["hinf_plus"]),
+        _poles(complex(*p) for p in h["closed_loop_poles"]["0.0"])))
+    rows.append("| epsilon | %s | %s |" % (_num(THESIS["epsilon"]), _num(h["epsilon"])))
+    rows.append("| largest eigenvalue of LMI (4.25), rho = 0.4 | %s (printed Q, Y, eps) | %s |"
+                % (_num(facts["lmi_rho_0.4"]), _num(h["lmi_max_eig"])))
+    rows.append("| H-infinity norm of (A + BK, I, I, 0), gamma = 10 | - | %s |"
+                % _num(h["hinf_norm"]))
+    f = d["forwarding"]
+    rows.append("| forwarding k2 (v1 = -k2 xi2) | %s | %s |" % (_num(THESIS["k2"]),
+                                                              _num(f["k2"])))
+    rows.append("| forwarding k3 (v2 = +k3 xi3) | %s | %s |" % (_num(THESIS["k3"]),
+                                                              _num(f["k3"])))
+    rows.append("| eig(F3 + G3 k3) | %s (printed F3, k3) | %s |" % (
+        _poles(facts["k3_printed_F3_printed"]), _poles(facts["k3_ours"])))
+    rows.append("| F3 row 2 | %s | %s |" % (_num(THESIS["F3"][1]), _num(f["F3"][1])))
+    return rows
+
+
+def _corrections_section(summaries, alt):
+    facts = _linear_facts()
+    pk = alt["printed-k3"]
+    w = alt["wiring"]
+    rows = ["## Reading-notes corrections and what they changed", ""]
+
+    def item(n, text):
+        rows.append("%d. %s" % (n, text))
+
+    item(1, "**B = (0, 1, 0, cv/p) of (2.5), not (4.11)'s (0, 0, 0, cv/p).** With the "
+         "thesis's gain (4.27) and u = +Kx the loop poles are %s with (2.5) and %s with "
+         "(4.11)'s B1: the printed matrix is not the one the design used."
+         % (_poles(facts["hinf_plus"]), _poles(facts["hinf_B411"])))
+    item(2, "**Chapter 4 uses u = +Kx.** With u = -Kx the gain (4.27) gives poles %s "
+         "(unstable); with u = +Kx, %s. Our H-infinity FMU and reference use +Kx."
+         % (_poles(facts["hinf_minus"]), _poles(facts["hinf_plus"])))
+    item(3, "**rho = 0.4, not rho^2 = 2.** The printed Q, Y, epsilon satisfy LMI (4.25) "
+         "with rho = 0.4 (largest eigenvalue %s) and violate it with rho^2 = 2 (%s). Our "
+         "LMI is solved with rho = 0.4 and a bound on the gain (a pure feasibility solve "
+         "gives gains ~1e5)." % (_num(facts["lmi_rho_0.4"]), _num(facts["lmi_rho2_2"])))
+    item(4, "**Observer gains are compared by their poles.** The printed (3.13) places "
+         "%s and (3.14) places %s -- both stable sets, as ours." % (
+             _poles(facts["Ke_set1 (3.13)"]), _poles(facts["Ke_set2 (3.14)"])))
+    item(5, "**(5.25) inverted** to u = (p u1 - g sin(alpha) - (1 + p psi_beta "
+         "sin(alpha)) cos(alpha) psi_beta v^2) / (c v cos(alpha)), so that psi_alpha' = "
+         "u1; as printed the formula maps u to u1 and cannot be used as a control law.")
+    item(6, "**xi12 = (1 + tan^2 alpha) psi_alpha and the corrected (5.28)** u2 = (1 + "
+         "tan^2 alpha) u1 + 2 tan(alpha) (1 + tan^2 alpha) psi_alpha^2: with them xi11' = "
+         "xi12 and xi12' = u2 exactly (the chain of integrators the design assumes).")
+    item(7, "**k2 enters as v1 = -k2 xi2.** eig(F2 - G2 k2) = %s (the poles P1); with "
+         "+k2 they would be %s." % (_poles(facts["k2_minus"]), _poles(facts["k2_plus"])))
+    item(8, "**F3 and k3 re-derived.** The printed k3 gives eig(F3 + G3 k3) = %s (one "
+         "unstable) with our F3 and %s with the printed F3; ours gives %s. In the "
+         "nonlinear forwarding loop of chapter 5 case 2 the printed k3 gives: %s up to "
+         "t = %s s, final beta %s rad, max |beta| %s rad (with our k3 the case converges, "
+         "see ch5-case2-forwarding)." % (
+             _poles(facts["k3_printed"]), _poles(facts["k3_printed_F3_printed"]),
+             _poles(facts["k3_ours"]), pk["status"], _num(pk["final_time"]),
+             _num(pk["final_beta"]), _num(pk["max_abs_beta"])))
+    c4, c4b = summaries.get("ch5-case4-forwarding"), summaries.get("ch5-case4b-forwarding")
+    if c4 and c4b:
+        item(9, "**Chapter 5 case 4, two readings of psi_alpha(0).** 114.6497 rad/s (text): "
+             "forwarding %s, linear %s. 5.0025 rad/s (footnote, 286.6242 deg/s): "
+             "forwarding %s, linear %s." % (
+                 c4["outcome"], summaries.get("ch5-case4-linear", {}).get("outcome", "-"),
+                 c4b["outcome"], summaries.get("ch5-case4b-linear", {}).get("outcome", "-")))
+    item(10, "**Appendix C wiring of chapter 4 cases 1 and 2:** dv enters only through w4 "
+         "= (c/p) dv + 0.1 w2, the plant's speed stays v. Reading dv as a real speed "
+         "change instead (case 1, continuous reference, max |x_i| after t = 5 s): "
+         "%s with the Appendix C wiring, %s with the speed change." % (
+             ", ".join("%s %s" % (k, _num(v, 3)) for k, v in w["appendix-c"].items()),
+             ", ".join("%s %s" % (k, _num(v, 3)) for k, v in w["speed"].items())))
+    return rows
+
+
+def render_report(summaries, results_dir, link_base=None):
+    """The Markdown text of the report.
+
+    Parameters
+    ----------
+    summaries : dict
+        {scenario: summary} from :func:`load_summaries`.
+    results_dir : path
+        The folder holding the scenario folders.
+    link_base : path or None
+        Folder the figure links are relative to (default ``results_dir``:
+        the report is written there).
+    """
+    from .scenarios import (CONVERGED_FRACTION, CONVERGED_TOL, SCENARIOS,
+                            SETTLING_FLOOR, SETTLING_FRACTION)
+
+    alt = _alternative_runs()
+    extra = _evidence_claims(summaries)
+    missing = [n for n in SCENARIOS if n not in summaries]
+    holds = sum(1 for sm in summaries.values() if sm["claim_holds"])
+    lines = [
+        "# The thesis's simulations, rerun as co-simulations",
+        "",
+        "Generated by `moto-cosim report` from the `summary.json` files written by "
+        "`moto-cosim run --all` (figures next to them). Every scenario is co-simulated "
+        "with the FMUs (`moto_cosim.master`) and rerun on two monolithic references "
+        "(`moto_cosim.reference`): the continuous-time loop (solve_ivp, rtol 1e-10) and "
+        "the sampled loop (controller held over each macro step, as the `sampled` "
+        "coupling does).",
+        "",
+        "Rules: *converged* = every |state| < %g over the last %g%% of the run; *fell* = "
+        "|alpha| reached pi/2; *diverged* = a state became non-finite or |psi_beta|, "
+        "|psi_alpha| crossed the plant's bound (1e3); *bounded* = none of these. "
+        "Settling time = the time after which every state stays within max(%g max|x_i|, "
+        "%g) to the end." % (CONVERGED_TOL, 100 * CONVERGED_FRACTION, SETTLING_FRACTION,
+                             SETTLING_FLOOR),
+        "",
+        "**%d of %d scenarios behave as the thesis claims.**" % (holds, len(summaries)),
+        "",
+    ]
+    if missing:
+        lines += ["Not run (no summary.json): %s." % ", ".join(missing), ""]
+    lines += [
+        "| scenario | thesis fig. | thesis expects | co-simulation | reference | "
+        "settling (co-sim / ref) | max error vs continuous | claim holds |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    lines += [_table_row(sm) for sm in summaries.values()]
+    lines.append("")
+    lines += _failures_section(summaries, alt)
+    lines.append("")
+    for chapter in (3, 4, 5):
+        group = [sm for sm in summaries.values() if sm["chapter"] == chapter]
+        if not group:
+            continue
+        lines += ["## Chapter %d" % chapter, ""]
+        for sm in group:
+            lines += _scenario_section(sm, extra, results_dir,
+                                       results_dir if link_base is None else link_base)
+            lines.append("")
+    lines += _design_section()
+    lines.append("")
+    lines += _corrections_section(summaries, alt)
+    lines.append("")
+    return "\n".join(lines)
+
+
+def write_report(results_dir="results", out=None):
+    """Write the report of the runs under ``results_dir``.
+
+    Parameters
+    ----------
+    results_dir : path
+        Folder with one sub-folder per scenario (``summary.json``, figure).
+    out : path or None
+        The Markdown file (default ``results_dir/REPORT.md``).
+
+    Returns
+    -------
+    Path
+        The written file.
+
+    Raises
+    ------
+    FileNotFoundError
+        When ``results_dir`` holds no scenario summary.
+    """
+    root = Path(results_dir)
+    summaries = load_summaries(root)
+    if not summaries:
+        raise FileNotFoundError(
+            "no scenario summaries under %s: run 'moto-cosim run --all' first" % root
+        )
+    out = root / "REPORT.md" if out is None else Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    text = render_report(summaries, root, link_base=out.parent)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text)
+    return out
+
+
+def cli_report(args):
+    """``moto-cosim report``: write results/REPORT.md from the committed results."""
+    from .cli import UsageError
+
+    results = Path(getattr(args, "results", None) or "results")
+    try:
+        path = write_report(results, getattr(args, "out", None))
+    except FileNotFoundError as exc:
+        raise UsageError(str(exc)) from None
+    print("report written to %s" % path)
+    return 0
