@@ -1,0 +1,1176 @@
+"""Co-simulation systems: FMUs, their connections and parameters, as SSP 1.0 files.
+
+A :class:`System` is what the master (:mod:`moto_cosim.master`) runs: named
+components, each an FMI 2.0 co-simulation FMU with parameter values, the
+connections from outputs to inputs, and a default experiment (start, stop,
+macro step). It is built in Python::
+
+    system = System("closed_loop")
+    system.add_component("plant", "build/fmu/MotorcyclePlant.fmu", {"alpha0": 0.1})
+    system.add_component("controller", "build/fmu/StateFeedbackController.fmu")
+    system.connect("plant.beta", "controller.beta")
+    system.connect("controller.u", "plant.u")
+
+or read from an SSP 1.0 system structure description with :func:`read_system`
+(a ``SystemStructure.ssd`` alone, a folder holding one, or a ``.ssp``
+archive with its FMUs), and saved with :func:`write_system` as a file other
+SSP tools open. Reading uses the ``pyssp-standard`` package (the standard's
+namespaces and schemas); the file is validated against the SSP 1.0 XML schema
+first.
+
+Every error in a system -- a missing FMU file, an unknown connector, a
+connection that starts at an input or ends at an output, an input fed twice,
+a type mismatch, a duplicate component name, an unknown or unsettable
+parameter -- is found by :meth:`System.resolve` before anything runs, and
+reported in one :class:`SystemDefinitionError` (a ``ValueError``) whose
+problems each name the component and the connector.
+
+What of SSP 1.0 is not supported is refused with an error, never ignored:
+nested systems, system-level connectors, signal dictionaries, connection
+transformations and parameter mappings.
+
+The macro step and coupling scheme have no place in SSP 1.0; they are written
+as an annotation of the default experiment (type :data:`ANNOTATION_TYPE`)
+that other tools ignore.
+"""
+
+import atexit
+import math
+import os
+import shutil
+import tempfile
+import threading
+import urllib.parse
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+__all__ = [
+    "System",
+    "Component",
+    "Connection",
+    "Experiment",
+    "Problem",
+    "SystemDefinitionError",
+    "ResolvedSystem",
+    "ResolvedComponent",
+    "ResolvedConnection",
+    "read_system",
+    "write_system",
+    "model_description",
+    "NAMESPACES",
+    "ANNOTATION_TYPE",
+    "FMU_TYPE",
+]
+
+#: The SSP 1.0 namespaces.
+NAMESPACES = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+}
+
+#: Type of the DefaultExperiment annotation holding the macro step.
+ANNOTATION_TYPE = "org.moto-cosim.experiment"
+_ANNOTATION_NS = "urn:moto-cosim:experiment:1"
+
+#: MIME type of an FMU component (the SSP default).
+FMU_TYPE = "application/x-fmu-sharedlibrary"
+
+#: Causalities whose values a system may set before initialization.
+_SETTABLE = ("parameter", "input")
+
+#: FMI 2.0 variable types and their SSP connector type names.
+_SSC_TYPE = {
+    "Real": "Real",
+    "Integer": "Integer",
+    "Enumeration": "Integer",
+    "Boolean": "Boolean",
+    "String": "String",
+}
+
+
+# ---------------------------------------------------------------------------
+# errors
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One error in a system description.
+
+    Attributes
+    ----------
+    component : str or None
+        The component concerned (None for the system as a whole).
+    connector : str or None
+        The connector (FMU variable) or parameter concerned, if any.
+    text : str
+        What is wrong, in one sentence that names both.
+    """
+
+    component: object
+    connector: object
+    text: str
+
+    def __str__(self):
+        return self.text
+
+
+class SystemDefinitionError(ValueError):
+    """A system (built in Python or read from an SSP file) cannot be run.
+
+    Attributes
+    ----------
+    problems : list of Problem
+        Every problem found; the message lists them all.
+    component, connector : str or None
+        Those of the first problem.
+    """
+
+    def __init__(self, problems, source=None):
+        if isinstance(problems, (str, Problem)):
+            problems = [problems]
+        self.problems = [
+            p if isinstance(p, Problem) else Problem(None, None, str(p)) for p in problems
+        ]
+        self.source = source
+        first = self.problems[0] if self.problems else Problem(None, None, "")
+        self.component = first.component
+        self.connector = first.connector
+        where = "" if source is None else "%s: " % source
+        if len(self.problems) == 1:
+            message = where + first.text
+        else:
+            message = "%s%d problems:\n%s" % (
+                where,
+                len(self.problems),
+                "\n".join("- " + p.text for p in self.problems),
+            )
+        super().__init__(message)
+
+
+# ---------------------------------------------------------------------------
+# model descriptions, cached per file version
+
+_MD_CACHE = {}
+_MD_LOCK = threading.Lock()
+
+
+def model_description(path):
+    """Read (and cache) the model description of an FMU.
+
+    The cache key is the absolute path with its modification time and size,
+    so a rebuilt FMU is read again.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.fmu`` file.
+
+    Returns
+    -------
+    fmpy.model_description.ModelDescription
+    """
+    from fmpy import read_model_description
+
+    path = Path(path).resolve()
+    st = path.stat()
+    key = (str(path), st.st_mtime_ns, st.st_size)
+    with _MD_LOCK:
+        md = _MD_CACHE.get(key)
+    if md is None:
+        md = read_model_description(str(path))
+        with _MD_LOCK:
+            _MD_CACHE[key] = md
+    return md
+
+
+# ---------------------------------------------------------------------------
+# the system
+
+
+@dataclass
+class Experiment:
+    """Default experiment of a system.
+
+    Attributes
+    ----------
+    start_time : float
+        t0, s.
+    stop_time : float or None
+        End time, s.
+    step : float or None
+        Macro (communication) step h, s.
+    algorithm : str or None
+        Coupling scheme the system is meant to run with
+        (see :data:`moto_cosim.master.ALGORITHMS`).
+    """
+
+    start_time: float = 0.0
+    stop_time: object = None
+    step: object = None
+    algorithm: object = None
+
+    def __post_init__(self):
+        self.start_time = _finite_time("start_time", self.start_time)
+        if self.stop_time is not None:
+            self.stop_time = _finite_time("stop_time", self.stop_time)
+            if not self.stop_time > self.start_time:
+                raise SystemDefinitionError(
+                    "experiment stop_time %r must be greater than start_time %r"
+                    % (self.stop_time, self.start_time)
+                )
+        if self.step is not None:
+            self.step = _finite_time("step", self.step)
+            if not self.step > 0.0:
+                raise SystemDefinitionError(
+                    "experiment step must be > 0, got %r" % self.step
+                )
+        if self.algorithm is not None and not isinstance(self.algorithm, str):
+            raise SystemDefinitionError(
+                "experiment algorithm must be a string, got %r" % (self.algorithm,)
+            )
+
+
+def _finite_time(name, value):
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise SystemDefinitionError(
+            "experiment %s must be a number of seconds, got %r" % (name, value)
+        ) from None
+    if not math.isfinite(value):
+        raise SystemDefinitionError("experiment %s must be finite, got %r" % (name, value))
+    return value
+
+
+@dataclass
+class Component:
+    """An FMU instance of a system.
+
+    Attributes
+    ----------
+    name : str
+        Instance name, unique in the system, without '.'.
+    source : Path
+        The ``.fmu`` file (absolute).
+    parameters : dict
+        Variable name -> value set before initialization (overrides the
+        FMU's start value): float, int, bool or str by the variable's type.
+    connectors : dict or None
+        Connector name -> (kind, type) as declared in an SSP file (None when
+        built in Python); checked against the FMU.
+    parameter_types : dict or None
+        Parameter name -> SSP type ('Real', 'Integer', ...) as given in an
+        SSP parameter set; checked against the FMU.
+    """
+
+    name: str
+    source: Path
+    parameters: dict = field(default_factory=dict)
+    connectors: object = None
+    parameter_types: object = None
+
+
+@dataclass(frozen=True)
+class Connection:
+    """A connection from ``start_component.start_connector`` (an output) to
+    ``end_component.end_connector`` (an input)."""
+
+    start_component: str
+    start_connector: str
+    end_component: str
+    end_connector: str
+
+    @property
+    def start(self):
+        """``'component.connector'`` of the source."""
+        return "%s.%s" % (self.start_component, self.start_connector)
+
+    @property
+    def end(self):
+        """``'component.connector'`` of the destination."""
+        return "%s.%s" % (self.end_component, self.end_connector)
+
+    def __str__(self):
+        return "%s -> %s" % (self.start, self.end)
+
+
+def _split(name, what):
+    if not isinstance(name, str) or "." not in name:
+        raise SystemDefinitionError(
+            "%s %r must be written 'component.variable'" % (what, name)
+        )
+    component, variable = name.split(".", 1)
+    if not component or not variable:
+        raise SystemDefinitionError(
+            "%s %r must be written 'component.variable'" % (what, name)
+        )
+    return component, variable
+
+
+class System:
+    """A co-simulation system: components, connections, parameters, experiment.
+
+    Parameters
+    ----------
+    name : str
+        Name of the system (the SSD's name).
+    experiment : Experiment or None
+        Default experiment; ``Experiment()`` (t0 = 0, no stop, no step) if
+        None.
+
+    Attributes
+    ----------
+    components : dict
+        Name -> :class:`Component`, in the order they were added.
+    connections : list of Connection
+    experiment : Experiment
+    """
+
+    def __init__(self, name="system", experiment=None):
+        if not isinstance(name, str) or not name:
+            raise SystemDefinitionError("system name must be a non-empty string, got %r" % (name,))
+        self.name = name
+        self.components = {}
+        self.connections = []
+        self.experiment = Experiment() if experiment is None else experiment
+        self.source = None
+
+    def __repr__(self):
+        return "System(%r, components=%r, connections=%d)" % (
+            self.name,
+            list(self.components),
+            len(self.connections),
+        )
+
+    def add_component(self, name, fmu_path, parameters=None):
+        """Add an FMU instance.
+
+        Parameters
+        ----------
+        name : str
+            Instance name: non-empty, unique in the system, without '.'.
+        fmu_path : str or Path
+            The ``.fmu`` file (checked by :meth:`resolve`).
+        parameters : dict or None
+            Variable name -> value, set before initialization.
+
+        Returns
+        -------
+        Component
+
+        Raises
+        ------
+        SystemDefinitionError
+            For a duplicate or malformed name.
+        """
+        if not isinstance(name, str) or not name or "." in name or name != name.strip():
+            raise SystemDefinitionError(
+                Problem(name, None, "component name %r must be a non-empty string "
+                        "without '.' or surrounding blanks" % (name,))
+            )
+        if name in self.components:
+            raise SystemDefinitionError(
+                Problem(name, None, "duplicate component name %r" % name)
+            )
+        component = Component(name, Path(fmu_path).absolute(), dict(parameters or {}))
+        self.components[name] = component
+        return component
+
+    def connect(self, start, end):
+        """Connect output ``start`` to input ``end`` ('component.variable').
+
+        Returns
+        -------
+        Connection
+        """
+        connection = Connection(*_split(start, "connection start"), *_split(end, "connection end"))
+        self.connections.append(connection)
+        return connection
+
+    def set_parameter(self, name, value):
+        """Set parameter ``name`` ('component.variable') to ``value``."""
+        component, variable = _split(name, "parameter")
+        if component not in self.components:
+            raise SystemDefinitionError(
+                Problem(component, variable, "parameter %r: no component named %r"
+                        % (name, component))
+            )
+        self.components[component].parameters[variable] = value
+
+    def copy(self):
+        """A copy whose components, parameters and connections can be changed freely."""
+        other = System(self.name, Experiment(**vars(self.experiment)))
+        for c in self.components.values():
+            other.components[c.name] = Component(
+                c.name, c.source, dict(c.parameters),
+                None if c.connectors is None else dict(c.connectors),
+                None if c.parameter_types is None else dict(c.parameter_types),
+            )
+        other.connections = list(self.connections)
+        other.source = self.source
+        return other
+
+    def resolve(self, parameters=None):
+        """Check the system against its FMUs' model descriptions.
+
+        Parameters
+        ----------
+        parameters : dict or None
+            Extra 'component.variable' -> value overrides (the system is not
+            changed).
+
+        Returns
+        -------
+        ResolvedSystem
+
+        Raises
+        ------
+        SystemDefinitionError
+            Listing every problem found, each naming component and connector.
+        """
+        return _resolve(self, parameters or {})
+
+
+# ---------------------------------------------------------------------------
+# resolution against the model descriptions
+
+
+@dataclass
+class ResolvedComponent:
+    """A component with its model description (see :meth:`System.resolve`).
+
+    Attributes
+    ----------
+    name : str
+    source : Path
+    md : fmpy.model_description.ModelDescription
+    variables : dict
+        Name -> fmpy ModelVariable.
+    parameters : list of (ModelVariable, value)
+        Values converted to the variable's type, in model-description order.
+    """
+
+    name: str
+    source: Path
+    md: object
+    variables: dict
+    parameters: list
+
+    @property
+    def inputs(self):
+        """Input variables, in model-description order."""
+        return [v for v in self.md.modelVariables if v.causality == "input"]
+
+    @property
+    def outputs(self):
+        """Output variables, in model-description order."""
+        return [v for v in self.md.modelVariables if v.causality == "output"]
+
+    def dependencies(self, output):
+        """Names of the inputs ``output`` depends on directly.
+
+        From the model description's ModelStructure; an output listed
+        without ``dependencies`` (or not listed) depends on every input.
+        """
+        inputs = [v.name for v in self.inputs]
+        for unknown in self.md.outputs:
+            if unknown.variable is output or unknown.variable.name == output.name:
+                if unknown.dependencies is None:
+                    return inputs
+                return [d.name for d in unknown.dependencies if d.causality == "input"]
+        return inputs
+
+
+@dataclass
+class ResolvedConnection:
+    """A connection with both ends' variables."""
+
+    connection: Connection
+    start: ResolvedComponent
+    start_variable: object
+    end: ResolvedComponent
+    end_variable: object
+
+
+@dataclass
+class ResolvedSystem:
+    """A system checked against its FMUs (what the master runs)."""
+
+    system: System
+    components: dict
+    connections: list
+
+
+def _type_of(variable):
+    return "Integer" if variable.type == "Enumeration" else variable.type
+
+
+def _convert(variable, value):
+    """Convert ``value`` to the Python type of FMI ``variable``; raise ValueError."""
+    vtype = variable.type
+    if vtype == "Real":
+        if isinstance(value, bool):
+            raise ValueError("a Real parameter takes a number, not a bool")
+        value = float(value)
+        if math.isnan(value):
+            raise ValueError("NaN is not a parameter value")
+        return value
+    if vtype in ("Integer", "Enumeration"):
+        if isinstance(value, str):
+            value = value.strip()
+            number = int(value)
+        elif isinstance(value, bool):
+            raise ValueError("an Integer parameter takes an integer, not a bool")
+        else:
+            number = int(value)
+            if number != value:
+                raise ValueError("%r is not an integer" % (value,))
+        if not -(2 ** 31) <= number < 2 ** 31:
+            raise ValueError("%r is outside the 32-bit range of fmi2Integer" % number)
+        return number
+    if vtype == "Boolean":
+        if isinstance(value, str):
+            text = value.strip().lower()
+            if text in ("true", "1"):
+                return True
+            if text in ("false", "0"):
+                return False
+            raise ValueError("%r is not a Boolean (true/false/1/0)" % value)
+        if isinstance(value, (bool, int)) and value in (0, 1):
+            return bool(value)
+        try:
+            import numpy as np
+
+            if isinstance(value, np.bool_):
+                return bool(value)
+        except ImportError:  # pragma: no cover - numpy is a dependency
+            pass
+        raise ValueError("%r is not a Boolean" % (value,))
+    if vtype == "String":
+        if not isinstance(value, str):
+            raise ValueError("a String parameter takes a str, got %r" % (value,))
+        return value
+    raise ValueError("variables of type %s cannot be set" % vtype)
+
+
+def _resolve(system, overrides):
+    problems = []
+    components = {}
+    for name, comp in system.components.items():
+        if comp.source is None or not Path(comp.source).is_file():
+            problems.append(Problem(name, None, "component %r: FMU file %s does not exist"
+                                    % (name, comp.source)))
+            continue
+        try:
+            md = model_description(comp.source)
+        except Exception as exc:  # fmpy raises plain Exception / ValidationError
+            problems.append(Problem(name, None, "component %r: cannot read the model "
+                                    "description of %s: %s" % (name, comp.source, exc)))
+            continue
+        if md.fmiVersion != "2.0":
+            problems.append(Problem(name, None, "component %r: %s is FMI %s; only FMI 2.0 "
+                                    "is supported" % (name, comp.source, md.fmiVersion)))
+            continue
+        if md.coSimulation is None:
+            problems.append(Problem(name, None, "component %r: %s has no Co-Simulation "
+                                    "interface" % (name, comp.source)))
+            continue
+        variables = {v.name: v for v in md.modelVariables}
+        components[name] = ResolvedComponent(name, Path(comp.source), md, variables, [])
+
+        # connectors declared in an SSP file must exist in the FMU, same kind and type
+        for cname, (kind, ctype) in (comp.connectors or {}).items():
+            var = variables.get(cname)
+            if var is None:
+                problems.append(Problem(name, cname, "component %r: unknown connector %r "
+                                        "(the FMU %s has no such variable)"
+                                        % (name, cname, comp.source.name)))
+                continue
+            if kind is not None and kind != var.causality:
+                problems.append(Problem(name, cname, "component %r: connector %r is declared "
+                                        "%r but the FMU variable has causality %r"
+                                        % (name, cname, kind, var.causality)))
+            if ctype is not None and ctype != _SSC_TYPE.get(var.type):
+                problems.append(Problem(name, cname, "component %r: connector %r is declared "
+                                        "%s but the FMU variable is %s (type mismatch)"
+                                        % (name, cname, ctype, var.type)))
+
+    # parameters (system values, then call overrides)
+    merged = {name: dict(comp.parameters) for name, comp in system.components.items()}
+    for key, value in overrides.items():
+        try:
+            cname, vname = _split(key, "parameter")
+        except SystemDefinitionError as exc:
+            problems.append(Problem(None, key, str(exc)))
+            continue
+        if cname not in system.components:
+            problems.append(Problem(cname, vname, "parameter %r: no component named %r"
+                                    % (key, cname)))
+            continue
+        merged[cname][vname] = value
+    for cname, values in merged.items():
+        rc = components.get(cname)
+        if rc is None:
+            continue
+        declared_types = system.components[cname].parameter_types or {}
+        for vname, value in values.items():
+            var = rc.variables.get(vname)
+            if var is None:
+                problems.append(Problem(cname, vname, "component %r has no parameter %r"
+                                        % (cname, vname)))
+                continue
+            ptype = declared_types.get(vname)
+            if ptype is not None and ptype != _SSC_TYPE.get(var.type):
+                problems.append(Problem(cname, vname, "component %r: parameter %r is given "
+                                        "as %s but the FMU variable is %s (type mismatch)"
+                                        % (cname, vname, ptype, var.type)))
+                continue
+            if var.causality not in _SETTABLE or var.variability == "constant":
+                problems.append(Problem(cname, vname, "component %r: %r is a %s %s variable "
+                                        "and cannot be set as a parameter"
+                                        % (cname, vname, var.variability or "", var.causality)))
+                continue
+            try:
+                converted = _convert(var, value)
+            except (TypeError, ValueError) as exc:
+                problems.append(Problem(cname, vname, "component %r: parameter %r (%s): bad "
+                                        "value %r: %s" % (cname, vname, var.type, value, exc)))
+                continue
+            rc.parameters.append((var, converted))
+        order = {v.name: i for i, v in enumerate(rc.md.modelVariables)}
+        rc.parameters.sort(key=lambda p: order[p[0].name])
+
+    # connections
+    resolved = []
+    fed = {}
+    for conn in system.connections:
+        ends = []
+        for role, cname, vname in (
+            ("from", conn.start_component, conn.start_connector),
+            ("to", conn.end_component, conn.end_connector),
+        ):
+            if cname not in system.components:
+                problems.append(Problem(cname, vname, "connection %s: unknown component %r"
+                                        % (conn, cname)))
+                ends.append(None)
+                continue
+            rc = components.get(cname)
+            if rc is None:  # its FMU is already reported
+                ends.append(None)
+                continue
+            var = rc.variables.get(vname)
+            declared = system.components[cname].connectors
+            if var is None or (declared is not None and vname not in declared):
+                problems.append(Problem(cname, vname, "connection %s: unknown connector %r "
+                                        "of component %r" % (conn, vname, cname)))
+                ends.append(None)
+                continue
+            if role == "from" and var.causality != "output":
+                problems.append(Problem(cname, vname, "connection %s: it starts at %s, an %s of "
+                                        "component %r; a connection must start at an output"
+                                        % (conn, conn.start, var.causality, cname)))
+                ends.append(None)
+                continue
+            if role == "to" and var.causality != "input":
+                problems.append(Problem(cname, vname, "connection %s: it ends at %s, an %s of "
+                                        "component %r; a connection must end at an input"
+                                        % (conn, conn.end, var.causality, cname)))
+                ends.append(None)
+                continue
+            ends.append((rc, var))
+        if None in ends:
+            continue
+        (src, svar), (dst, dvar) = ends
+        if _type_of(svar) != _type_of(dvar):
+            problems.append(Problem(dst.name, dvar.name, "connection %s: type mismatch, %s is "
+                                    "%s but %s is %s"
+                                    % (conn, conn.start, svar.type, conn.end, dvar.type)))
+            continue
+        fed.setdefault(conn.end, []).append(conn)
+        resolved.append(ResolvedConnection(conn, src, svar, dst, dvar))
+    for end, conns in fed.items():
+        if len(conns) > 1:
+            cname, vname = _split(end, "input")
+            problems.append(Problem(cname, vname, "input %s of component %r is fed %d times: "
+                                    "from %s" % (end, cname, len(conns),
+                                                 ", ".join(c.start for c in conns))))
+    if problems:
+        raise SystemDefinitionError(problems, source=system.source)
+    return ResolvedSystem(system, components, resolved)
+
+
+# ---------------------------------------------------------------------------
+# reading SSP files
+
+_ARCHIVES = {}
+_ARCHIVE_LOCK = threading.Lock()
+
+
+def _cleanup_archives():
+    with _ARCHIVE_LOCK:
+        for folder in _ARCHIVES.values():
+            shutil.rmtree(folder, ignore_errors=True)
+        _ARCHIVES.clear()
+
+
+atexit.register(_cleanup_archives)
+
+
+def _unpack_archive(path):
+    """Extract an .ssp archive once per file version (removed at exit)."""
+    st = path.stat()
+    key = (str(path), st.st_mtime_ns, st.st_size)
+    with _ARCHIVE_LOCK:
+        folder = _ARCHIVES.get(key)
+        if folder is not None and folder.is_dir():
+            return folder
+        folder = Path(tempfile.mkdtemp(prefix="moto_cosim_ssp_"))
+        try:
+            with zipfile.ZipFile(path) as zf:
+                for member in zf.namelist():
+                    target = (folder / member).resolve()
+                    if folder.resolve() not in target.parents and target != folder.resolve():
+                        raise SystemDefinitionError(
+                            "archive member %r would be extracted outside the archive" % member,
+                            source=path,
+                        )
+                zf.extractall(folder)
+        except zipfile.BadZipFile as exc:
+            shutil.rmtree(folder, ignore_errors=True)
+            raise SystemDefinitionError("not an SSP archive: %s" % exc, source=path) from None
+        except BaseException:
+            shutil.rmtree(folder, ignore_errors=True)
+            raise
+        _ARCHIVES[key] = folder
+        return folder
+
+
+def _schema(name):
+    from lxml import etree
+    from pyssp_standard.standard import ModelicaStandard
+
+    return etree.XMLSchema(file=str(ModelicaStandard.schemas[name]))
+
+
+def _parse_validated(path, schema):
+    from lxml import etree
+
+    try:
+        tree = etree.parse(str(path), etree.XMLParser(remove_blank_text=True))
+    except (OSError, etree.XMLSyntaxError) as exc:
+        raise SystemDefinitionError("cannot parse XML: %s" % exc, source=path) from None
+    xsd = _schema(schema)
+    if not xsd.validate(tree):
+        raise SystemDefinitionError(
+            ["line %d: %s" % (e.line, e.message) for e in xsd.error_log], source=path
+        )
+    return tree.getroot()
+
+
+def _source_path(base, source):
+    """Resolve an SSP source reference (relative path or file: URI) against ``base``."""
+    parsed = urllib.parse.urlparse(source)
+    if parsed.scheme == "file":
+        return Path(urllib.parse.unquote(parsed.path))
+    if parsed.scheme and len(parsed.scheme) > 1:
+        raise ValueError("only relative paths and file: URIs are supported, got %r" % source)
+    return (base / urllib.parse.unquote(source)).absolute()
+
+
+def _ssv_values(ssv_elem):
+    """[(name, ssv type, value string)] of a pyssp SSVElem."""
+    out = []
+    for p in ssv_elem.parameters:
+        attrs = p["type_value"].parameter or {}
+        out.append((p["name"], p["type_name"], attrs.get("value")))
+    return out
+
+
+def read_system(path, validate=True):
+    """Read a system from an SSP 1.0 file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A ``.ssd`` file, a folder with ``SystemStructure.ssd``, or a ``.ssp``
+        archive (extracted once to a temporary folder removed at exit).
+        Component sources are resolved relative to the SSD's folder
+        (the archive's root).
+    validate : bool
+        Also check the system against its FMUs (:meth:`System.resolve`).
+
+    Returns
+    -------
+    System
+
+    Raises
+    ------
+    SystemDefinitionError
+        For a file that is not valid SSP 1.0, uses what is not supported, or
+        (with ``validate``) does not match its FMUs.
+    """
+    from pyssp_standard.ssd import Component as SspComponent
+    from pyssp_standard.ssd import System as SspSystem
+    from pyssp_standard.ssv import SSVElem
+
+    path = Path(path)
+    if not path.exists():
+        raise SystemDefinitionError("system file %s does not exist" % path)
+    if path.is_dir():
+        ssd_path = path / "SystemStructure.ssd"
+    elif zipfile.is_zipfile(path):
+        ssd_path = _unpack_archive(path.resolve()) / "SystemStructure.ssd"
+        if not ssd_path.is_file():
+            raise SystemDefinitionError("the archive has no SystemStructure.ssd", source=path)
+    else:
+        ssd_path = path
+    base = ssd_path.parent
+    root = _parse_validated(ssd_path, "ssd")
+    ns = NAMESPACES
+    problems = []
+
+    system_el = root.find("ssd:System", ns)
+    ssp_system = SspSystem(system_el)
+    system = System(root.get("name") or ssp_system.name or "system")
+    system.source = path
+
+    if ssp_system.connectors:
+        problems.append(Problem(None, ssp_system.connectors[0].name,
+                                "system-level connectors (%s) are not supported"
+                                % ", ".join(c.name for c in ssp_system.connectors)))
+    if system_el.find("ssd:SignalDictionaries", ns) is not None:
+        problems.append(Problem(None, None, "signal dictionaries are not supported"))
+
+    def bindings(owner, owner_name, ssp_bindings, qualified):
+        """Parameter values of ParameterBindings -> list of (component, name, value)."""
+        out = []
+        for b in ssp_bindings or []:
+            if b.parameter_mapping is not None:
+                problems.append(Problem(owner, None, "%s: parameter mappings are not supported"
+                                        % owner_name))
+                continue
+            if b.type not in (None, "application/x-ssp-parameter-set"):
+                problems.append(Problem(owner, None, "%s: parameter binding type %r is not "
+                                        "supported" % (owner_name, b.type)))
+                continue
+            if b.ssv is not None:
+                values = _ssv_values(b.ssv)
+            elif b.source is not None:
+                try:
+                    ssv_path = _source_path(base, b.source)
+                except ValueError as exc:
+                    problems.append(Problem(owner, None, "%s: %s" % (owner_name, exc)))
+                    continue
+                if not ssv_path.is_file():
+                    problems.append(Problem(owner, None, "%s: parameter file %s does not exist"
+                                            % (owner_name, ssv_path)))
+                    continue
+                try:
+                    ssv_root = _parse_validated(ssv_path, "ssv")
+                except SystemDefinitionError as exc:
+                    problems.extend(Problem(owner, None, "%s: %s" % (ssv_path, p))
+                                    for p in exc.problems)
+                    continue
+                values = _ssv_values(SSVElem.from_xml(ssv_root))
+            else:
+                values = []
+            prefix = b.prefix or ""
+            for name, ptype, value in values:
+                if not name.startswith(prefix):
+                    continue
+                name = name[len(prefix):]
+                if qualified:
+                    try:
+                        cname, vname = _split(name, "system parameter")
+                    except SystemDefinitionError as exc:
+                        problems.append(Problem(None, name, str(exc)))
+                        continue
+                else:
+                    cname, vname = owner, name
+                out.append((cname, vname, ptype, value))
+        return out
+
+    parameter_values = []
+    for element in ssp_system.elements:
+        if isinstance(element, SspSystem):
+            problems.append(Problem(element.name, None, "nested system %r is not supported"
+                                    % element.name))
+            continue
+        if not isinstance(element, SspComponent):
+            problems.append(Problem(element.get("name"), None, "element %r is not supported "
+                                    "(only FMU components)" % element.get("name")))
+            continue
+        name = element.name
+        if element.component_type not in (None, FMU_TYPE):
+            problems.append(Problem(name, None, "component %r has type %r; only FMUs (%s) are "
+                                    "supported" % (name, element.component_type, FMU_TYPE)))
+            continue
+        if element.implementation not in (None, "CoSimulation", "any"):
+            problems.append(Problem(name, None, "component %r: implementation %r is not "
+                                    "supported (CoSimulation only)" % (name, element.implementation)))
+        if name in system.components:
+            problems.append(Problem(name, None, "duplicate component name %r" % name))
+            continue
+        try:
+            source = _source_path(base, element.source)
+        except ValueError as exc:
+            problems.append(Problem(name, None, "component %r: %s" % (name, exc)))
+            continue
+        try:
+            comp = system.add_component(name, source)
+        except SystemDefinitionError as exc:
+            problems.extend(exc.problems)
+            continue
+        comp.connectors = {}
+        for c in element.connectors:
+            ctype = None
+            if c.type_ is not None:
+                ctype = type(c.type_).__name__.replace("Type", "")
+            if c.name in comp.connectors:
+                problems.append(Problem(name, c.name, "component %r: connector %r is declared "
+                                        "twice" % (name, c.name)))
+            comp.connectors[c.name] = (c.kind, ctype)
+        parameter_values += bindings(name, "component %r" % name, element.parameter_bindings,
+                                     False)
+    parameter_values += bindings(None, "system %r" % system.name,
+                                 ssp_system.parameter_bindings, True)
+    for cname, vname, ptype, value in parameter_values:
+        comp = system.components.get(cname)
+        if comp is None:
+            problems.append(Problem(cname, vname, "parameter %s.%s: no component named %r"
+                                    % (cname, vname, cname)))
+            continue
+        comp.parameters[vname] = value
+        if comp.parameter_types is None:
+            comp.parameter_types = {}
+        comp.parameter_types[vname] = ptype
+
+    raw_connections = system_el.findall("ssd:Connections/ssd:Connection", ns)
+    for conn, raw in zip(ssp_system.connections, raw_connections):
+        if conn.start_element is None or conn.end_element is None:
+            problems.append(Problem(conn.start_element or conn.end_element,
+                                    conn.start_connector,
+                                    "connection %s.%s -> %s.%s uses a system connector, which "
+                                    "is not supported" % (conn.start_element, conn.start_connector,
+                                                          conn.end_element, conn.end_connector)))
+            continue
+        extra = [_local_name(e) for e in raw if _local_name(e) not in
+                 ("Annotations", "ConnectionGeometry")]
+        if extra:
+            problems.append(Problem(conn.end_element, conn.end_connector,
+                                    "connection %s.%s -> %s.%s: %s is not supported"
+                                    % (conn.start_element, conn.start_connector,
+                                       conn.end_element, conn.end_connector, extra[0])))
+            continue
+        system.connections.append(Connection(conn.start_element, conn.start_connector,
+                                             conn.end_element, conn.end_connector))
+
+    de = root.find("ssd:DefaultExperiment", ns)
+    start, stop, step, algorithm = 0.0, None, None, None
+    if de is not None:
+        start = float(de.get("startTime", 0.0))
+        stop = de.get("stopTime")
+        for ann in de.findall("ssd:Annotations/ssc:Annotation", ns):
+            if ann.get("type") == ANNOTATION_TYPE:
+                exp = ann.find("{%s}Experiment" % _ANNOTATION_NS)
+                if exp is not None:
+                    step = exp.get("stepSize")
+                    algorithm = exp.get("algorithm")
+    try:
+        system.experiment = Experiment(start, stop, step, algorithm)
+    except SystemDefinitionError as exc:
+        problems.extend(exc.problems)
+
+    if problems:
+        raise SystemDefinitionError(problems, source=path)
+    if validate:
+        system.resolve()
+    return system
+
+
+def _local_name(element):
+    """Local name of an lxml element's tag."""
+    tag = element.tag
+    return tag.rsplit("}", 1)[-1] if isinstance(tag, str) else str(tag)
+
+
+# ---------------------------------------------------------------------------
+# writing SSP files
+
+
+def _format_value(var, value):
+    if var.type == "Real":
+        return repr(float(value))
+    if var.type == "Boolean":
+        return "true" if value else "false"
+    return str(value)
+
+
+def write_system(system, path, experiment=None):
+    """Save a system as an SSP 1.0 file.
+
+    Parameters
+    ----------
+    system : System
+        Checked with :meth:`System.resolve` first.
+    path : str or Path
+        ``*.ssd``: the system structure alone, component sources written
+        relative to its folder. ``*.ssp``: an archive with
+        ``SystemStructure.ssd`` and the FMUs under ``resources/``.
+    experiment : Experiment or None
+        Written as the DefaultExperiment (default: ``system.experiment``).
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Notes
+    -----
+    Each component lists its inputs, outputs and parameters as connectors
+    (``ssc:Real``, ``ssc:Integer``, ``ssc:Boolean``, ``ssc:String``; units
+    where the FMU defines them) and its parameter values as an inline
+    ``ssv:ParameterSet``. The file is validated against the SSP 1.0 schema
+    before it is written.
+    """
+    from lxml import etree
+    from lxml.etree import QName
+    from pyssp_standard import common_content_ssc as ssc
+    from pyssp_standard.parameter_types import ParameterType
+    from pyssp_standard.ssd import Component as SspComponent
+    from pyssp_standard.ssd import Connection as SspConnection
+    from pyssp_standard.ssd import Connector as SspConnector
+    from pyssp_standard.ssd import ParameterBinding
+    from pyssp_standard.ssd import System as SspSystem
+    from pyssp_standard.ssv import SSVElem
+
+    path = Path(path)
+    archive = path.suffix.lower() == ".ssp"
+    if not archive and path.suffix.lower() != ".ssd":
+        raise ValueError("write_system: %s must end in .ssd or .ssp" % path)
+    resolved = system.resolve()
+    experiment = system.experiment if experiment is None else experiment
+
+    # FMU sources: archive members, or paths relative to the .ssd
+    sources = {}
+    members = {}
+    for name, rc in resolved.components.items():
+        if archive:
+            src = rc.source.resolve()
+            if src not in members:
+                stem, n = src.stem, 1
+                member = "resources/%s.fmu" % stem
+                while member in members.values():
+                    n += 1
+                    member = "resources/%s_%d.fmu" % (stem, n)
+                members[src] = member
+            sources[name] = members[src]
+        else:
+            rel = os.path.relpath(rc.source.resolve(), path.parent.resolve())
+            sources[name] = urllib.parse.quote(Path(rel).as_posix())
+
+    units = {}
+    ssp_system = SspSystem(name=system.name)
+    for name, rc in resolved.components.items():
+        comp = SspComponent()
+        comp.name = name
+        comp.component_type = FMU_TYPE
+        comp.source = sources[name]
+        unit_defs = {u.name: u for u in rc.md.unitDefinitions}
+        for var in rc.md.modelVariables:
+            if var.causality not in ("input", "output", "parameter"):
+                continue
+            ctype = _SSC_TYPE.get(var.type)
+            if ctype == "Real":
+                unit = var.unit if var.unit in unit_defs else None
+                if unit is not None:
+                    units[unit] = unit_defs[unit]
+                type_ = ssc.TypeReal(unit)
+            elif ctype == "Integer":
+                type_ = ssc.TypeInteger()
+            elif ctype == "Boolean":
+                type_ = ssc.TypeBoolean()
+            elif ctype == "String":
+                type_ = ssc.TypeString()
+            else:
+                continue
+            comp.connectors.append(SspConnector(name=var.name, kind=var.causality, type_=type_))
+        if rc.parameters:
+            ssv_elem = SSVElem(name="%s.parameters" % name)
+            for var, value in rc.parameters:
+                ptype = _SSC_TYPE[var.type]
+                attrs = {"value": _format_value(var, value)}
+                if ptype == "Real" and var.unit in unit_defs:
+                    attrs["unit"] = var.unit
+                    units[var.unit] = unit_defs[var.unit]
+                type_value = ParameterType(ptype, attrs)
+                # pyssp keeps absent attributes as None, which lxml cannot write
+                type_value.parameter = {k: v for k, v in type_value.parameter.items()
+                                        if v is not None}
+                ssv_elem.parameters.append(
+                    {"name": var.name, "type_name": ptype, "type_value": type_value})
+            comp.parameter_bindings = [ParameterBinding(ssv=ssv_elem)]
+        ssp_system.elements.append(comp)
+    for rconn in resolved.connections:
+        c = rconn.connection
+        ssp_system.connections.append(SspConnection(
+            start_element=c.start_component, start_connector=c.start_connector,
+            end_element=c.end_component, end_connector=c.end_connector))
+
+    ns = NAMESPACES
+    from moto_cosim import __version__
+
+    root = etree.Element(QName(ns["ssd"], "SystemStructureDescription"),
+                         nsmap={"ssd": ns["ssd"], "ssc": ns["ssc"], "ssv": ns["ssv"]},
+                         version="1.0", name=system.name,
+                         generationTool="moto_cosim %s" % __version__)
+    root.append(ssp_system.as_element())
+    if units:
+        units_el = etree.SubElement(root, QName(ns["ssd"], "Units"))
+        for uname, u in units.items():
+            unit_el = etree.SubElement(units_el, QName(ns["ssc"], "Unit"), name=uname)
+            base = etree.SubElement(unit_el, QName(ns["ssc"], "BaseUnit"))
+            bu = u.baseUnit
+            if bu is not None:
+                for attr in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"):
+                    if getattr(bu, attr):
+                        base.set(attr, str(getattr(bu, attr)))
+                if bu.factor != 1.0:
+                    base.set("factor", repr(float(bu.factor)))
+                if bu.offset != 0.0:
+                    base.set("offset", repr(float(bu.offset)))
+    de_el = etree.SubElement(root, QName(ns["ssd"], "DefaultExperiment"),
+                             startTime=repr(float(experiment.start_time)))
+    if experiment.stop_time is not None:
+        de_el.set("stopTime", repr(float(experiment.stop_time)))
+    if experiment.step is not None or experiment.algorithm is not None:
+        annotation = ssc.Annotation(ANNOTATION_TYPE)
+        attrs = {}
+        if experiment.step is not None:
+            attrs["stepSize"] = repr(float(experiment.step))
+        if experiment.algorithm is not None:
+            attrs["algorithm"] = experiment.algorithm
+        annotation.add_element(etree.Element("{%s}Experiment" % _ANNOTATION_NS,
+                                             nsmap={"mc": _ANNOTATION_NS}, **attrs))
+        annotations = ssc.Annotations(namespace="ssd")
+        annotations.add_annotation(annotation)
+        de_el.append(annotations.element())
+
+    xsd = _schema("ssd")
+    if not xsd.validate(root):  # an error here is a bug of this module
+        raise AssertionError("write_system produced an invalid SSD: %s" % xsd.error_log)
+    data = etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8")
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if archive:
+        tmp = path.with_name(path.name + ".tmp")
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+            zf.writestr("SystemStructure.ssd", data)
+            for src, member in members.items():
+                zf.write(src, member)
+        os.replace(tmp, path)
+    else:
+        path.write_bytes(data)
+    return path

@@ -1,0 +1,13 @@
+"""Test FMU: :class:`HeldIntegrator` without dependency information.
+
+Its model description lists the outputs with no ``dependencies`` attribute
+(pythonfmu's default), so a master must assume direct feedthrough.
+"""
+
+from HeldIntegrator import HeldIntegrator
+
+
+class OpaqueIntegrator(HeldIntegrator):
+
+    description = "x' = u, no ModelStructure dependencies declared"
+    DEPENDENCIES = None
