@@ -19,24 +19,28 @@ description). ``<Model>_in.csv`` has a column for every input of the FMU.
 
 An importer runs the FMU with its default parameters (the cross-check has
 no parameter file), so every reference is computed at the start values of
-the FMU's model description, by the plain functions of
-:mod:`moto_cosim.model` and :mod:`moto_cosim.signals`, never by the FMU:
+the FMUs' model descriptions, never by an FMU: by
+:func:`moto_cosim.reference.simulate_sampled` (the sampled-data loop built
+on :mod:`moto_cosim.model`, inputs held over each step as a co-simulation
+host holds them) and by the plain functions of :mod:`moto_cosim.model` and
+:mod:`moto_cosim.signals`:
 
 * one *driving loop* gives the signals: the plant (``MotorcyclePlant``'s
   defaults: the reduced model (2.2) from the upright state, ``substeps`` RK4
-  substeps per step) under the state feedback u = -K x of
-  ``StateFeedbackController``'s default gain, pushed by the roll-rate gust
-  ``w4 = DRIVE_AMPLITUDE sin(2 pi DRIVE_FREQUENCY t)`` (the ``sine`` profile
-  of :mod:`moto_cosim.signals`). Inputs are held over each step, as a
-  co-simulation host holds them;
-* ``MotorcyclePlant``: inputs u and w1..w4 of the loop (dv, tau, n1..n4 are
-  0), reference the states, the steering angle and the position;
-* the three controllers: inputs the loop's states, reference u = law(x) at
-  each ``t_k`` with the FMU's default gains;
+  substeps per step) with the observer-based state feedback u = -K xhat
+  (``LuenbergerObserver``'s and ``StateFeedbackController``'s default gains),
+  pushed by the roll gust ``w4 = DRIVE_AMPLITUDE sin(2 pi DRIVE_FREQUENCY t)``
+  (the ``sine`` profile of :mod:`moto_cosim.signals`);
+* ``MotorcyclePlant``: inputs the loop's u and w1..w4 (dv, tau, n1..n4 are
+  0), reference the loop's states and the steering angle;
+* ``StateFeedbackController``: inputs the loop's estimates, reference the
+  loop's u; ``HinfController`` and ``ForwardingController``: inputs the
+  loop's states, reference u = law(x) at each ``t_k`` with their default
+  gains;
 * ``LuenbergerObserver``: inputs the loop's u and measured (beta, alpha),
-  reference the estimates integrated with ``model.rk4_step``;
+  reference the loop's estimates;
 * ``Disturbance``: no inputs, reference ``signals.evaluate`` at each ``t_k``
-  for the default profile.
+  for the default profile (``none``: every channel 0).
 
 A host that reads a direct-feedthrough output (a controller's u) after a
 step and before it sets the next inputs sees the law of the previous
@@ -92,7 +96,7 @@ _HAT = tuple(n + "_hat" for n in model.STATE_NAMES)
 
 #: FMU -> the outputs its reference holds (at most 10, as the rules advise).
 REFERENCE_OUTPUTS = {
-    "MotorcyclePlant": model.STATE_NAMES + ("phi", "x", "y"),
+    "MotorcyclePlant": model.STATE_NAMES + ("phi",),
     "StateFeedbackController": ("u",),
     "HinfController": ("u",),
     "ForwardingController": ("u",),
@@ -146,51 +150,60 @@ def _grid(n):
     return [START + k * STEP for k in range(n + 1)]
 
 
-def _driving_loop(plant, controller, n):
-    """The driving closed loop on the grid: dict of lists (length n + 1).
+def _driving_loop(starts, n):
+    """The driving loop on the grid: the reference.simulate_sampled data.
 
-    Keys: time, the four states, x, y (rear contact, m), u, and w1..w4.
+    Plant, observer and state feedback at their FMUs' defaults, the gust on
+    w4, the controller acting on the estimate; fields time, the states, u,
+    the estimates and the nine signal channels.
     """
+    from . import reference
+
+    plant = starts["MotorcyclePlant"]
+    sf = starts["StateFeedbackController"]
+    obs = starts["LuenbergerObserver"]
     params = _params("MotorcyclePlant", plant)
+    observer_params = _params("LuenbergerObserver", obs, ("p", "c", "v", "g"))
+    for key in ("p", "c", "v", "g"):
+        if getattr(observer_params, key) != getattr(params, key):
+            raise CrosscheckError(
+                "LuenbergerObserver's default %s = %r differs from MotorcyclePlant's %r"
+                % (key, getattr(observer_params, key), getattr(params, key))
+            )
     kind, substeps = _need("MotorcyclePlant", plant, ("model", "substeps"))
-    dynamics = {"reduced": model.reduced_dynamics, "linear": model.linear_dynamics}
-    if kind not in dynamics:
+    if kind not in reference.PLANTS:
         raise CrosscheckError(
-            "MotorcyclePlant's default model is %r; the cross-check loop needs "
-            "'reduced' or 'linear'" % kind
+            "MotorcyclePlant's default model is %r; the cross-check loop needs one of %s"
+            % (kind, ", ".join(reference.PLANTS))
         )
-    dyn = dynamics[kind]
-    K = _need("StateFeedbackController", controller, ("K1", "K2", "K3", "K4"))
-    (u_max,) = _need("StateFeedbackController", controller, ("u_max",))
-    z = _need(
-        "MotorcyclePlant", plant,
-        tuple(s + "0" for s in model.STATE_NAMES) + ("x0", "y0"),
+    K = _need("StateFeedbackController", sf, ("K1", "K2", "K3", "K4"))
+    (u_max,) = _need("StateFeedbackController", sf, ("u_max",))
+    loop = reference.ClosedLoop(
+        plant=kind,
+        params=params,
+        controller="state-feedback",
+        K=K,
+        u_max=u_max if u_max > 0.0 else None,
+        Ke=[_need("LuenbergerObserver", obs, ("Ke%d1" % i, "Ke%d2" % i)) for i in range(1, 5)],
+        xhat0=_need("LuenbergerObserver", obs, tuple(s + "_hat0" for s in model.STATE_NAMES)),
+        disturbance=dict(DRIVE_PROFILE, amplitude=DRIVE_AMPLITUDE, frequency=DRIVE_FREQUENCY),
+        use_dv=False,
+        use_w=True,
+        use_n=False,
     )
-    out = {key: [] for key in ("time",) + model.STATE_NAMES + ("x", "y", "u", "w1", "w2", "w3", "w4")}
-    for k, t in enumerate(_grid(n)):
-        x = z[:4]
-        u = model.linear_feedback(x, K, -1.0, u_max if u_max > 0.0 else None)
-        d = signals.evaluate(
-            t=t, amplitude=DRIVE_AMPLITUDE, frequency=DRIVE_FREQUENCY, **DRIVE_PROFILE
-        )
-        w = list(d[1:5])
-        for key, value in zip(("time",) + model.STATE_NAMES + ("x", "y", "u"),
-                              [t] + list(z) + [u]):
-            out[key].append(value)
-        for i in range(4):
-            out["w%d" % (i + 1)].append(w[i])
-        if k == n:
-            break
+    x0 = _need("MotorcyclePlant", plant, tuple(s + "0" for s in model.STATE_NAMES))
+    (observer_substeps,) = _need("LuenbergerObserver", obs, ("substeps",))
+    result = reference.simulate_sampled(
+        loop, x0, START + n * STEP, STEP, t0=START, substeps=substeps,
+        observer_substeps=observer_substeps,
+    )
+    if result.status != "completed" or len(result.data) != n + 1:
+        raise CrosscheckError("the driving loop did not complete: %s" % result.message)
+    return {name: [float(v) for v in result.data[name]] for name in result.data.dtype.names}
 
-        def f(tt, r, u=u, w=w):
-            rates = dyn(tt, r[:4], u, params, 0.0, w)
-            rates.extend(model.position_rates(r[0], params.v))
-            return rates
 
-        z = model.rk4_step(f, t, z, STEP, substeps)
-        if not all(math.isfinite(q) for q in z) or abs(z[2]) >= model.FALL_ANGLE:
-            raise CrosscheckError("the driving loop left the upright region at t = %r s" % t)
-    return out
+def _states(loop, names=model.STATE_NAMES):
+    return [[loop[s][k] for s in names] for k in range(len(loop["time"]))]
 
 
 def _plant_case(starts, loop):
@@ -200,25 +213,25 @@ def _plant_case(starts, loop):
     for i in range(1, 5):
         inputs["w%d" % i] = loop["w%d" % i]
         inputs["n%d" % i] = zeros
-    ref = {name: loop[name] for name in model.STATE_NAMES + ("x", "y")}
+    ref = {name: loop[name] for name in model.STATE_NAMES}
     ref["phi"] = [model.steer_angle(pb, params) for pb in loop["psi_beta"]]
     return inputs, ref
 
 
-def _states(loop):
-    return [[loop[s][k] for s in model.STATE_NAMES] for k in range(len(loop["time"]))]
+def _state_feedback_case(starts, loop):
+    # in the loop the controller acts on the estimate: its u is the loop's
+    inputs = {s: loop[s + "_hat"] for s in model.STATE_NAMES}
+    return inputs, {"u": loop["u"]}
 
 
-def _linear_case(name, sign):
-    def case(starts, loop):
-        K = _need(name, starts, ("K1", "K2", "K3", "K4"))
-        (u_max,) = _need(name, starts, ("u_max",))
-        inputs = {s: loop[s] for s in model.STATE_NAMES}
-        u = [model.linear_feedback(x, K, sign, u_max if u_max > 0.0 else None)
-             for x in _states(loop)]
-        return inputs, {"u": u}
-
-    return case
+def _hinf_case(starts, loop):
+    name = "HinfController"
+    K = _need(name, starts, ("K1", "K2", "K3", "K4"))
+    (u_max,) = _need(name, starts, ("u_max",))
+    inputs = {s: loop[s] for s in model.STATE_NAMES}
+    u = [model.linear_feedback(x, K, 1.0, u_max if u_max > 0.0 else None)
+         for x in _states(loop)]
+    return inputs, {"u": u}
 
 
 def _forwarding_case(starts, loop):
@@ -234,26 +247,8 @@ def _forwarding_case(starts, loop):
 
 
 def _observer_case(starts, loop):
-    name = "LuenbergerObserver"
-    params = _params(name, starts, ("p", "c", "v", "g"))
-    Ke = [_need(name, starts, ("Ke%d1" % i, "Ke%d2" % i)) for i in range(1, 5)]
-    (substeps,) = _need(name, starts, ("substeps",))
-    xhat = _need(name, starts, tuple(s + "_hat0" for s in model.STATE_NAMES))
     inputs = {"u": loop["u"], "y1": loop["beta"], "y2": loop["alpha"]}
-    ref = {h: [] for h in _HAT}
-    n = len(loop["time"]) - 1
-    for k, t in enumerate(loop["time"]):
-        for i, h in enumerate(_HAT):
-            ref[h].append(xhat[i])
-        if k == n:
-            break
-        u, y = loop["u"][k], (loop["beta"][k], loop["alpha"][k])
-
-        def f(tt, xh, u=u, y=y):
-            return model.observer_dynamics(xh, u, y, params, Ke)
-
-        xhat = model.rk4_step(f, t, xhat, STEP, substeps)
-    return inputs, ref
+    return inputs, {h: loop[h] for h in _HAT}
 
 
 def _disturbance_case(starts, loop):
@@ -267,8 +262,8 @@ def _disturbance_case(starts, loop):
 
 _CASES = {
     "MotorcyclePlant": _plant_case,
-    "StateFeedbackController": _linear_case("StateFeedbackController", -1.0),
-    "HinfController": _linear_case("HinfController", 1.0),
+    "StateFeedbackController": _state_feedback_case,
+    "HinfController": _hinf_case,
     "ForwardingController": _forwarding_case,
     "LuenbergerObserver": _observer_case,
     "Disturbance": _disturbance_case,
@@ -276,13 +271,14 @@ _CASES = {
 
 _DESCRIPTIONS = {
     "MotorcyclePlant": "the plant driven open loop by the input sequence of the driving "
-    "loop (u, w1..w4; dv, tau and the noise n1..n4 are 0); it reproduces the loop's states",
-    "StateFeedbackController": "u = -K x at every t_k for the states of the driving loop",
-    "HinfController": "u = +K x at every t_k for the states of the driving loop",
+    "loop (u, w1..w4; dv, tau and the noise n1..n4 are 0): it reproduces the loop's states",
+    "StateFeedbackController": "u = -K xhat of the driving loop, for the loop's estimates "
+    "xhat as inputs",
+    "HinfController": "u = +K x at every t_k for the states x of the driving loop",
     "ForwardingController": "the forwarding law (5.43) at every t_k for the states of "
     "the driving loop",
-    "LuenbergerObserver": "the observer fed with the loop's u and measured (beta, alpha), "
-    "integrated with model.rk4_step (inputs held over each step)",
+    "LuenbergerObserver": "the estimates of the driving loop, for the loop's u and "
+    "measured (beta, alpha) as inputs",
     "Disturbance": "signals.evaluate of the default profile at every t_k (no inputs)",
 }
 
@@ -316,7 +312,7 @@ def reference_results(model_descriptions):
         raise CrosscheckError("no model description for %s" % ", ".join(missing))
     starts = {name: _start_values(md) for name, md in model_descriptions.items()}
     n = int(round((STOP - START) / STEP))
-    loop = _driving_loop(starts["MotorcyclePlant"], starts["StateFeedbackController"], n)
+    loop = _driving_loop(starts, n)
     out = {}
     for name, case in _CASES.items():
         md = model_descriptions[name]
@@ -349,12 +345,20 @@ def model_folder(out, name, platform=None):
     return Path(out) / "fmus" / "2.0" / "cs" / platform / TOOL_NAME / __version__ / name
 
 
+def _number(value):
+    """A CSV cell: the shortest round-trip literal, -0.0 written as 0.0."""
+    value = float(value) + 0.0
+    if not math.isfinite(value):
+        raise CrosscheckError("a cross-check signal is not finite: %r" % value)
+    return repr(value)
+
+
 def _write_csv(path, time, columns):
     names = ["time"] + list(columns)
     with open(path, "w", newline="\n") as f:
         f.write(",".join('"%s"' % n for n in names) + "\n")
         for k, t in enumerate(time):
-            f.write(",".join([repr(t)] + [repr(float(columns[c][k])) for c in columns]) + "\n")
+            f.write(",".join([_number(t)] + [_number(columns[c][k]) for c in columns]) + "\n")
 
 
 def _units(md):

@@ -16,7 +16,15 @@ FMUs take the Python GIL on every call, which is safe because ctypes releases
 it while :meth:`CosimExecution.step` runs.
 
 libcosim counts time in integer nanoseconds: the step must be a whole number
-of nanoseconds and the stop time a whole number of steps.
+of nanoseconds and the stop time a whole number of steps. The step is always
+passed to libcosim: the SSD's macro step is moto_cosim's own annotation,
+which libcosim does not read, and libcosimpy 0.0.6 crashes on a system
+without a step.
+
+A step that fails (an FMU returns fmi2Discard or fmi2Error, e.g. the plant
+when the motorcycle fell) ends the run with status ``"error"`` and
+libcosim's message; the result keeps every sample up to the last completed
+step.
 """
 
 import math

@@ -115,6 +115,21 @@ def test_libcosim_converges_at_first_order_to_the_continuous_reference(ssd_files
     assert np.all((ratio > 0.3) & (ratio < 0.7)), dict(zip(STATES, ratio))
 
 
+def test_libcosim_keeps_the_rows_up_to_a_fall(ssd_files):
+    # at h = 10 ms the one-step delay of the Jacobi exchange makes the
+    # forwarding case fall at once (it completes at 5 ms): both engines stop
+    # after the same communication point with the same samples
+    name, h, stop = "ch5-case3-forwarding", 0.01, 0.5
+    system, path = ssd_files(name, h, stop)
+    lc = libcosim.simulate(path, stop, h, outputs=OUTPUTS)
+    ours = master.simulate(system, stop_time=stop, step=h, algorithm="jacobi", outputs=OUTPUTS)
+    assert ours.status == "fell"
+    assert lc.status == "error" and "plant" in lc.message
+    assert lc.steps == len(ours.data) - 1 < stop / h
+    np.testing.assert_array_equal(lc.data["time"], ours.data["time"])
+    assert max(_max_diff(lc.data, ours.data, OUTPUTS).values()) <= SAME
+
+
 def test_libcosim_refuses_a_step_it_cannot_represent(ssd_files):
     _, path = ssd_files("ch3-state-feedback-set2-nonlinear", 0.01, 2.0)
     with pytest.raises(libcosim.LibcosimError, match="nanoseconds"):
