@@ -161,8 +161,8 @@ def build_container(system, step, out, outputs, timeout=300.0):
         container with a communication step that is a multiple of it.
     out : str or path
         The container file to write, ``<name>.fmu``: ``name`` becomes the
-        container's ``modelIdentifier`` and must be a C identifier. Its
-        folder is created.
+        container's ``modelIdentifier``; it must be a C identifier and not
+        the name of a component. Its folder is created.
     outputs : sequence of str
         Variables to expose as outputs, ``"component.variable"`` (exposed
         as :func:`output_name` of each).
@@ -191,6 +191,9 @@ def build_container(system, step, out, outputs, timeout=300.0):
         raise ContainerError(
             "the container file %s must be <name>.fmu with a C identifier as name "
             "(its modelIdentifier)" % out)
+    if out.stem in system.components:
+        raise ContainerError(
+            "the container %s must not be named like the component %r" % (out, out.stem))
     outputs = list(outputs)
     if not outputs:
         raise ContainerError("a container needs at least one output")

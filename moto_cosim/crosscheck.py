@@ -79,7 +79,8 @@ START = 0.0
 STOP = 4.0
 #: Communication step of every case, s.
 STEP = 0.01
-#: Relative tolerance written to ``_ref.opt``.
+#: Relative tolerance written to ``_ref.opt`` (the tests hold fmpy's result
+#: within ``REL_TOL * max|reference|`` of the reference).
 REL_TOL = 1e-6
 #: The exporting tool's name in the cross-check layout.
 TOOL_NAME = "moto_cosim"
@@ -146,7 +147,12 @@ def _params(name, starts, keys=("p", "c", "b", "v", "g")):
 
 
 # ------------------------------------------------------------- the references
-def _grid(n):
+#: Number of communication steps of every case.
+_STEPS = int(round((STOP - START) / STEP))
+
+
+def _grid(n=_STEPS):
+    """The communication points t_k = START + k STEP, k = 0..n (s)."""
     return [START + k * STEP for k in range(n + 1)]
 
 
@@ -290,8 +296,8 @@ def reference_results(model_descriptions):
     ----------
     model_descriptions : dict
         FMU name -> :class:`fmpy.model_description.ModelDescription`, for all
-        six FMUs of :data:`REFERENCE_OUTPUTS` (the plant's and the state
-        feedback's defaults define the driving loop).
+        six FMUs of :data:`REFERENCE_OUTPUTS` (the defaults of the plant, the
+        observer and the state feedback define the driving loop).
 
     Returns
     -------
@@ -311,8 +317,7 @@ def reference_results(model_descriptions):
     if missing:
         raise CrosscheckError("no model description for %s" % ", ".join(missing))
     starts = {name: _start_values(md) for name, md in model_descriptions.items()}
-    n = int(round((STOP - START) / STEP))
-    loop = _driving_loop(starts, n)
+    loop = _driving_loop(starts, _STEPS)
     out = {}
     for name, case in _CASES.items():
         md = model_descriptions[name]
@@ -380,8 +385,9 @@ def _readme(name, md, inputs, ref):
             ", setting the inputs of `%s_in.csv` at every communication point" % name
             if inputs else ""),
         "",
-        "Reference: %s; computed by moto_cosim.model / moto_cosim.signals, "
-        "independently of the FMU (`moto-cosim crosscheck`)." % _DESCRIPTIONS[name],
+        "Reference: %s; computed without the FMU by moto_cosim.reference.simulate_sampled "
+        "and moto_cosim.model / moto_cosim.signals (`moto-cosim crosscheck`)."
+        % _DESCRIPTIONS[name],
         "",
         "| file | column | unit |",
         "|---|---|---|",
@@ -454,7 +460,7 @@ def write_crosscheck(out=None, fmus=None):
         folder = model_folder(out, name)
         folder.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(fmus[name], folder / (name + ".fmu"))
-        time = _grid(len(next(iter(ref.values()))) - 1)
+        time = _grid()
         in_path = folder / (name + "_in.csv")
         if inputs is not None:
             _write_csv(in_path, time, inputs)
@@ -472,12 +478,18 @@ def write_crosscheck(out=None, fmus=None):
 
 def cli_crosscheck(args):
     """``moto-cosim crosscheck [--out DIR]``: write the files, print the folders."""
+    import sys
+
+    from .build import BuildError
     from .cli import UsageError
 
     try:
         folders = write_crosscheck(args.out)
     except CrosscheckError as exc:
         raise UsageError(str(exc)) from None
+    except BuildError as exc:
+        sys.stderr.write("moto-cosim crosscheck: error: %s\n" % exc)
+        return 1
     for folder in folders.values():
         print(folder)
     return 0

@@ -70,24 +70,32 @@ class LibcosimResult:
     steps: int = 0
 
 
-def _steps(stop_time, step):
-    """Validate the grid and return (step in ns, number of steps)."""
+def _step_ns(stop_time, step):
+    """Validate the arguments; return the step in whole nanoseconds."""
     for name, value in (("stop_time", stop_time), ("step", step)):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise LibcosimError("%s must be a number, got %r" % (name, value))
-        if not (math.isfinite(value) and value > 0):
-            raise LibcosimError("%s must be a positive finite number, got %r" % (name, value))
+        if not math.isfinite(value):
+            raise LibcosimError("%s must be finite, got %r" % (name, value))
+    if not step > 0:
+        raise LibcosimError("step must be > 0, got %r" % step)
     step_ns = int(round(step / NANOSECOND))
     if step_ns < 1 or abs(step_ns * NANOSECOND - step) > 1e-9 * step:
         raise LibcosimError(
             "step %r s is not a whole number of nanoseconds (libcosim's time unit)" % step
         )
-    n = int(round(stop_time / step))
-    if n < 1 or abs(n * step - stop_time) > 1e-9 * step:
+    return step_ns
+
+
+def _n_steps(t0, stop_time, step):
+    """Number of steps from t0 to stop_time; LibcosimError unless whole and >= 1."""
+    n = int(round((stop_time - t0) / step))
+    if n < 1 or abs(t0 + n * step - stop_time) > 1e-9 * step:
         raise LibcosimError(
-            "stop_time %r s is not a whole number of steps of %r s" % (stop_time, step)
+            "stop_time %r s is not a whole number of steps of %r s after the start "
+            "time %r s" % (stop_time, step, t0)
         )
-    return step_ns, n
+    return n
 
 
 def _ssd_path(path):
@@ -138,13 +146,13 @@ def simulate(system_path, stop_time, step, outputs=None, log_level="warning"):
         the folder that holds it as ``SystemStructure.ssd``. The FMUs are
         found through the components' ``source`` attributes, relative to it.
     stop_time : float
-        Stop time, s (> 0, a whole number of steps). The run starts at the
-        start time of the system's default experiment (0 if it has none).
+        Stop time, s: a whole number of steps after the start time t0, which
+        is the start time of the system's default experiment.
     step : float
         Fixed communication step h, s (> 0, a whole number of nanoseconds).
     outputs : sequence of str or None
         Variables to record, as ``"component.variable"`` (Real variables).
-        None records every output of every component.
+        None records every Real output of every component.
     log_level : str
         libcosim's log level: one of trace, debug, info, warning (default),
         error, fatal.
@@ -152,15 +160,17 @@ def simulate(system_path, stop_time, step, outputs=None, log_level="warning"):
     Returns
     -------
     LibcosimResult
-        ``data`` with ``stop_time / step + 1`` rows (fewer if a step failed).
+        ``data`` with ``(stop_time - t0) / step + 1`` rows (fewer if a step
+        failed).
 
     Raises
     ------
     LibcosimError
-        (a ValueError) for a bad argument, a system libcosim cannot load, or
-        an unknown or non-Real variable in ``outputs``; before any step.
+        (a ValueError) for a bad argument, a system libcosim cannot load, a
+        stop time off the grid, or an unknown or non-Real variable in
+        ``outputs``; before any step.
     """
-    step_ns, n = _steps(stop_time, step)
+    step_ns = _step_ns(stop_time, step)
     path = _ssd_path(system_path)
     if log_level not in _LOG_LEVELS:
         raise LibcosimError("log_level must be one of %s, got %r" % (_LOG_LEVELS, log_level))
@@ -179,6 +189,8 @@ def simulate(system_path, stop_time, step, outputs=None, log_level="warning"):
             "libcosim cannot load %s: %s" % (path, get_last_error_message())
         ) from None
 
+    t0 = execution.status().current_time * NANOSECOND  # the experiment's start time
+    n = _n_steps(t0, stop_time, step)
     slaves = {info.name.decode(): info.index for info in execution.slave_infos()}
     variables = {}
     for name, index in slaves.items():
@@ -190,6 +202,7 @@ def simulate(system_path, stop_time, step, outputs=None, log_level="warning"):
             key
             for key, (_, v) in variables.items()
             if CosimVariableCausality(v.causality) == CosimVariableCausality.OUTPUT
+            and CosimVariableType(v.type) == CosimVariableType.REAL
         )
     outputs = list(outputs)
     for key in outputs:
@@ -214,7 +227,6 @@ def simulate(system_path, stop_time, step, outputs=None, log_level="warning"):
             break
         done += 1
 
-    t0 = (execution.status().current_time - done * step_ns) * NANOSECOND
     dtype = [("time", "f8")] + [(key, "f8") for key in outputs]
     columns = {}
     try:

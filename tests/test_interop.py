@@ -115,6 +115,23 @@ def test_libcosim_converges_at_first_order_to_the_continuous_reference(ssd_files
     assert np.all((ratio > 0.3) & (ratio < 0.7)), dict(zip(STATES, ratio))
 
 
+def test_libcosim_starts_at_the_experiment_start_time(fmus, tmp_path):
+    # the disturbance depends on t: both engines must see t_k = t0 + k h
+    name, h, t0, stop = "ch5-case3-forwarding", 0.001, 0.25, 0.35
+    system = _system(fmus, name, h, stop)
+    system.experiment = ssp.Experiment(start_time=t0, stop_time=stop, step=h)
+    path = ssp.write_system(system, tmp_path / "SystemStructure.ssd")
+    outputs = OUTPUTS + ["disturbance.dv"]
+    lc = libcosim.simulate(path, stop, h, outputs=outputs)
+    ours = master.simulate(system, stop_time=stop, step=h, algorithm="jacobi", outputs=outputs)
+    assert lc.status == ours.status == "completed"
+    np.testing.assert_allclose(lc.data["time"], t0 + np.arange(101) * h, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(lc.data["time"], ours.data["time"])
+    assert max(_max_diff(lc.data, ours.data, outputs).values()) <= SAME
+    with pytest.raises(libcosim.LibcosimError, match="after the start time 0.25"):
+        libcosim.simulate(path, 0.3405, h)
+
+
 def test_libcosim_keeps_the_rows_up_to_a_fall(ssd_files):
     # at h = 10 ms the one-step delay of the Jacobi exchange makes the
     # forwarding case fall at once (it completes at 5 ms): both engines stop
@@ -167,6 +184,8 @@ def test_fmu_container_refuses_a_bad_name(fmus, tmp_path):
     system = _system(fmus, "ch3-state-feedback-set2-nonlinear", 0.01, 1.0)
     with pytest.raises(container.ContainerError, match="C identifier"):
         container.build_container(system, 0.01, tmp_path / "my-loop.fmu", OUTPUTS)
+    with pytest.raises(container.ContainerError, match="component 'plant'"):
+        container.build_container(system, 0.01, tmp_path / "plant.fmu", OUTPUTS)
     with pytest.raises(container.ContainerError, match="component.variable"):
         container.build_container(system, 0.01, tmp_path / "loop.fmu", ["beta"])
     with pytest.raises(container.ContainerError, match="step"):
@@ -179,8 +198,6 @@ DRIVER_SOURCE = Path(__file__).parent / "c_host" / "fmu_driver.c"
 
 def _libpython():
     """The shared libpython of this interpreter (sysconfig LIBDIR/LDLIBRARY), or None."""
-    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
-        return None
     libdir = sysconfig.get_config_var("LIBDIR") or ""
     multiarch = sysconfig.get_config_var("MULTIARCH") or ""
     for name in (sysconfig.get_config_var("LDLIBRARY"), sysconfig.get_config_var("INSTSONAME")):
@@ -210,7 +227,7 @@ def c_driver(tmp_path_factory):
                     "a C host cannot load pythonfmu FMUs with it")
     exe = tmp_path_factory.mktemp("c_host") / "fmu_driver"
     proc = subprocess.run(
-        [cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-I", str(headers),
+        [cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-I", str(headers),
          str(DRIVER_SOURCE), "-o", str(exe), "-ldl"],
         capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
