@@ -50,14 +50,17 @@ t0 and one at every communication point.
 
 Adaptive macro step (``adaptive=True``, ``'sampled'`` only): from an accepted
 point t the states of all FMUs are saved (fmi2GetFMUstate); the system takes
-one step H and, after a rollback (fmi2SetFMUstate), two steps H/2. The
-difference of the error outputs (default: the Real outputs without direct
-feedthrough, i.e. the states of plants and observers) scaled by
-``atol + rtol |y|`` is the error estimate of the two-half-step solution,
-which is kept when the estimate is <= 1; H then changes by
-``min(5, max(0.2, 0.9 / sqrt(err)))`` within ``[min_step, max_step]``. The
-tolerances are local (per macro step). A step of ``min_step`` is accepted
-whatever its error (counted in ``Result.forced_steps``).
+one step H and, after a rollback (fmi2SetFMUstate), two steps H/2. For a
+coupling of order one the difference d of the error outputs (default: the
+Real outputs without direct feedthrough, i.e. the states of plants and
+observers) estimates the local error of the two-half-step solution, which is
+kept when ``|d| <= (atol + rtol |y|) H / (stop - t0)`` for every output
+(error per unit step: the local errors of a run add up to at most the
+tolerance, so for a stable system the global error stays near
+``atol + rtol |y|``); H then changes by ``min(5, max(0.2, 0.9 / err))``
+within ``[min_step, max_step]``, err being the largest ratio of the two sides.
+A step of ``min_step`` is accepted whatever its error (counted in
+``Result.forced_steps``).
 
 Failures
 --------
@@ -495,6 +498,7 @@ class _Instance:
             self.fmu = None
             raise _Stop(MasterError(self.name, "fmi2Instantiate", 3, None, self.log,
                                     "the FMU returned no instance")) from None
+        _dedupe_sys_path(folder)
         self.instantiated = True
         self.initialized = False
         self.errored = False
@@ -548,6 +552,16 @@ class _Instance:
                 self.fmu.freeLibrary()
             finally:
                 self.fmu = None
+
+
+def _dedupe_sys_path(folder):
+    """pythonfmu puts the FMU's resources folder first on sys.path at every
+    instantiation; keep one entry per folder so repeated runs do not grow it."""
+    import sys
+
+    resources = str(Path(folder, "resources"))
+    while sys.path and sys.path[0] == resources and sys.path.count(resources) > 1:
+        del sys.path[0]
 
 
 def _buffer(ctype, n):
@@ -1383,6 +1397,7 @@ def _run_adaptive(run, t0, stop, H, hmin, hmax, rtol, atol, error_vars, deadline
                 raise _Stop(error, _fallen(run) if st == 2 else None)
 
     accepted = rejected = forced = 0
+    span = stop - t0
     t = t0
     run.propagate(t)
     run.record(0, t)
@@ -1420,7 +1435,9 @@ def _run_adaptive(run, t0, stop, H, hmin, hmax, rtol, atol, error_vars, deadline
             if discard is not None:
                 err = math.inf
             else:
-                scale = atol + rtol * np.maximum(np.abs(big), np.abs(small))
+                # error per unit step: the local errors of the accepted steps add up to at
+                # most atol + rtol |y| over the whole run
+                scale = (atol + rtol * np.maximum(np.abs(big), np.abs(small))) * (H / span)
                 err = float(np.max(np.abs(small - big) / scale))
                 if not math.isfinite(err):
                     err = math.inf
@@ -1435,14 +1452,14 @@ def _run_adaptive(run, t0, stop, H, hmin, hmax, rtol, atol, error_vars, deadline
                 run.free(states)
                 states = []
                 states = run.save(t)
-                factor = 5.0 if err == 0.0 else min(5.0, max(0.2, 0.9 / math.sqrt(err)))
+                factor = 5.0 if err == 0.0 else min(5.0, max(0.2, 0.9 / err))
             else:
                 if discard is not None and at_min:
                     raise discard
                 rejected += 1
                 run.restore(states, t)
                 run.propagate(t)
-                factor = 0.25 if discard is not None else max(0.2, 0.9 / math.sqrt(err))
+                factor = 0.25 if discard is not None else max(0.2, 0.9 / err)
             H = min(max(H * factor, hmin), hmax)
     finally:
         run.free(states)

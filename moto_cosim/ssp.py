@@ -776,7 +776,7 @@ def _source_path(base, source):
         return Path(urllib.parse.unquote(parsed.path))
     if parsed.scheme and len(parsed.scheme) > 1:
         raise ValueError("only relative paths and file: URIs are supported, got %r" % source)
-    return (base / urllib.parse.unquote(source)).absolute()
+    return Path(os.path.normpath((base / urllib.parse.unquote(source)).absolute()))
 
 
 def _ssv_values(ssv_elem):
@@ -923,7 +923,7 @@ def read_system(path, validate=True):
         except SystemDefinitionError as exc:
             problems.extend(exc.problems)
             continue
-        comp.connectors = {}
+        comp.connectors = {} if element.connectors else None  # None: not declared
         for c in element.connectors:
             ctype = None
             if c.type_ is not None:
@@ -950,19 +950,23 @@ def read_system(path, validate=True):
     raw_connections = system_el.findall("ssd:Connections/ssd:Connection", ns)
     for conn, raw in zip(ssp_system.connections, raw_connections):
         if conn.start_element is None or conn.end_element is None:
-            problems.append(Problem(conn.start_element or conn.end_element,
-                                    conn.start_connector,
-                                    "connection %s.%s -> %s.%s uses a system connector, which "
-                                    "is not supported" % (conn.start_element, conn.start_connector,
-                                                          conn.end_element, conn.end_connector)))
+            if conn.start_element is None:
+                outer, cname, vname = conn.start_connector, conn.end_element, conn.end_connector
+            else:
+                outer, cname, vname = conn.end_connector, conn.start_element, conn.start_connector
+            problems.append(Problem(cname, vname, "connection of %s.%s (component %r, connector "
+                                    "%r) to the system connector %r: system connectors are not "
+                                    "supported" % (cname, vname, cname, vname, outer)))
             continue
         extra = [_local_name(e) for e in raw if _local_name(e) not in
                  ("Annotations", "ConnectionGeometry")]
         if extra:
             problems.append(Problem(conn.end_element, conn.end_connector,
-                                    "connection %s.%s -> %s.%s: %s is not supported"
+                                    "connection %s.%s -> %s.%s (component %r, connector %r): "
+                                    "%s is not supported"
                                     % (conn.start_element, conn.start_connector,
-                                       conn.end_element, conn.end_connector, extra[0])))
+                                       conn.end_element, conn.end_connector, conn.end_element,
+                                       conn.end_connector, extra[0])))
             continue
         system.connections.append(Connection(conn.start_element, conn.start_connector,
                                              conn.end_element, conn.end_connector))

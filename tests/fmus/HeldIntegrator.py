@@ -4,7 +4,8 @@
 co-simulation with it has closed-form answers. The output ``x`` has no direct
 feedthrough. For the failure paths of the master:
 
-* ``|x| > limit`` after a step sets ``fallen`` and returns False (fmi2Discard);
+* ``|x| > limit`` after a step returns False (fmi2Discard) and, if
+  ``report_fallen``, sets the output ``fallen``;
 * a step that starts at ``t >= fail_at`` raises (fmi2Error) after logging.
 """
 
@@ -28,6 +29,7 @@ class HeldIntegrator(DeclaredDependencies):
         self.limit = 1.0e12
         self.fail_at = 1.0e12
         self.fallen = False
+        self.report_fallen = True
         self.register_variable(Real("u", causality=Fmi2Causality.input,
                                     description="rate input, 1/s"))
         self.register_variable(Real("x", causality=Fmi2Causality.output,
@@ -44,6 +46,9 @@ class HeldIntegrator(DeclaredDependencies):
         self.register_variable(Real("fail_at", causality=Fmi2Causality.parameter,
                                     variability=Fmi2Variability.fixed,
                                     description="time from which do_step raises"))
+        self.register_variable(Boolean("report_fallen", causality=Fmi2Causality.parameter,
+                                       variability=Fmi2Variability.fixed,
+                                       description="set fallen when discarding a step"))
 
     def enter_initialization_mode(self):
         self.x = self.x0
@@ -55,7 +60,7 @@ class HeldIntegrator(DeclaredDependencies):
             raise RuntimeError("HeldIntegrator: failure requested at t = %r" % current_time)
         self.x = self.x + step_size * self.u
         if abs(self.x) > self.limit:
-            self.fallen = True
+            self.fallen = self.report_fallen
             self.log("|x| = %r exceeds limit %r" % (abs(self.x), self.limit),
                      Fmi2Status.discard)
             return False

@@ -1,7 +1,8 @@
 """Test FMU: :class:`HeldIntegrator` without dependency information.
 
 Its model description lists the outputs with no ``dependencies`` attribute
-(pythonfmu's default), so a master must assume direct feedthrough.
+(pythonfmu's default), so a master must assume direct feedthrough. It is
+built without ``--handle-state``: it cannot save and restore its state.
 """
 
 from HeldIntegrator import HeldIntegrator

@@ -13,16 +13,17 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 
-#: FMU name -> (script, project files)
+#: FMU name -> (script, project files, pythonfmu options). OpaqueIntegrator is built
+#: without --handle-state: it cannot get/set its state either.
 SOURCES = {
-    "HeldIntegrator": ("HeldIntegrator.py", ("cosim_testkit.py",)),
-    "FeedthroughGain": ("FeedthroughGain.py", ("cosim_testkit.py",)),
-    "OpaqueIntegrator": ("OpaqueIntegrator.py", ("cosim_testkit.py", "HeldIntegrator.py")),
+    "HeldIntegrator": ("HeldIntegrator.py", ("cosim_testkit.py",), ("--handle-state",)),
+    "FeedthroughGain": ("FeedthroughGain.py", ("cosim_testkit.py",), ("--handle-state",)),
+    "OpaqueIntegrator": ("OpaqueIntegrator.py", ("cosim_testkit.py", "HeldIntegrator.py"), ()),
 }
 
 
-def _digest(files):
-    h = hashlib.sha256()
+def _digest(files, options):
+    h = hashlib.sha256(" ".join(options).encode())
     for f in files:
         h.update(f.encode())
         h.update((HERE / f).read_bytes())
@@ -38,14 +39,14 @@ def build(dest):
         FMU name -> Path of the ``.fmu``.
     """
     out = {}
-    for name, (script, project) in SOURCES.items():
-        folder = Path(dest) / ("%s-%s" % (name, _digest((script,) + project)))
+    for name, (script, project, options) in SOURCES.items():
+        folder = Path(dest) / ("%s-%s" % (name, _digest((script,) + project, options)))
         fmu = folder / ("%s.fmu" % name)
         if not fmu.is_file():
             folder.mkdir(parents=True, exist_ok=True)
             subprocess.run(
                 [sys.executable, "-m", "pythonfmu", "build", "-f", script, "-d", str(folder),
-                 "--handle-state", *project],
+                 *options, *project],
                 cwd=HERE, check=True, capture_output=True, text=True,
             )
         out[name] = fmu
