@@ -54,8 +54,8 @@ def plot_scenario(path, title, runs, extra=None, dpi=110):
         (str, shown in the legend).
     extra : dict or None
         The sixth panel: ``{"title": str, "ylabel": str, "curves":
-        [(label, time (n,), values (n,)), ...]}``; None shows the outcomes
-        as text.
+        [(label, time (n,), values (n,)), ...]}``, or ``{"text": [str,
+        ...]}``; None shows the outcomes as text.
     dpi : int
         Resolution of the PNG.
 
@@ -69,7 +69,7 @@ def plot_scenario(path, title, runs, extra=None, dpi=110):
     if not runs:
         raise ValueError("plot_scenario needs at least one run")
     plt = _pyplot()
-    fig, axes = plt.subplots(3, 2, figsize=(10, 9), sharex=True)
+    fig, axes = plt.subplots(3, 2, figsize=(10, 10), sharex=True)
     flat = axes.ravel()
     for k, (name, ylabel) in enumerate(PANELS):
         ax = flat[k]
@@ -97,17 +97,20 @@ def plot_scenario(path, title, runs, extra=None, dpi=110):
         ax6.legend(fontsize=7, loc="upper right")
     else:
         ax6.axis("off")
-        lines = ["%s: %s" % (r["label"], r.get("outcome", "?")) for r in runs]
-        ax6.text(0.05, 0.6, "\n".join(lines), transform=ax6.transAxes, fontsize=10,
-                 va="top")
+        lines = (extra or {}).get("text") or [
+            "%s: %s" % (r["label"], r.get("outcome", "?")) for r in runs]
+        ax6.text(0.02, 0.95, "\n".join(lines), transform=ax6.transAxes, fontsize=9,
+                 va="top", family="monospace")
+        flat[3].tick_params(labelbottom=True)
+        flat[3].set_xlabel("t (s)")
     for ax in axes[-1]:
         ax.set_xlabel("t (s)")
-    axes[-1][1].tick_params(labelbottom=True)
     handles, labels = flat[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="upper center", ncol=min(4, len(labels)),
-               fontsize=8, bbox_to_anchor=(0.5, 0.955))
-    fig.suptitle(title, fontsize=11)
-    fig.tight_layout(rect=(0, 0, 1, 0.935 if len(labels) <= 4 else 0.91))
+    fig.suptitle(title, fontsize=10, y=0.995)
+    fig.legend(handles, labels, loc="upper center", ncol=2, fontsize=8,
+               bbox_to_anchor=(0.5, 0.952), frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.905))
+    fig.subplots_adjust(top=0.875)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi)

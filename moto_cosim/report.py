@@ -145,7 +145,7 @@ def _describe(sm):
 def _evidence_claims(summaries):
     """Claims beyond the outcome that the thesis makes, checked on the results.
 
-    Returns {scenario: [sentence, ...]} (holds or not, with numbers).
+    Returns {scenario: [(sentence, holds), ...]} (with the numbers).
     """
     out = {}
     a, b = summaries.get("ch3-state-feedback-set1"), summaries.get("ch3-state-feedback-set2")
@@ -153,13 +153,12 @@ def _evidence_claims(summaries):
         pa, pb = a["peak_abs_u"], b["peak_abs_u"]
         oa = a["peak_abs_state"]["psi_alpha"]
         ob = b["peak_abs_state"]["psi_alpha"]
-        holds = pb < pa
-        out["ch3-state-feedback-set2"] = [
+        holds = pb < pa and ob < oa
+        out["ch3-state-feedback-set2"] = [(
             "Set 2 against set 1 (thesis: less overshoot, smoother control): peak |u| "
-            "%s against %s, peak |psi_alpha| %s against %s rad/s -- %s." % (
+            "%s against %s 1/(m s), peak |psi_alpha| %s against %s rad/s -- %s." % (
                 _num(pb), _num(pa), _num(ob), _num(oa),
-                "holds" if holds else "does not hold"),
-        ]
+                "holds" if holds else "**does not hold**"), holds)]
     f, l_ = summaries.get("ch5-case2-forwarding"), summaries.get("ch5-case2-linear")
     if f and l_ and f["settling_time"] is not None and l_["settling_time"] is not None:
         holds = f["settling_time"] > l_["settling_time"]
@@ -169,8 +168,7 @@ def _evidence_claims(summaries):
                 _time(f["settling_time"]), _time(l_["settling_time"]),
                 "holds" if holds else "**does not hold: the forwarding controller settles "
                 "faster**"))
-        out["ch5-case2-forwarding"] = [sentence]
-        out["ch5-case2-linear"] = [sentence]
+        out["ch5-case2-forwarding"] = [(sentence, holds)]
     return out
 
 
@@ -180,7 +178,7 @@ def _alternative_runs():
     Returns a dict of measured facts (each a small dict).
     """
     from . import design, reference
-    from .scenarios import get_scenario, reference_setup
+    from .scenarios import Trajectory, get_scenario, reference_setup, summarize_trajectory
 
     out = {}
     # ch5 case 1: which linear controller falls from the thesis's initial state
@@ -203,12 +201,15 @@ def _alternative_runs():
     fw = dict(setup.loop.forwarding)
     fw["k3"] = THESIS["k3"]
     loop = reference.ClosedLoop(plant="reduced", controller="forwarding", forwarding=fw)
-    res = reference.simulate_continuous(loop, setup.x0, 60.0)
+    stop = 60.0
+    res = reference.simulate_continuous(loop, setup.x0, stop,
+                                        t_eval=np.linspace(0.0, stop, 6001))
     d = res.data
+    traj = Trajectory("printed k3", d["time"],
+                      np.column_stack([d[n] for n in model.STATE_NAMES]), d["u"],
+                      status={"failed": "error"}.get(res.status, res.status))
     out["printed-k3"] = {
-        "status": res.status,
-        "event_time": res.event_time,
-        "final_beta": float(d["beta"][-1]),
+        "outcome": summarize_trajectory(traj, stop)["outcome"],
         "max_abs_beta": float(np.max(np.abs(d["beta"]))),
         "final_time": float(d["time"][-1]),
     }
@@ -227,6 +228,31 @@ def _alternative_runs():
                         for n in model.STATE_NAMES}
     out["wiring"] = peaks
     return out
+
+
+def _transform_facts(x=(0.2, 0.3, 0.5, 1.0), u1=1.0):
+    """psi_alpha' and xi12' under the corrected and the printed (5.25).
+
+    At the state ``x`` and the new input ``u1`` (1/s^2): the corrected
+    transformation (``model.forwarding_input`` with u2 from (5.28)
+    corrected) must give psi_alpha' = u1 and xi12' = u2; the printed
+    (5.25), read as u1 = p / (c v cos(alpha)) (u - (g sin(alpha) + (1 + p
+    psi_beta sin(alpha)) cos(alpha) psi_beta v^2)) and solved for u, gives
+    another psi_alpha'.
+    """
+    params = model.Params()
+    beta, psi_b, alpha, psi_a = x
+    sec2 = 1.0 + math.tan(alpha) ** 2
+    u2 = sec2 * u1 + 2.0 * math.tan(alpha) * sec2 * psi_a ** 2
+    u = model.forwarding_input(x, u2, params)
+    dx = model.reduced_dynamics(0.0, x, u, params)
+    xi12_dot = 2.0 * math.tan(alpha) * sec2 * psi_a * dx[2] + sec2 * dx[3]
+    p, c, v, g = params.p, params.c, params.v, params.g
+    rest = g * math.sin(alpha) + (1 + p * psi_b * math.sin(alpha)) * math.cos(alpha) * psi_b * v * v
+    u_printed = c * v * math.cos(alpha) / p * u1 + rest
+    dx_printed = model.reduced_dynamics(0.0, x, u_printed, params)
+    return {"x": x, "u1": u1, "u2": u2, "psi_alpha_dot": dx[3], "xi12_dot": xi12_dot,
+            "psi_alpha_dot_printed": dx_printed[3]}
 
 
 def _linear_facts():
@@ -331,8 +357,8 @@ def _scenario_section(sm, extra, results_dir, link_base):
                "**does not hold**: the thesis expects %s, the co-simulation gives %s"
                % (" or ".join(sm["expected_outcomes"]), sm["outcome"]))
     lines.append("- **Claim:** %s." % verdict)
-    for sentence in extra.get(name, []):
-        lines.append("- %s" % sentence)
+    for sentence, _ in extra.get(name, []):
+        lines.append("- **Further claim:** %s" % sentence)
     if sm.get("partner_run"):
         p = sm["partner_run"]
         lines.append("- **Pair:** overlaid with %s (%s; settling %s, fall %s)." % (
@@ -344,11 +370,14 @@ def _scenario_section(sm, extra, results_dir, link_base):
     return lines
 
 
-def _failures_section(summaries, alt):
+def _failures_section(summaries, alt, extra):
     lines = ["## Where the thesis's claims do not hold", ""]
     failing = [sm for sm in summaries.values() if not sm["claim_holds"]]
-    if not failing:
+    further = [(name, text) for name, items in extra.items() for text, ok in items if not ok]
+    if not failing and not further:
         lines.append("Every scenario's outcome is one the thesis's claim allows.")
+    for name, text in further:
+        lines.append("- **%s**: %s" % (name, text))
     for sm in failing:
         lines.append("- **%s** (figure %s): the thesis says \"%s\" -- here the outcome is "
                      "**%s**: %s." % (sm["scenario"], ", ".join(sm["figures"]),
@@ -380,11 +409,13 @@ def _why(sm, alt):
                 "cannot keep the motorcycle up, with or without disturbance."
                 % (_num(sm["settings"]["x0"][1]), _num(sm["settings"]["x0"][3])))
     if name == "ch5-case4-forwarding":
-        return ("Why: with psi_alpha(0) = 114.65 rad/s the forwarding law asks for |u| = "
-                "%s 1/(m s) in the first step and the roll rate crosses the divergence "
-                "bound; the continuous reference diverges too. The footnote's reading "
-                "(ch5-case4b-forwarding, psi_alpha(0) = 5.0025 rad/s) stays bounded."
-                % _num(sm["peak_abs_u"]))
+        cont = (sm.get("reference") or {}).get("continuous") or {}
+        return ("Why: from psi_alpha(0) = 114.65 rad/s the forwarding law asks for |u| up "
+                "to %s 1/(m s) and the loop blows up within %s; the continuous reference "
+                "blows up too (%s: %s). The footnote's reading (ch5-case4b-forwarding, "
+                "psi_alpha(0) = 5.0025 rad/s) is the one under which the thesis's claim "
+                "holds." % (_num(sm["peak_abs_u"]), _time(sm["final_time"]),
+                            cont.get("outcome", "-"), cont.get("message", "-")))
     return ""
 
 
@@ -458,22 +489,31 @@ def _corrections_section(summaries, alt):
     item(4, "**Observer gains are compared by their poles.** The printed (3.13) places "
          "%s and (3.14) places %s -- both stable sets, as ours." % (
              _poles(facts["Ke_set1 (3.13)"]), _poles(facts["Ke_set2 (3.14)"])))
+    tf = _transform_facts()
     item(5, "**(5.25) inverted** to u = (p u1 - g sin(alpha) - (1 + p psi_beta "
-         "sin(alpha)) cos(alpha) psi_beta v^2) / (c v cos(alpha)), so that psi_alpha' = "
-         "u1; as printed the formula maps u to u1 and cannot be used as a control law.")
+         "sin(alpha)) cos(alpha) psi_beta v^2) / (c v cos(alpha)). At x = %s and u1 = %s "
+         "it gives psi_alpha' = %s (= u1, as the design needs); the printed formula "
+         "solved for u gives psi_alpha' = %s." % (
+             _num(tf["x"]), _num(tf["u1"]), _num(tf["psi_alpha_dot"], 12),
+             _num(tf["psi_alpha_dot_printed"])))
     item(6, "**xi12 = (1 + tan^2 alpha) psi_alpha and the corrected (5.28)** u2 = (1 + "
-         "tan^2 alpha) u1 + 2 tan(alpha) (1 + tan^2 alpha) psi_alpha^2: with them xi11' = "
-         "xi12 and xi12' = u2 exactly (the chain of integrators the design assumes).")
+         "tan^2 alpha) u1 + 2 tan(alpha) (1 + tan^2 alpha) psi_alpha^2: then xi11' = xi12 "
+         "and xi12' = u2 (at the state above, u2 = %s and xi12' = %s), the chain of "
+         "integrators the design assumes. As printed, (5.28) has D21 = 2 psi_alpha^2 "
+         "tan(alpha) (1 + tan^2 alpha), which is zero at the upright equilibrium, so it "
+         "cannot be inverted where the controller has to work." % (
+             _num(tf["u2"], 12), _num(tf["xi12_dot"], 12)))
     item(7, "**k2 enters as v1 = -k2 xi2.** eig(F2 - G2 k2) = %s (the poles P1); with "
          "+k2 they would be %s." % (_poles(facts["k2_minus"]), _poles(facts["k2_plus"])))
     item(8, "**F3 and k3 re-derived.** The printed k3 gives eig(F3 + G3 k3) = %s (one "
          "unstable) with our F3 and %s with the printed F3; ours gives %s. In the "
-         "nonlinear forwarding loop of chapter 5 case 2 the printed k3 gives: %s up to "
-         "t = %s s, final beta %s rad, max |beta| %s rad (with our k3 the case converges, "
-         "see ch5-case2-forwarding)." % (
+         "nonlinear forwarding loop of chapter 5 case 2 (continuous reference) the "
+         "printed k3 does not bring the yaw angle back: |beta| grows to %s rad by t = %s s "
+         "(outcome by our rules: %s); with our k3 the case converges "
+         "(ch5-case2-forwarding)." % (
              _poles(facts["k3_printed"]), _poles(facts["k3_printed_F3_printed"]),
-             _poles(facts["k3_ours"]), pk["status"], _num(pk["final_time"]),
-             _num(pk["final_beta"]), _num(pk["max_abs_beta"])))
+             _poles(facts["k3_ours"]), _num(pk["max_abs_beta"]), _num(pk["final_time"]),
+             pk["outcome"]))
     c4, c4b = summaries.get("ch5-case4-forwarding"), summaries.get("ch5-case4b-forwarding")
     if c4 and c4b:
         item(9, "**Chapter 5 case 4, two readings of psi_alpha(0).** 114.6497 rad/s (text): "
@@ -482,9 +522,11 @@ def _corrections_section(summaries, alt):
                  c4["outcome"], summaries.get("ch5-case4-linear", {}).get("outcome", "-"),
                  c4b["outcome"], summaries.get("ch5-case4b-linear", {}).get("outcome", "-")))
     item(10, "**Appendix C wiring of chapter 4 cases 1 and 2:** dv enters only through w4 "
-         "= (c/p) dv + 0.1 w2, the plant's speed stays v. Reading dv as a real speed "
-         "change instead (case 1, continuous reference, max |x_i| after t = 5 s): "
-         "%s with the Appendix C wiring, %s with the speed change." % (
+         "= (c/p) dv + 0.1 w2, the plant's speed stays v (ch4-case1, ch4-case2). If dv "
+         "also changed the plant's speed, the peaks would change by at most %.1f%% (case "
+         "1, continuous reference, max |x_i| after t = 5 s): %s with the Appendix C "
+         "wiring, %s with dv also a speed change." % (
+             100 * max(abs(w["speed"][k] - v) / v for k, v in w["appendix-c"].items()),
              ", ".join("%s %s" % (k, _num(v, 3)) for k, v in w["appendix-c"].items()),
              ", ".join("%s %s" % (k, _num(v, 3)) for k, v in w["speed"].items())))
     return rows
@@ -527,7 +569,10 @@ def render_report(summaries, results_dir, link_base=None):
         "%g) to the end." % (CONVERGED_TOL, 100 * CONVERGED_FRACTION, SETTLING_FRACTION,
                              SETTLING_FLOOR),
         "",
-        "**%d of %d scenarios behave as the thesis claims.**" % (holds, len(summaries)),
+        "**In %d of %d scenarios the outcome is the one the thesis claims**; %d further "
+        "claim(s) checked on the results do not hold (listed below)." % (
+            holds, len(summaries),
+            sum(1 for items in extra.values() for _, ok in items if not ok)),
         "",
     ]
     if missing:
@@ -539,7 +584,7 @@ def render_report(summaries, results_dir, link_base=None):
     ]
     lines += [_table_row(sm) for sm in summaries.values()]
     lines.append("")
-    lines += _failures_section(summaries, alt)
+    lines += _failures_section(summaries, alt, extra)
     lines.append("")
     for chapter in (3, 4, 5):
         group = [sm for sm in summaries.values() if sm["chapter"] == chapter]

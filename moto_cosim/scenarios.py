@@ -1252,13 +1252,6 @@ def _plot_outputs(scenario):
     return out
 
 
-_COSIM_STATUS = {
-    "completed": "completed",
-    "fell": "fell",
-    "diverged": "diverged",
-    "error": "error",
-    "interrupted": "interrupted",
-}
 
 
 def _cosim_trajectory(result):
@@ -1269,10 +1262,12 @@ def _cosim_trajectory(result):
     states = np.column_stack([data["plant." + n] for n in model.STATE_NAMES])
     signals_ = {n: np.asarray(data[n]) for n in names if n.split(".")[0] in
                 ("observer", "disturbance") or n.endswith("_meas")}
-    status = _COSIM_STATUS.get(result.status, "error")
-    message = str(getattr(result, "message", "") or "")
-    if status == "fell" and "diverged" in message:
-        status = "diverged"
+    message = str(result.message or "")
+    status = result.status
+    if status == "discarded":
+        # the plant discards a step when it diverges (its flag 'diverged')
+        diverged = "plant.diverged" in names and bool(data["plant.diverged"][-1])
+        status = "diverged" if diverged or "diverged" in message else "error"
     return Trajectory("co-simulation", data["time"], states, data["controller.u"],
                       status=status, message=message, signals=signals_)
 
@@ -1398,7 +1393,7 @@ def run_scenario(scenario, step=None, stop=None, algorithm="sampled", overrides=
     wall = {}
     t = _time.perf_counter()
     result = master.simulate(system, stop_time=stop, step=step, algorithm=algorithm,
-                             outputs=_plot_outputs(s))
+                             outputs=_plot_outputs(s), on_error="return")
     wall["cosim"] = _time.perf_counter() - t
     cosim = _cosim_trajectory(result)
 
@@ -1629,7 +1624,29 @@ def write_figure(run, path, partner=None):
         s.name if partner is None else s.name.rsplit("-", 1)[0],
         ", ".join(s.figures), s.title if partner is None else
         s.title.split(", ", 1)[1], run.algorithm, run.step, outcome)
-    return plots.plot_scenario(path, title, runs, extra=_extra_panel(run))
+    extra = _extra_panel(run)
+    if extra is None:
+        text = []
+        for r, item in zip(pair, runs):
+            sm = r.summary
+            ref = sm["reference"]["continuous"]
+            text += ["%s" % item["label"],
+                     "  outcome        %s" % sm["outcome"],
+                     "  settling time  %s" % _fmt_time(sm["settling_time"]),
+                     "  fall time      %s" % _fmt_time(sm["fall_time"]),
+                     "  peak |u|       %.4g 1/(m s)" % (sm["peak_abs_u"] or 0.0),
+                     "  reference      %s" % (ref["outcome"] if ref else "skipped"),
+                     "  max |x - x_ref| %s" % _max_error(sm["max_abs_error_vs_continuous"]),
+                     ""]
+        extra = {"text": text}
+    return plots.plot_scenario(path, title, runs, extra=extra)
+
+
+def _max_error(errors):
+    if not errors:
+        return "-"
+    values = [v for v in errors.values() if v is not None]
+    return "%.3g" % max(values) if values else "-"
 
 
 def write_run(run, out_dir, partner=None):
