@@ -132,4 +132,8 @@ def main(argv=None):
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    # run the canonical module's main: the handlers raise moto_cosim.cli.UsageError,
+    # which is not the class of this copy of the module when run as __main__
+    from moto_cosim.cli import main as _main
+
+    sys.exit(_main())

@@ -622,7 +622,7 @@ class Trajectory:
         object.__setattr__(self, "u", u)
 
 
-def _outcome(traj, stop):
+def _outcome(traj, stop, step=None):
     """(outcome, fall_time) of a trajectory under the rules of the module."""
     import numpy as np
 
@@ -636,7 +636,8 @@ def _outcome(traj, stop):
     if traj.status == "fell" or (len(fallen) and (not len(big) or fallen[0] <= big[0])):
         if len(fallen):
             return "fell", float(t[fallen[0]])
-        return "fell", float(t[-1])
+        # the plant discarded the step in which it fell: the end of that step
+        return "fell", float(t[-1] + (step or 0.0))
     if traj.status == "diverged" or len(big):
         return "diverged", None
     if traj.status != "completed" or len(t) == 0:
@@ -677,7 +678,7 @@ def settling_time(time, states):
     return float(t[last + 1])
 
 
-def summarize_trajectory(traj, stop):
+def summarize_trajectory(traj, stop, step=None):
     """Outcome metrics of one run.
 
     Parameters
@@ -686,6 +687,11 @@ def summarize_trajectory(traj, stop):
         The run.
     stop : float
         The stop time it was asked to reach, s.
+    step : float or None
+        The macro step, s: when the simulator stopped because the plant
+        fell inside a step it discarded (status ``'fell'``, no recorded
+        sample with ``|alpha| >= FALL_ANGLE - 1e-3``), ``fall_time`` is the
+        end of that step, ``t[-1] + step``.
 
     Returns
     -------
@@ -698,7 +704,7 @@ def summarize_trajectory(traj, stop):
     """
     import numpy as np
 
-    outcome, fall_time = _outcome(traj, stop)
+    outcome, fall_time = _outcome(traj, stop, step)
     settle = None
     if outcome in ("converged", "bounded"):
         settle = settling_time(traj.time, traj.states)
@@ -1438,7 +1444,7 @@ def summarize_run(run):
     ``units``.
     """
     s = run.scenario
-    metrics = summarize_trajectory(run.cosim, run.stop)
+    metrics = summarize_trajectory(run.cosim, run.stop, run.step)
     connected = (["dv"] if s.use_dv else []) + (
         ["w1", "w2", "w3", "w4"] if s.use_w else []) + (
         ["n1", "n2", "n3", "n4"] if s.use_n else [])
@@ -1486,7 +1492,7 @@ def summarize_run(run):
             continue
         cmp = compare_trajectories(run.cosim, traj, run.step)
         out[key] = {n: cmp[n] for n in model.STATE_NAMES}
-        m = summarize_trajectory(traj, run.stop)
+        m = summarize_trajectory(traj, run.stop, run.step)
         m["max_abs_error_u"] = cmp["u"]
         m["common_end"] = cmp["common_end"]
         refs[label] = m
@@ -1502,7 +1508,8 @@ def summarize_run(run):
     out["rules"] = {
         "converged": "every |state| < %g over the last %g%% of the run"
         % (CONVERGED_TOL, 100 * CONVERGED_FRACTION),
-        "fell": "|alpha| reached pi/2 (plant step discarded) or >= pi/2 - 1e-3",
+        "fell": "|alpha| reached pi/2 (plant step discarded) or >= pi/2 - 1e-3; "
+        "fall_time = first sample beyond that, or the end of the discarded step",
         "diverged": "a state not finite, |psi_beta| or |psi_alpha| beyond the plant's "
         "bound, or |state| > %g" % DIVERGENCE_BOUND,
         "bounded": "completed, finite, not converged",

@@ -261,3 +261,107 @@ def test_compare_on_the_common_span():
     cmp = compare_trajectories(a, b, 0.01)
     assert cmp["common_end"] == pytest.approx(4.99)
     assert [cmp[n] for n in model.STATE_NAMES] == pytest.approx([0.01, 0.02, 0.03, 0.04])
+
+
+# ---------------------------------------------------------------- runs (FMUs)
+
+
+@pytest.fixture(scope="module")
+def smoke_runs(fmus, tmp_path_factory):
+    """``moto-cosim run --all --stop 0.2`` into a temporary folder."""
+    from moto_cosim import cli
+
+    out = tmp_path_factory.mktemp("results")
+    assert cli.main(["run", "--all", "--stop", "0.2", "--out", str(out)]) == 0
+    return out
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_every_scenario_runs_and_writes_its_files(smoke_runs, name):
+    folder = smoke_runs / name
+    for f in ("result.csv", "system.ssd", "%s.png" % name, "summary.json"):
+        assert (folder / f).stat().st_size > 0, f
+    sm = json.loads((folder / "summary.json").read_text())
+    for key in ("outcome", "fall_time", "settling_time", "peak_abs_u", "final_state",
+                "max_abs_error_vs_continuous", "max_abs_error_vs_sampled"):
+        assert key in sm
+    assert sm["outcome"] in scenarios.OUTCOMES
+    assert set(sm["max_abs_error_vs_continuous"]) == set(model.STATE_NAMES)
+    # the sampled reference is the discrete-equivalent loop of the 'sampled'
+    # coupling: the co-simulation agrees with it to round-off
+    assert max(sm["max_abs_error_vs_sampled"].values()) < 1e-9
+    rows = (folder / "result.csv").read_text().splitlines()
+    assert rows[0].split(",")[:2] == ["time", "plant.beta"]
+    last = float(rows[-1].split(",")[0])
+    if sm["outcome"] == "fell":
+        assert last == pytest.approx(sm["final_time"])
+    else:
+        assert len(rows) == 202 and last == pytest.approx(0.2)
+        assert sm["final_state"]["alpha"] == pytest.approx(float(rows[-1].split(",")[3]))
+
+
+def test_system_file_describes_the_scenario(smoke_runs):
+    from moto_cosim import ssp
+
+    system = ssp.read_system(smoke_runs / "ch3-observer-set2-ii" / "system.ssd")
+    assert list(system.components) == ["plant", "controller", "observer"]
+    plant = system.components["plant"].parameters
+    assert plant["model"] == "linear" and float(plant["alpha0"]) == 0.1
+    obs = system.components["observer"].parameters
+    assert float(obs["beta_hat0"]) == pytest.approx(-0.1)
+    assert float(obs["psi_beta_hat0"]) == pytest.approx(0.1)
+    ends = {c.end: c.start for c in system.connections}
+    assert ends["controller.alpha"] == "observer.alpha_hat"
+    assert ends["observer.y2"] == "plant.alpha"
+
+
+@pytest.mark.parametrize(
+    "name,outcome",
+    [
+        ("ch3-state-feedback-set2-nonlinear", "converged"),
+        ("ch4-case4", "fell"),
+        ("ch5-case2-forwarding", "converged"),
+    ],
+)
+def test_cosimulation_agrees_with_the_monolithic_reference(fmus, name, outcome):
+    run = scenarios.run_scenario(name)
+    sm = run.summary
+    cont, samp = sm["reference"]["continuous"], sm["reference"]["sampled"]
+    assert sm["outcome"] == cont["outcome"] == samp["outcome"] == outcome
+    # the sampled loop is the same discrete-time system: same grid, same times
+    assert sm["settling_time"] == samp["settling_time"]
+    assert sm["fall_time"] == samp["fall_time"]
+    # the continuous loop: within a few macro steps (h = 1 ms)
+    if outcome == "converged":
+        assert sm["settling_time"] == pytest.approx(cont["settling_time"], abs=0.02)
+        assert max(sm["max_abs_error_vs_continuous"].values()) < 0.01
+    else:
+        assert sm["fall_time"] == pytest.approx(cont["fall_time"], abs=2e-3)
+        assert sm["settling_time"] is None and cont["settling_time"] is None
+
+
+def test_overrides_reach_both_the_fmus_and_the_reference(fmus):
+    run = scenarios.run_scenario(
+        "ch3-state-feedback-set2", stop=1.0,
+        overrides=["plant.alpha0=0.2", "controller.K1=-12", "plant.substeps=2"])
+    assert run.cosim.states[0, 2] == 0.2 and run.sampled.states[0, 2] == 0.2
+    assert run.system.components["controller"].parameters["K1"] == -12.0
+    assert max(run.summary["max_abs_error_vs_sampled"].values()) < 1e-12
+    assert run.summary["settings"]["overrides"] == {
+        "controller.K1": -12.0, "plant.alpha0": 0.2, "plant.substeps": 2}
+
+
+def test_override_without_reference_counterpart_skips_it(fmus):
+    run = scenarios.run_scenario("ch5-case2-forwarding", stop=0.1,
+                                 overrides={"plant": {"v": 9.0}})
+    assert run.continuous is None and run.sampled is None
+    assert run.summary["max_abs_error_vs_continuous"] is None
+    assert "controller.v = 10.0 differs from plant.v = 9.0" in run.reference_note
+
+
+def test_fall_inside_a_discarded_step():
+    # the plant discarded the step [0.05, 0.06] in which it fell
+    x = np.zeros((6, 4))
+    x[:, 2] = np.linspace(1.0, 1.5, 6)
+    sm = summarize_trajectory(_traj(x, status="fell"), 10.0, step=0.01)
+    assert sm["outcome"] == "fell" and sm["fall_time"] == pytest.approx(0.06)

@@ -1,0 +1,106 @@
+"""Tests of the ``moto-cosim list``, ``run`` and ``report`` command lines."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from moto_cosim import cli, scenarios
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def test_list_prints_one_line_per_scenario(capsys):
+    assert cli.main(["list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == len(scenarios.SCENARIOS) == 22
+    assert [line.split()[0] for line in lines] == scenarios.scenario_names()
+
+
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["run", "ch9-case9"], "unknown scenario 'ch9-case9'"),
+        (["run"], "give a scenario name"),
+        (["run", "ch4-case1", "--all"], "not both"),
+        (["run", "ch4-case1", "--set", "controller.K9=1"],
+         "unknown parameter 'K9' of controller 'HinfController'"),
+        (["run", "ch4-case1", "--set", "observer.Ke11=1"],
+         "scenario 'ch4-case1' has no component 'observer'"),
+        (["run", "ch4-case1", "--set", "plant.alpha0=abc"], "value 'abc' is not a number"),
+        (["run", "ch4-case1", "--set", "plant.model=3"], "parameter 'model' is a String"),
+        (["run", "ch4-case1", "--set", "plant.substeps=2.5"], "is an Integer"),
+        (["run", "ch4-case1", "--set", "K1=1"], "expected COMPONENT.PARAM=VALUE"),
+        (["run", "ch4-case1", "--step", "-0.01"], "'-0.01' must be a positive finite number"),
+        (["run", "ch4-case1", "--step", "abc"], "'abc' is not a number"),
+        (["run", "ch4-case1", "--stop", "1", "--step", "0.3"],
+         "not a whole number of steps"),
+        (["run", "ch4-case1", "--algorithm", "euler"], "invalid choice: 'euler'"),
+    ],
+)
+def test_bad_arguments_exit_2_with_one_line(fmus, capsys, argv, message):
+    try:
+        status = cli.main(argv)
+    except SystemExit as exc:  # argparse's own errors
+        status = exc.code
+    err = capsys.readouterr().err
+    assert status == 2
+    assert message in err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_error_exit_status_of_the_process(fmus, tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "moto_cosim.cli", "run", "ch3-state-feedback-set1",
+         "--set", "plant.nope=1", "--out", str(tmp_path)],
+        cwd=REPO, capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        "moto-cosim run: error: --set plant.nope: unknown parameter 'nope' of plant "
+        "'MotorcyclePlant' (its parameters are " + proc.stderr.split("(its parameters are ")[1]
+        .strip()]
+    assert "Traceback" not in proc.stderr
+    assert not any(tmp_path.iterdir())  # nothing ran
+
+
+def test_run_json_prints_the_summary(fmus, tmp_path, capsys):
+    assert cli.main(["run", "ch4-case4", "--json", "--step", "0.002", "--out",
+                     str(tmp_path)]) == 0
+    captured = capsys.readouterr()
+    sm = json.loads(captured.out)
+    assert sm["scenario"] == "ch4-case4" and sm["outcome"] == "fell"
+    assert sm["settings"]["step"] == 0.002
+    assert sm["fall_time"] == pytest.approx(0.316, abs=0.01)  # thesis fig. 4.10: falls
+    assert "results written to %s" % tmp_path in captured.err
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "ch4-case4.png", "result.csv", "summary.json", "system.ssd"]
+
+
+def test_report_runs_on_the_committed_results(tmp_path, capsys):
+    results = REPO / "results"
+    summaries = sorted(results.glob("*/summary.json"))
+    assert len(summaries) == len(scenarios.SCENARIOS)
+    out = tmp_path / "REPORT.md"
+    assert cli.main(["report", "--results", str(results), "--out", str(out)]) == 0
+    text = out.read_text()
+    for name in scenarios.SCENARIOS:
+        assert "### %s" % name in text
+    assert "does not hold" in text
+    # figure links point at the committed figures, relative to the report
+    assert "ch5-case1-forwarding/ch5-case1-forwarding.png)" in text
+    # the committed report is the one these summaries give (its scenario table)
+    committed = (results / "REPORT.md").read_text()
+
+    def table(md):
+        return [line for line in md.splitlines() if line.startswith("| [ch")]
+
+    assert len(table(text)) == 22
+    assert table(committed) == table(text)
+
+
+def test_report_without_results_is_a_usage_error(tmp_path, capsys):
+    assert cli.main(["report", "--results", str(tmp_path)]) == 2
+    assert "no scenario summaries under" in capsys.readouterr().err
