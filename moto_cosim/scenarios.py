@@ -622,7 +622,7 @@ class Trajectory:
         object.__setattr__(self, "u", u)
 
 
-def _outcome(traj, stop):
+def _outcome(traj, stop, step=None):
     """(outcome, fall_time) of a trajectory under the rules of the module."""
     import numpy as np
 
@@ -636,7 +636,8 @@ def _outcome(traj, stop):
     if traj.status == "fell" or (len(fallen) and (not len(big) or fallen[0] <= big[0])):
         if len(fallen):
             return "fell", float(t[fallen[0]])
-        return "fell", float(t[-1])
+        # the plant discarded the step in which it fell: the end of that step
+        return "fell", float(t[-1] + (step or 0.0))
     if traj.status == "diverged" or len(big):
         return "diverged", None
     if traj.status != "completed" or len(t) == 0:
@@ -677,7 +678,7 @@ def settling_time(time, states):
     return float(t[last + 1])
 
 
-def summarize_trajectory(traj, stop):
+def summarize_trajectory(traj, stop, step=None):
     """Outcome metrics of one run.
 
     Parameters
@@ -686,6 +687,11 @@ def summarize_trajectory(traj, stop):
         The run.
     stop : float
         The stop time it was asked to reach, s.
+    step : float or None
+        The macro step, s: when the simulator stopped because the plant
+        fell inside a step it discarded (status ``'fell'``, no recorded
+        sample with ``|alpha| >= FALL_ANGLE - 1e-3``), ``fall_time`` is the
+        end of that step, ``t[-1] + step``.
 
     Returns
     -------
@@ -698,7 +704,7 @@ def summarize_trajectory(traj, stop):
     """
     import numpy as np
 
-    outcome, fall_time = _outcome(traj, stop)
+    outcome, fall_time = _outcome(traj, stop, step)
     settle = None
     if outcome in ("converged", "bounded"):
         settle = settling_time(traj.time, traj.states)
@@ -1252,13 +1258,6 @@ def _plot_outputs(scenario):
     return out
 
 
-_COSIM_STATUS = {
-    "completed": "completed",
-    "fell": "fell",
-    "diverged": "diverged",
-    "error": "error",
-    "interrupted": "interrupted",
-}
 
 
 def _cosim_trajectory(result):
@@ -1269,10 +1268,12 @@ def _cosim_trajectory(result):
     states = np.column_stack([data["plant." + n] for n in model.STATE_NAMES])
     signals_ = {n: np.asarray(data[n]) for n in names if n.split(".")[0] in
                 ("observer", "disturbance") or n.endswith("_meas")}
-    status = _COSIM_STATUS.get(result.status, "error")
-    message = str(getattr(result, "message", "") or "")
-    if status == "fell" and "diverged" in message:
-        status = "diverged"
+    message = str(result.message or "")
+    status = result.status
+    if status == "discarded":
+        # the plant discards a step when it diverges (its flag 'diverged')
+        diverged = "plant.diverged" in names and bool(data["plant.diverged"][-1])
+        status = "diverged" if diverged or "diverged" in message else "error"
     return Trajectory("co-simulation", data["time"], states, data["controller.u"],
                       status=status, message=message, signals=signals_)
 
@@ -1398,7 +1399,7 @@ def run_scenario(scenario, step=None, stop=None, algorithm="sampled", overrides=
     wall = {}
     t = _time.perf_counter()
     result = master.simulate(system, stop_time=stop, step=step, algorithm=algorithm,
-                             outputs=_plot_outputs(s))
+                             outputs=_plot_outputs(s), on_error="return")
     wall["cosim"] = _time.perf_counter() - t
     cosim = _cosim_trajectory(result)
 
@@ -1443,7 +1444,7 @@ def summarize_run(run):
     ``units``.
     """
     s = run.scenario
-    metrics = summarize_trajectory(run.cosim, run.stop)
+    metrics = summarize_trajectory(run.cosim, run.stop, run.step)
     connected = (["dv"] if s.use_dv else []) + (
         ["w1", "w2", "w3", "w4"] if s.use_w else []) + (
         ["n1", "n2", "n3", "n4"] if s.use_n else [])
@@ -1491,7 +1492,7 @@ def summarize_run(run):
             continue
         cmp = compare_trajectories(run.cosim, traj, run.step)
         out[key] = {n: cmp[n] for n in model.STATE_NAMES}
-        m = summarize_trajectory(traj, run.stop)
+        m = summarize_trajectory(traj, run.stop, run.step)
         m["max_abs_error_u"] = cmp["u"]
         m["common_end"] = cmp["common_end"]
         refs[label] = m
@@ -1507,7 +1508,8 @@ def summarize_run(run):
     out["rules"] = {
         "converged": "every |state| < %g over the last %g%% of the run"
         % (CONVERGED_TOL, 100 * CONVERGED_FRACTION),
-        "fell": "|alpha| reached pi/2 (plant step discarded) or >= pi/2 - 1e-3",
+        "fell": "|alpha| reached pi/2 (plant step discarded) or >= pi/2 - 1e-3; "
+        "fall_time = first sample beyond that, or the end of the discarded step",
         "diverged": "a state not finite, |psi_beta| or |psi_alpha| beyond the plant's "
         "bound, or |state| > %g" % DIVERGENCE_BOUND,
         "bounded": "completed, finite, not converged",
@@ -1629,7 +1631,29 @@ def write_figure(run, path, partner=None):
         s.name if partner is None else s.name.rsplit("-", 1)[0],
         ", ".join(s.figures), s.title if partner is None else
         s.title.split(", ", 1)[1], run.algorithm, run.step, outcome)
-    return plots.plot_scenario(path, title, runs, extra=_extra_panel(run))
+    extra = _extra_panel(run)
+    if extra is None:
+        text = []
+        for r, item in zip(pair, runs):
+            sm = r.summary
+            ref = sm["reference"]["continuous"]
+            text += ["%s" % item["label"],
+                     "  outcome        %s" % sm["outcome"],
+                     "  settling time  %s" % _fmt_time(sm["settling_time"]),
+                     "  fall time      %s" % _fmt_time(sm["fall_time"]),
+                     "  peak |u|       %.4g 1/(m s)" % (sm["peak_abs_u"] or 0.0),
+                     "  reference      %s" % (ref["outcome"] if ref else "skipped"),
+                     "  max |x - x_ref| %s" % _max_error(sm["max_abs_error_vs_continuous"]),
+                     ""]
+        extra = {"text": text}
+    return plots.plot_scenario(path, title, runs, extra=extra)
+
+
+def _max_error(errors):
+    if not errors:
+        return "-"
+    values = [v for v in errors.values() if v is not None]
+    return "%.3g" % max(values) if values else "-"
 
 
 def write_run(run, out_dir, partner=None):
