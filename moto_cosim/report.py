@@ -121,7 +121,7 @@ def _describe(sm):
     o = sm["outcome"]
     peak = sm.get("peak_abs_state") or {}
     if o == "fell":
-        return "the motorcycle falls (|alpha| reaches pi/2) at t = %s; peak |u| = %s" % (
+        return "the motorcycle falls (|alpha| reaches pi/2 - 1e-3) at t = %s; peak |u| = %s" % (
             _time(sm["fall_time"]), _num(sm["peak_abs_u"]))
     if o == "diverged":
         return ("the loop diverges at t = %s (%s); peak |u| = %s"
@@ -195,6 +195,15 @@ def _alternative_runs():
         res = reference.simulate_continuous(loop, setup.x0, s.stop)
         rows.append((label, res.status, res.event_time))
     out["ch5-case1-linear-controllers"] = rows
+    # the linear controller of chapter 5 without disturbance or noise
+    out["undisturbed"] = {}
+    for name in ("ch5-case3-linear", "ch5-case4-linear", "ch5-case4b-linear"):
+        s = get_scenario(name)
+        setup = reference_setup(s)
+        loop = reference.ClosedLoop(plant="reduced", controller="state-feedback",
+                                    K=setup.loop.K)
+        res = reference.simulate_continuous(loop, setup.x0, s.stop)
+        out["undisturbed"][name] = (res.status, res.event_time)
     # ERRATA 8: the printed k3 in the forwarding loop, case 2
     s = get_scenario("ch5-case2-forwarding")
     setup = reference_setup(s)
@@ -324,7 +333,7 @@ def _scenario_section(sm, extra, results_dir, link_base):
                  % ("nonlinear (2.2)" if st["plant"] == "reduced" else "linearized (2.5)",
                     st["controller"], st["gains"],
                     ", observer %s" % st["observer"] if st["observer"] else "",
-                    _num(st["x0"]),
+                    _num(st["x0"], 7),
                     ", xhat0 = %s" % _num(st["xhat0"]) if st["xhat0"] else "",
                     st["profile"],
                     " (connected: %s)" % ", ".join(st["connected"]) if st["connected"] else "",
@@ -376,8 +385,6 @@ def _failures_section(summaries, alt, extra):
     further = [(name, text) for name, items in extra.items() for text, ok in items if not ok]
     if not failing and not further:
         lines.append("Every scenario's outcome is one the thesis's claim allows.")
-    for name, text in further:
-        lines.append("- **%s**: %s" % (name, text))
     for sm in failing:
         lines.append("- **%s** (figure %s): the thesis says \"%s\" -- here the outcome is "
                      "**%s**: %s." % (sm["scenario"], ", ".join(sm["figures"]),
@@ -385,6 +392,8 @@ def _failures_section(summaries, alt, extra):
         why = _why(sm, alt)
         if why:
             lines.append("  %s" % why)
+    for name, text in further:
+        lines.append("- **%s**: %s" % (name, text))
     return lines
 
 
@@ -404,10 +413,16 @@ def _why(sm, alt):
                 "initial state, monolithic runs of the nonlinear plant give: %s. The "
                 "linear controller blows up as the thesis says only with pole set 1." % text)
     if name.endswith("-linear") and sm["outcome"] in ("fell", "diverged"):
-        return ("Why: the linear pole-placement law is local (as chapters 3 and 4 say "
-                "themselves); from psi_beta(0) = %s 1/m and psi_alpha(0) = %s rad/s it "
-                "cannot keep the motorcycle up, with or without disturbance."
-                % (_num(sm["settings"]["x0"][1]), _num(sm["settings"]["x0"][3])))
+        quiet = alt.get("undisturbed", {}).get(name)
+        text = ("Why: the linear pole-placement law is local (as chapters 3 and 4 say "
+                "themselves) and psi_beta(0) = %s 1/m, psi_alpha(0) = %s rad/s are far "
+                "outside its domain of attraction"
+                % (_num(sm["settings"]["x0"][1]), _num(sm["settings"]["x0"][3], 7)))
+        if quiet:
+            text += ("; without any disturbance or noise the monolithic loop from the same "
+                     "x0 gives: %s%s" % (quiet[0], "" if quiet[1] is None
+                                         else " at %.3f s" % quiet[1]))
+        return text + "."
     if name == "ch5-case4-forwarding":
         cont = (sm.get("reference") or {}).get("continuous") or {}
         return ("Why: from psi_alpha(0) = 114.65 rad/s the forwarding law asks for |u| up "
@@ -415,7 +430,8 @@ def _why(sm, alt):
                 "blows up too (%s: %s). The footnote's reading (ch5-case4b-forwarding, "
                 "psi_alpha(0) = 5.0025 rad/s) is the one under which the thesis's claim "
                 "holds." % (_num(sm["peak_abs_u"]), _time(sm["final_time"]),
-                            cont.get("outcome", "-"), cont.get("message", "-")))
+                            cont.get("outcome", "-"),
+                            cont.get("message", "-").split(": ", 1)[-1]))
     return ""
 
 
@@ -563,7 +579,7 @@ def render_report(summaries, results_dir, link_base=None):
         "coupling does).",
         "",
         "Rules: *converged* = every |state| < %g over the last %g%% of the run; *fell* = "
-        "|alpha| reached pi/2; *diverged* = a state became non-finite or |psi_beta|, "
+        "|alpha| reached pi/2 - 1e-3; *diverged* = a state became non-finite or |psi_beta|, "
         "|psi_alpha| crossed the plant's bound (1e3); *bounded* = none of these. "
         "Settling time = the time after which every state stays within max(%g max|x_i|, "
         "%g) to the end." % (CONVERGED_TOL, 100 * CONVERGED_FRACTION, SETTLING_FRACTION,

@@ -13,8 +13,10 @@ overlays both, as the thesis's figures do.
 
 Outcome and settling time (the rules of :func:`summarize_trajectory`):
 
-* ``fell`` -- the plant reported a fall (``|alpha|`` reached pi/2) or the
-  trajectory reaches ``|alpha| >= FALL_ANGLE - 1e-3``;
+* ``fell`` -- the plant reported a fall (``|alpha|`` reached its
+  ``fall_angle``, set to :data:`FALL_THRESHOLD` = pi/2 - 1e-3 in every
+  scenario, the fall event of the monolithic reference) or the trajectory
+  reaches ``|alpha| >= FALL_THRESHOLD``;
 * ``diverged`` -- a state became non-finite or exceeded
   :data:`DIVERGENCE_BOUND` in magnitude, or the simulator reported a
   divergence;
@@ -31,12 +33,22 @@ motorcycle fell).
 """
 
 import copy
+import csv
 import functools
+import json
 import math
 import os
+import sys
+import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
-from . import model
+import numpy as np
+
+from . import model, signals
+
+# design (cvxpy), build, ssp, master (fmpy) and reference (scipy) are
+# imported where they are needed, so that ``moto-cosim list`` stays fast.
 
 __all__ = [
     "Scenario",
@@ -50,8 +62,33 @@ __all__ = [
     "SETTLING_FRACTION",
     "SETTLING_FLOOR",
     "DIVERGENCE_BOUND",
+    "FALL_THRESHOLD",
     "get_scenario",
     "scenario_names",
+    "Trajectory",
+    "settling_time",
+    "summarize_trajectory",
+    "compare_trajectories",
+    "fmu_names",
+    "scenario_gains",
+    "component_parameters",
+    "connections",
+    "parse_overrides",
+    "validate_overrides",
+    "effective_parameters",
+    "ReferenceSetup",
+    "reference_setup",
+    "check_grid",
+    "fmu_files",
+    "to_system",
+    "ScenarioRun",
+    "run_scenario",
+    "summarize_run",
+    "write_csv",
+    "write_figure",
+    "write_run",
+    "cli_list",
+    "cli_run",
 ]
 
 #: Component names, the same in every scenario.
@@ -70,6 +107,10 @@ SETTLING_FRACTION = 0.02
 SETTLING_FLOOR = 1e-3
 #: |state| above which a trajectory counts as diverged (state units).
 DIVERGENCE_BOUND = 1e3
+#: |alpha| at which the motorcycle counts as fallen, rad: the plant FMU's
+#: ``fall_angle`` in every scenario and the fall event of the monolithic
+#: reference (``moto_cosim.reference.FALL_THRESHOLD``).
+FALL_THRESHOLD = model.FALL_ANGLE - 1e-3
 
 _PLANT_MODELS = ("linear", "reduced")
 _CONTROLLERS = ("state-feedback", "hinf", "forwarding")
@@ -206,11 +247,6 @@ class Scenario:
         if self.observer_error is None:
             return None
         return tuple(a - b for a, b in zip(self.x0, self.observer_error))
-
-    @property
-    def measured(self):
-        """True when the controller reads the plant's noisy measurements."""
-        return self.use_n
 
     def line(self):
         """One line for ``moto-cosim list``."""
@@ -612,8 +648,6 @@ class Trajectory:
     signals: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        import numpy as np
-
         time = np.asarray(self.time, dtype=float).reshape(-1)
         states = np.asarray(self.states, dtype=float).reshape(len(time), 4)
         u = np.asarray(self.u, dtype=float).reshape(len(time))
@@ -624,13 +658,11 @@ class Trajectory:
 
 def _outcome(traj, stop, step=None):
     """(outcome, fall_time) of a trajectory under the rules of the module."""
-    import numpy as np
-
     x = traj.states
     t = traj.time
     finite = np.all(np.isfinite(x), axis=1)
     alpha = np.where(finite, np.abs(x[:, 2]), np.inf)
-    fallen = np.nonzero(alpha >= model.FALL_ANGLE - 1e-3)[0]
+    fallen = np.nonzero(alpha >= FALL_THRESHOLD)[0]
     big = np.nonzero(~finite | np.any(np.abs(np.where(np.isfinite(x), x, np.inf))
                                       > DIVERGENCE_BOUND, axis=1))[0]
     if traj.status == "fell" or (len(fallen) and (not len(big) or fallen[0] <= big[0])):
@@ -662,8 +694,6 @@ def settling_time(time, states):
     states : array_like, shape (n, m)
         The states (any units; each column has its own band).
     """
-    import numpy as np
-
     t = np.asarray(time, dtype=float)
     x = np.abs(np.asarray(states, dtype=float))
     if len(t) == 0 or not np.all(np.isfinite(x)):
@@ -690,7 +720,7 @@ def summarize_trajectory(traj, stop, step=None):
     step : float or None
         The macro step, s: when the simulator stopped because the plant
         fell inside a step it discarded (status ``'fell'``, no recorded
-        sample with ``|alpha| >= FALL_ANGLE - 1e-3``), ``fall_time`` is the
+        sample with ``|alpha| >= FALL_THRESHOLD``), ``fall_time`` is the
         end of that step, ``t[-1] + step``.
 
     Returns
@@ -702,8 +732,6 @@ def summarize_trajectory(traj, stop, step=None):
         {state: max |x_i|}, ``final_time`` (s),
         ``final_state`` {state: value}, ``status`` and ``message``.
     """
-    import numpy as np
-
     outcome, fall_time = _outcome(traj, stop, step)
     settle = None
     if outcome in ("converged", "bounded"):
@@ -740,8 +768,6 @@ def compare_trajectories(traj, ref, step):
         ``"common_end"`` (s, the last compared time); None values when the
         runs share no sample.
     """
-    import numpy as np
-
     idx = np.searchsorted(ref.time, traj.time)
     idx = np.clip(idx, 0, max(len(ref.time) - 1, 0))
     if len(ref.time) == 0:
@@ -850,6 +876,7 @@ def component_parameters(scenario):
     plant = {k: nominal[k] for k in _PHYSICAL}
     plant["model"] = s.plant
     plant["substeps"] = 4
+    plant["fall_angle"] = FALL_THRESHOLD
     for name, value in zip(model.STATE_NAMES, s.x0):
         plant[name + "0"] = float(value)
     out = {"plant": plant}
@@ -1069,7 +1096,7 @@ def _mapped_parameters():
     return {
         # x0, y0 (the contact point's position) do not act on the four states
         "MotorcyclePlant": _PHYSICAL + states
-        + ("substeps", "x0", "y0", "psi_beta_max", "psi_alpha_max"),
+        + ("substeps", "x0", "y0", "psi_beta_max", "psi_alpha_max", "fall_angle"),
         "StateFeedbackController": linear,
         "HinfController": linear,
         "ForwardingController": ("p", "c", "v", "g", "L1", "L2", "lambda1", "lambda2")
@@ -1118,6 +1145,11 @@ def reference_setup(scenario, overrides=None):
                     "%s.%s = %r differs from plant.%s = %r (the monolithic reference "
                     "uses one set of constants)" % (comp, k, values[k], k, plant[k])
                 )
+    if plant["fall_angle"] != reference.FALL_THRESHOLD:
+        notes.append(
+            "plant.fall_angle = %r differs from the fall threshold of the monolithic "
+            "reference (%r rad)" % (plant["fall_angle"], reference.FALL_THRESHOLD)
+        )
     if plant.get("psi_beta_max", 1e3) != plant.get("psi_alpha_max", 1e3):
         notes.append(
             "plant.psi_beta_max and plant.psi_alpha_max differ (the monolithic "
@@ -1252,8 +1284,6 @@ def _plot_outputs(scenario):
     if s.observer is not None:
         out += ["observer.%s_hat" % n for n in model.STATE_NAMES]
     if s.profile != "none":
-        from . import signals
-
         out += ["disturbance.%s" % c for c in signals.CHANNELS]
     return out
 
@@ -1261,8 +1291,6 @@ def _plot_outputs(scenario):
 
 
 def _cosim_trajectory(result):
-    import numpy as np
-
     data = result.data
     names = data.dtype.names
     states = np.column_stack([data["plant." + n] for n in model.STATE_NAMES])
@@ -1279,8 +1307,6 @@ def _cosim_trajectory(result):
 
 
 def _reference_trajectory(label, res):
-    import numpy as np
-
     data = res.data
     states = np.column_stack([data[n] for n in model.STATE_NAMES])
     signals_ = {n: np.asarray(data[n]) for n in data.dtype.names
@@ -1369,10 +1395,6 @@ def run_scenario(scenario, step=None, stop=None, algorithm="sampled", overrides=
         stop time that is not a whole number of steps -- before any
         simulation.
     """
-    import time as _time
-
-    import numpy as np
-
     from . import master, reference
 
     s = get_scenario(scenario)
@@ -1397,29 +1419,29 @@ def run_scenario(scenario, step=None, stop=None, algorithm="sampled", overrides=
                        files=files)
 
     wall = {}
-    t = _time.perf_counter()
+    t = time.perf_counter()
     result = master.simulate(system, stop_time=stop, step=step, algorithm=algorithm,
                              outputs=_plot_outputs(s), on_error="return")
-    wall["cosim"] = _time.perf_counter() - t
+    wall["cosim"] = time.perf_counter() - t
     cosim = _cosim_trajectory(result)
 
     continuous = sampled = None
     if setup.loop is not None:
         grid = np.arange(n + 1) * step
         if "continuous" in references:
-            t = _time.perf_counter()
+            t = time.perf_counter()
             res = reference.simulate_continuous(
                 setup.loop, setup.x0, stop, t_eval=grid, rate_bound=setup.rate_bound
             )
-            wall["continuous"] = _time.perf_counter() - t
+            wall["continuous"] = time.perf_counter() - t
             continuous = _reference_trajectory("continuous", res)
         if "sampled" in references:
-            t = _time.perf_counter()
+            t = time.perf_counter()
             res = reference.simulate_sampled(
                 setup.loop, setup.x0, stop, step, substeps=setup.substeps,
                 observer_substeps=setup.observer_substeps, rate_bound=setup.rate_bound,
             )
-            wall["sampled"] = _time.perf_counter() - t
+            wall["sampled"] = time.perf_counter() - t
             sampled = _reference_trajectory("sampled", res)
     run = ScenarioRun(s, stop, step, algorithm, overrides, system, result, cosim,
                       continuous, sampled, setup.note, wall)
@@ -1508,8 +1530,9 @@ def summarize_run(run):
     out["rules"] = {
         "converged": "every |state| < %g over the last %g%% of the run"
         % (CONVERGED_TOL, 100 * CONVERGED_FRACTION),
-        "fell": "|alpha| reached pi/2 (plant step discarded) or >= pi/2 - 1e-3; "
-        "fall_time = first sample beyond that, or the end of the discarded step",
+        "fell": "|alpha| reached pi/2 - 1e-3 (the plant's fall_angle; its step is "
+        "discarded); fall_time = the first sample beyond it, or the end of the "
+        "discarded step",
         "diverged": "a state not finite, |psi_beta| or |psi_alpha| beyond the plant's "
         "bound, or |state| > %g" % DIVERGENCE_BOUND,
         "bounded": "completed, finite, not converged",
@@ -1530,10 +1553,6 @@ def summarize_run(run):
 
 def _csv_columns(run):
     """(name, values (n,) or None per row, unit) of result.csv."""
-    import numpy as np
-
-    from . import signals
-
     units = dict(zip(model.STATE_NAMES, model.STATE_UNITS))
     units.update(u="1/(m.s)", time="s")
     units.update(zip(signals.CHANNELS, signals.CHANNEL_UNITS))
@@ -1571,22 +1590,17 @@ def write_csv(run, path):
     dict
         {column: unit}.
     """
-    import csv
-    import math as _m
-
     cols = _csv_columns(run)
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow([c[0] for c in cols])
         for i in range(len(run.cosim.time)):
-            w.writerow(["" if not _m.isfinite(c[1][i]) else repr(float(c[1][i]))
+            w.writerow(["" if not math.isfinite(c[1][i]) else repr(float(c[1][i]))
                         for c in cols])
     return {c[0]: c[2] for c in cols}
 
 
 def _extra_panel(run):
-    import numpy as np
-
     s = run.scenario
     c = run.cosim
     if s.observer is not None:
@@ -1616,9 +1630,12 @@ def write_figure(run, path, partner=None):
     pair = [run] if partner is None else sorted(
         [run, partner], key=lambda r: r.scenario.controller != "forwarding")
     for r in pair:
-        label = {"forwarding": "forwarding", "hinf": "H-infinity",
-                 "state-feedback": "linear" if r.scenario.chapter == 5 else "state feedback"}[
-            r.scenario.controller]
+        if r.scenario.observer is not None:
+            label = "output feedback"
+        else:
+            label = {"forwarding": "forwarding", "hinf": "H-infinity",
+                     "state-feedback": "linear" if r.scenario.chapter == 5
+                     else "state feedback"}[r.scenario.controller]
         runs.append({
             "label": label,
             "cosim": r.cosim,
@@ -1673,9 +1690,6 @@ def write_run(run, out_dir, partner=None):
     dict
         {"csv", "ssd", "figure", "summary": Path}.
     """
-    import json
-    from pathlib import Path
-
     from . import ssp
 
     out = Path(out_dir)
@@ -1735,10 +1749,6 @@ def _usage(exc):
 
 def cli_run(args):
     """``moto-cosim run NAME | --all``: co-simulate, compare, write the files."""
-    import json
-    import sys
-    from pathlib import Path
-
     if args.all and args.name:
         raise _usage("give a scenario name or --all, not both")
     if not args.all and not args.name:

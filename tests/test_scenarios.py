@@ -177,6 +177,16 @@ def test_reference_setup_maps_overrides():
     assert setup.substeps == 2
 
 
+def test_fall_threshold_is_the_references():
+    from moto_cosim import reference
+
+    assert scenarios.FALL_THRESHOLD == reference.FALL_THRESHOLD
+    assert scenarios.component_parameters("ch4-case4")["plant"]["fall_angle"] == (
+        reference.FALL_THRESHOLD)
+    setup = scenarios.reference_setup("ch4-case4", {"plant": {"fall_angle": 1.0}})
+    assert setup.loop is None and "plant.fall_angle = 1.0 differs" in setup.note
+
+
 def test_reference_setup_flags_what_it_cannot_reproduce():
     # the forwarding law carries its own constants: a plant-only change of v
     setup = scenarios.reference_setup("ch5-case1-forwarding", {"plant": {"v": 8.0}})
@@ -237,7 +247,7 @@ def test_fell():
     x = np.column_stack([T * 0, T * 0, alpha, alpha])
     sm = summarize_trajectory(_traj(x), 10.0)
     assert sm["outcome"] == "fell"
-    t_fall = math.log((model.FALL_ANGLE - 1e-3) / 0.1)
+    t_fall = math.log(scenarios.FALL_THRESHOLD / 0.1)
     assert sm["fall_time"] == pytest.approx(math.ceil(t_fall / 0.01) * 0.01)
 
 
