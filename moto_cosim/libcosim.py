@@ -136,7 +136,7 @@ def _samples(observer, slave, ref, n):
     return values
 
 
-def simulate(system_path, stop_time, step, outputs=None, log_level="warning"):
+def simulate(system_path, stop_time=None, step=None, outputs=None, log_level="warning"):
     """Load an SSP system in libcosim and simulate it with a fixed step.
 
     Parameters
@@ -145,11 +145,14 @@ def simulate(system_path, stop_time, step, outputs=None, log_level="warning"):
         The ``.ssd`` file written by :func:`moto_cosim.ssp.write_system`, or
         the folder that holds it as ``SystemStructure.ssd``. The FMUs are
         found through the components' ``source`` attributes, relative to it.
-    stop_time : float
+    stop_time : float or None
         Stop time, s: a whole number of steps after the start time t0, which
-        is the start time of the system's default experiment.
-    step : float
+        is the start time of the system's default experiment. None: the
+        experiment's stop time.
+    step : float or None
         Fixed communication step h, s (> 0, a whole number of nanoseconds).
+        None: the experiment's macro step (moto_cosim's annotation, read
+        with :func:`moto_cosim.ssp.read_system`).
     outputs : sequence of str or None
         Variables to record, as ``"component.variable"`` (Real variables).
         None records every Real output of every component.
@@ -168,10 +171,20 @@ def simulate(system_path, stop_time, step, outputs=None, log_level="warning"):
     LibcosimError
         (a ValueError) for a bad argument, a system libcosim cannot load, a
         stop time off the grid, or an unknown or non-Real variable in
-        ``outputs``; before any step.
+        ``outputs``; before any step. ``moto_cosim.ssp.SystemDefinitionError``
+        for an invalid file when its experiment is read.
     """
-    step_ns = _step_ns(stop_time, step)
     path = _ssd_path(system_path)
+    if stop_time is None or step is None:
+        from . import ssp
+
+        experiment = ssp.read_system(path).experiment
+        stop_time = experiment.stop_time if stop_time is None else stop_time
+        step = experiment.step if step is None else step
+        for name, value in (("stop_time", stop_time), ("step", step)):
+            if value is None:
+                raise LibcosimError("%s: the system's experiment has no %s: give it" % (path, name))
+    step_ns = _step_ns(stop_time, step)
     if log_level not in _LOG_LEVELS:
         raise LibcosimError("log_level must be one of %s, got %r" % (_LOG_LEVELS, log_level))
 

@@ -115,6 +115,22 @@ def test_libcosim_converges_at_first_order_to_the_continuous_reference(ssd_files
     assert np.all((ratio > 0.3) & (ratio < 0.7)), dict(zip(STATES, ratio))
 
 
+REPO = Path(__file__).resolve().parent.parent
+
+
+def test_libcosim_runs_a_committed_scenario_file(fmus):
+    # results/<scenario>/system.ssd as `moto-cosim run` wrote it (FMUs in
+    # build/fmu), with the step of its experiment (1 ms)
+    path = REPO / "results" / "ch3-state-feedback-set2-nonlinear" / "system.ssd"
+    system = ssp.read_system(path)
+    assert system.experiment.step == 0.001
+    lc = libcosim.simulate(path, stop_time=1.0, outputs=OUTPUTS)
+    ours = master.simulate(system, stop_time=1.0, algorithm="jacobi", outputs=OUTPUTS)
+    assert lc.status == ours.status == "completed"
+    assert len(lc.data) == 1001
+    assert max(_max_diff(lc.data, ours.data, OUTPUTS).values()) <= SAME
+
+
 def test_libcosim_starts_at_the_experiment_start_time(fmus, tmp_path):
     # the disturbance depends on t: both engines must see t_k = t0 + k h
     name, h, t0, stop = "ch5-case3-forwarding", 0.001, 0.25, 0.35
