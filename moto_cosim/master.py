@@ -67,13 +67,18 @@ Failures
 An FMU that returns fmi2Discard from doStep (e.g. the motorcycle fell) stops
 the run cleanly: the result holds every row up to the last accepted
 communication point, its status is ``'fell'`` when a component has a
-Boolean output ``fallen`` that is true, ``'discarded'`` otherwise, and its
+Boolean output ``fallen`` that is true, ``'diverged'`` when one has a
+Boolean output ``diverged`` that is true, ``'discarded'`` otherwise, and its
 ``failure`` is a :class:`MasterError` naming component, function, status,
 time and the FMU's last log lines. An fmi2Error or fmi2Fatal raises that
 :class:`MasterError` with the partial result (status ``'error'``) attached
 as ``exc.result`` -- or, with ``on_error='return'``, returns the partial
-result. A KeyboardInterrupt or an exceeded ``timeout`` gives status
-``'interrupted'``. Instances are always freed and nothing is left on disk
+result. Ctrl-C or an exceeded ``timeout`` gives status ``'interrupted'``
+with every row up to the communication point reached: while a run is in the
+main thread, SIGINT only sets a flag that the loop reads after recording
+each row (a KeyboardInterrupt raised inside an FMU's Python code would turn
+into fmi2Fatal); a second Ctrl-C raises KeyboardInterrupt at once, which
+ends the run the same way. Instances are always freed and nothing is left on disk
 (extractions are cached per FMU file version and removed at exit); after
 fmi2Fatal an instance is not touched again, as FMI 2.0 requires.
 
@@ -83,11 +88,15 @@ records into preallocated numpy arrays (``benchmarks/bench_master.py``
 prints the per-step cost).
 """
 
+import ast
 import atexit
 import ctypes
 import itertools
 import math
+import os
+import re
 import shutil
+import signal
 import tempfile
 import threading
 import time as _time
@@ -97,6 +106,7 @@ from pathlib import Path
 
 import numpy as np
 
+from moto_cosim.files import atomic_file, write_atomic
 from moto_cosim.ssp import System, SystemDefinitionError, read_system
 
 __all__ = [
@@ -115,7 +125,7 @@ __all__ = [
 ALGORITHMS = ("sampled", "jacobi", "gauss-seidel")
 
 #: Values of :attr:`Result.status`.
-STATUSES = ("completed", "fell", "discarded", "error", "interrupted")
+STATUSES = ("completed", "fell", "diverged", "discarded", "error", "interrupted")
 
 _STATUS_NAMES = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
 
@@ -145,6 +155,9 @@ class MasterError(RuntimeError):
         Communication point at which the call was made, s.
     log : list of str
         The component's last log messages.
+    reason : str or None
+        ``'ExceptionType: text'`` when the FMU (a pythonfmu FMU) failed with
+        a Python exception; it replaces the log in the message.
     result : Result or None
         The partial result (every row up to the failure), set by
         :func:`simulate`.
@@ -158,14 +171,37 @@ class MasterError(RuntimeError):
         self.time = time
         self.log = list(log)
         self.result = None
+        self.reason = _python_exception(self.log)
         when = "" if time is None else " at t = %.12g s" % time
         message = "component %r: %s returned %s%s" % (
             component, function, self.status_name, when)
         if detail:
             message += " (%s)" % detail
-        if self.log:
-            message += "; FMU log: " + " | ".join(self.log[-5:])
+        if self.reason:
+            message += ": " + self.reason
+        elif self.log:
+            message += "; FMU log: " + " | ".join(
+                " ".join(line.split()) for line in self.log[-5:])
         super().__init__(message)
+
+
+#: How pythonfmu 0.7.0 logs a Python exception of an FMU (then returns fmi2Fatal).
+_PY_EXCEPTION = re.compile(
+    r"Fatal py exception encountered: \[[^\]]*\] \S+\s+([A-Za-z_][\w.]*)\((.*)\)\s*$", re.S)
+
+
+def _python_exception(log):
+    """``'ExceptionType: text'`` of the last Python exception in a pythonfmu FMU's log."""
+    for line in reversed(log):
+        match = _PY_EXCEPTION.search(line)
+        if match:
+            kind, args = match.groups()
+            try:
+                text = ast.literal_eval(args)
+            except (ValueError, SyntaxError):
+                text = args
+            return "%s: %s" % (kind, " ".join(str(text).split()))
+    return None
 
 
 class AlgebraicLoopError(SystemDefinitionError):
@@ -288,6 +324,9 @@ def write_csv(result, path, columns=None, sidecar=True):
     A header of quoted names (``"time","plant.beta",...``), then one line
     per row: Real values with 17 significant digits (round trip), Integers
     as integers, Booleans as 0/1. ``fmpy.util.read_csv`` reads it.
+    The file (and the sidecar) is written atomically: a temporary file in
+    the same folder, renamed over ``path`` when complete
+    (:func:`moto_cosim.files.atomic_file`).
 
     Parameters
     ----------
@@ -321,8 +360,7 @@ def write_csv(result, path, columns=None, sidecar=True):
     for j, n in enumerate(names):
         col = data[n]
         table[:, j] = col.astype(np.int64) if col.dtype.kind == "b" else col
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="\n") as f:
+    with atomic_file(path, "w", newline="\n") as f:
         f.write(",".join('"%s"' % n for n in names) + "\n")
         if len(data):
             np.savetxt(f, table, fmt=fmts, delimiter=",")
@@ -346,7 +384,7 @@ def write_csv(result, path, columns=None, sidecar=True):
                 for n in names
             },
         }
-        Path(str(path) + ".json").write_text(json.dumps(meta, indent=1) + "\n")
+        write_atomic(Path(str(path) + ".json"), json.dumps(meta, indent=1) + "\n")
     return path
 
 
@@ -375,6 +413,14 @@ def _extract(path):
                 raise
             _EXTRACTED[key] = folder
         return folder
+
+
+def _forget(path):
+    """Remove the extraction of ``path`` (an FMU that cannot be loaded)."""
+    path = Path(path).resolve()
+    with _EXTRACT_LOCK:
+        for key in [k for k in _EXTRACTED if k[0] == str(path)]:
+            shutil.rmtree(_EXTRACTED.pop(key), ignore_errors=True)
 
 
 def clear_cache():
@@ -443,12 +489,12 @@ def _entry(dll, name, proto):
 
 class _Stop(Exception):
     """Internal: a component failed; carries the MasterError (and, for a
-    discarded step, whether a ``fallen`` output was true at that moment)."""
+    discarded step, the outcome read at that moment, see _discard_outcome)."""
 
-    def __init__(self, error, fell=None):
+    def __init__(self, error, outcome=None):
         super().__init__(str(error))
         self.error = error
-        self.fell = fell
+        self.outcome = outcome
 
 
 class _Instance:
@@ -483,14 +529,18 @@ class _Instance:
         self.callbacks = cb
 
         md = rc.md
+        cwd = os.getcwd()
         try:
             folder = _extract(rc.source)
             self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder,
                                  modelIdentifier=md.coSimulation.modelIdentifier,
                                  instanceName=rc.name)
         except Exception as exc:  # fmpy raises plain Exception for a missing binary
+            os.chdir(cwd)  # fmpy changes to the binary's folder and stays there on failure
+            _forget(rc.source)
             raise _Stop(MasterError(self.name, "fmi2Instantiate", 3, None, self.log,
-                                    "cannot load the FMU: %s" % exc)) from None
+                                    "cannot load the FMU %s: %s"
+                                    % (rc.source, " ".join(str(exc).split())))) from None
         try:
             self.fmu.instantiate(callbacks=cb, loggingOn=log_on)
         except Exception:
@@ -1176,9 +1226,10 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
 
     status, message, failure = "completed", "", None
     counts = [0, 0, 0]
-    deadline = None if timeout is None else _time.monotonic() + timeout
+    watch = _Watch(timeout)
     try:
         try:
+            watch.start()
             run.instantiate(bool(fmu_logging))
             run.set_parameters(t0, stop)
             run.prepare()
@@ -1191,9 +1242,9 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
                 inst.initialized = True
             if adaptive:
                 counts = _run_adaptive(run, t0, stop, initial_step, min_step, max_step,
-                                       rtol, atol, error_vars, deadline)
+                                       rtol, atol, error_vars, watch)
             else:
-                _LOOPS[algorithm](run, t0, h, n_steps, deadline)
+                _LOOPS[algorithm](run, t0, h, n_steps, watch)
                 counts = [max(run.nrows - 1, 0), 0, 0]
             t_end = float(run.time_rec[run.nrows - 1])
             message = "completed at t = %.12g s" % t_end
@@ -1202,12 +1253,12 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
         except _Stop as stop_exc:
             failure = stop_exc.error
             if failure.status == 2 and failure.function == "fmi2DoStep":
-                fell = _fallen(run) if stop_exc.fell is None else stop_exc.fell
-                status = "fell" if fell else "discarded"
+                status = stop_exc.outcome or _discard_outcome(run)
                 last = run.time_rec[run.nrows - 1] if run.nrows else t0
                 message = "%s: %s; the result ends at t = %.12g s" % (
-                    "fell (a component's output 'fallen' is true)" if status == "fell"
-                    else "step discarded", failure, last)
+                    "step discarded" if status == "discarded" else
+                    "%s (a component's output %r is true)"
+                    % (status, _OUTCOME_FLAGS[status]), failure, last)
             else:
                 status = "error"
                 message = str(failure)
@@ -1215,6 +1266,8 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
             status, message = "interrupted", str(exc)
         except KeyboardInterrupt:
             status, message = "interrupted", "interrupted by the user (KeyboardInterrupt)"
+        finally:
+            watch.stop()
         if run.nrows == 0 and status == "completed":  # pragma: no cover - defensive
             status = "error"
         if not adaptive and status != "completed":
@@ -1245,26 +1298,65 @@ class _Interrupted(Exception):
     pass
 
 
-def _fallen(run):
-    """True when a component has a Boolean output 'fallen' that is true now."""
-    for inst in run.instances:
-        var = inst.rc.variables.get("fallen")
-        if var is None or var.type != "Boolean" or var.causality != "output" or inst.fatal:
-            continue
-        value = ctypes.c_int(0)
-        vr = _vr_array([var.valueReference])
-        if inst.get["Boolean"](inst.c, ctypes.addressof(vr), 1, ctypes.addressof(value)) <= 1 \
-                and value.value:
-            return True
-    return False
+class _Watch:
+    """What stops a run at a communication point: Ctrl-C and the timeout.
+
+    :meth:`start` replaces Python's default SIGINT handler (main thread only)
+    by one that sets :attr:`signalled`; the loops call :meth:`check` after
+    recording a row. A second SIGINT raises KeyboardInterrupt as usual.
+    :meth:`stop` puts the previous handler back.
+    """
+
+    def __init__(self, timeout):
+        self.deadline = None if timeout is None else _time.monotonic() + timeout
+        self.signalled = False
+        self._installed = False
+
+    def _on_sigint(self, signum, frame):
+        if self.signalled:
+            signal.default_int_handler(signum, frame)
+        self.signalled = True
+
+    def start(self):
+        if (threading.current_thread() is threading.main_thread()
+                and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
+            signal.signal(signal.SIGINT, self._on_sigint)
+            self._installed = True
+
+    def stop(self):
+        if self._installed:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+            self._installed = False
+
+    def check(self, t):
+        """Raise _Interrupted at time ``t`` after Ctrl-C or past the deadline."""
+        if self.signalled:
+            raise _Interrupted("interrupted by the user (Ctrl-C) at t = %.12g s" % t)
+        if self.deadline is not None and _time.monotonic() > self.deadline:
+            raise _Interrupted("timeout: stopped at t = %.12g s" % t)
 
 
-def _check_deadline(deadline, t):
-    if deadline is not None and _time.monotonic() > deadline:
-        raise _Interrupted("timeout: stopped at t = %.12g s" % t)
+#: Status of a run whose step was discarded -> the Boolean output that says so.
+_OUTCOME_FLAGS = {"fell": "fallen", "diverged": "diverged"}
 
 
-def _loop_sampled(run, t0, h, n_steps, deadline):
+def _discard_outcome(run):
+    """'fell' or 'diverged' when a component has that Boolean output true now, else
+    'discarded'."""
+    for status, flag in _OUTCOME_FLAGS.items():
+        for inst in run.instances:
+            var = inst.rc.variables.get(flag)
+            if var is None or var.type != "Boolean" or var.causality != "output" or inst.fatal:
+                continue
+            value = ctypes.c_int(0)
+            vr = _vr_array([var.valueReference])
+            if inst.get["Boolean"](inst.c, ctypes.addressof(vr), 1,
+                                   ctypes.addressof(value)) <= 1 and value.value:
+                return status
+    return "discarded"
+
+
+def _loop_sampled(run, t0, h, n_steps, watch):
     record = run.record
     propagate = run.propagate
     steps = [(inst.do_step, inst.c, inst) for inst in run.instances]
@@ -1272,6 +1364,8 @@ def _loop_sampled(run, t0, h, n_steps, deadline):
         t = t0 + k * h
         propagate(t)
         record(k, t)
+        if watch.signalled:
+            watch.check(t)
         if k == n_steps:
             break
         for do_step, c, inst in steps:
@@ -1279,10 +1373,10 @@ def _loop_sampled(run, t0, h, n_steps, deadline):
             if st > 1:
                 raise _Stop(inst.error("fmi2DoStep", st, t))
         if not k & 255:
-            _check_deadline(deadline, t)
+            watch.check(t)
 
 
-def _loop_jacobi(run, t0, h, n_steps, deadline):
+def _loop_jacobi(run, t0, h, n_steps, watch):
     record = run.record
     steps = [(inst.do_step, inst.c, inst) for inst in run.instances]
     transfers = run.transfers
@@ -1300,15 +1394,17 @@ def _loop_jacobi(run, t0, h, n_steps, deadline):
             if st > 1:
                 raise _Stop(tr.src.error(_TYPES[tr.vtype][2], st, t1))
         record(k + 1, t1)
+        if watch.signalled:
+            watch.check(t1)
         for tr in transfers:  # ... then set them all
             st = tr.set(tr.dst_c, tr.dvr_a, tr.n, tr.buf_a)
             if st > 1:
                 raise _Stop(tr.dst.error(_TYPES[tr.vtype][3], st, t1))
         if not k & 255:
-            _check_deadline(deadline, t)
+            watch.check(t)
 
 
-def _loop_gauss_seidel(run, t0, h, n_steps, deadline):
+def _loop_gauss_seidel(run, t0, h, n_steps, watch):
     record = run.record
     by_name = {inst.name: inst for inst in run.instances}
     plan = []
@@ -1332,8 +1428,10 @@ def _loop_gauss_seidel(run, t0, h, n_steps, deadline):
             if st > 1:
                 raise _Stop(inst.error("fmi2DoStep", st, t))
         record(k + 1, t0 + (k + 1) * h)
+        if watch.signalled:
+            watch.check(t0 + (k + 1) * h)
         if not k & 255:
-            _check_deadline(deadline, t)
+            watch.check(t)
 
 
 _LOOPS = {"sampled": _loop_sampled, "jacobi": _loop_jacobi, "gauss-seidel": _loop_gauss_seidel}
@@ -1366,7 +1464,7 @@ def _error_variables(run, resolved, error_outputs):
     return chosen
 
 
-def _run_adaptive(run, t0, stop, H, hmin, hmax, rtol, atol, error_vars, deadline):
+def _run_adaptive(run, t0, stop, H, hmin, hmax, rtol, atol, error_vars, watch):
     """Step doubling with rollback; returns [accepted, rejected, forced]."""
     by_name = {inst.name: inst for inst in run.instances}
     groups = {}
@@ -1394,7 +1492,7 @@ def _run_adaptive(run, t0, stop, H, hmin, hmax, rtol, atol, error_vars, deadline
             st = inst.do_step(inst.c, t, dt, 0)
             if st > 1:
                 error = inst.error("fmi2DoStep", st, t, "step of %.6g s" % dt)
-                raise _Stop(error, _fallen(run) if st == 2 else None)
+                raise _Stop(error, _discard_outcome(run) if st == 2 else None)
 
     accepted = rejected = forced = 0
     span = stop - t0
@@ -1406,7 +1504,7 @@ def _run_adaptive(run, t0, stop, H, hmin, hmax, rtol, atol, error_vars, deadline
     states = run.save(t)
     try:
         while stop - t > eps:
-            _check_deadline(deadline, t)
+            watch.check(t)
             H = min(H, stop - t)
             last = stop - t - H <= eps
             big = small = None

@@ -11,6 +11,7 @@ matplotlib is used with the non-interactive Agg backend.
 """
 
 from . import model
+from .files import atomic_file
 
 __all__ = ["plot_scenario", "PANELS"]
 
@@ -112,8 +113,10 @@ def plot_scenario(path, title, runs, extra=None, dpi=110):
     fig.tight_layout(rect=(0, 0, 1, 0.905))
     fig.subplots_adjust(top=0.875)
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
+    try:
+        with atomic_file(path, "wb") as fh:
+            fig.savefig(fh, dpi=dpi, format="png")
+    finally:
+        plt.close(fig)
     return path
 

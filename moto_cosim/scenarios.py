@@ -25,6 +25,10 @@ Outcome and settling time (the rules of :func:`summarize_trajectory`):
 * ``bounded`` -- anything else (the run completed, the states stayed
   finite, but they do not settle below the tolerance -- for example under a
   persistent disturbance).
+* ``interrupted`` -- Ctrl-C stopped the run (the files hold every row up
+  to that moment);
+* ``error`` -- an FMU failed during the run (the message names the
+  component, the time and the FMU's own message).
 
 The settling time is the time after which every state ``x_i`` stays within
 its band ``max(SETTLING_FRACTION * max|x_i|, SETTLING_FLOOR)`` up to the
@@ -46,6 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from . import model, signals
+from .files import atomic_file
 
 # design (cvxpy), build, ssp, master (fmpy) and reference (scipy) are
 # imported where they are needed, so that ``moto-cosim list`` stays fast.
@@ -94,8 +99,8 @@ __all__ = [
 #: Component names, the same in every scenario.
 COMPONENTS = ("plant", "controller", "observer", "disturbance")
 
-#: The four outcomes of a run.
-OUTCOMES = ("converged", "fell", "diverged", "bounded")
+#: The outcomes of a run (see the module documentation).
+OUTCOMES = ("converged", "fell", "diverged", "bounded", "interrupted", "error")
 
 #: |state| below which a state counts as converged (state units).
 CONVERGED_TOL = 1e-3
@@ -672,6 +677,8 @@ def _outcome(traj, stop, step=None):
         return "fell", float(t[-1] + (step or 0.0))
     if traj.status == "diverged" or len(big):
         return "diverged", None
+    if traj.status in ("interrupted", "error"):
+        return traj.status, None
     if traj.status != "completed" or len(t) == 0:
         return "bounded", None
     window = t >= t[0] + (1.0 - CONVERGED_FRACTION) * (stop - t[0]) - 1e-12
@@ -1128,7 +1135,10 @@ def reference_setup(scenario, overrides=None):
     eff = effective_parameters(s, overrides)
     plant = eff["plant"]
     x0 = tuple(float(plant[n + "0"]) for n in model.STATE_NAMES)
-    params = model.Params(**{k: plant[k] for k in _PHYSICAL})
+    try:
+        params = model.Params(**{k: plant[k] for k in _PHYSICAL})
+    except model.ParameterError as exc:  # the plant FMU refuses it too, naming it
+        return ReferenceSetup(None, x0, note="plant: %s" % exc)
     notes = []
     classes = fmu_names(s)
     for comp, values in (overrides or {}).items():
@@ -1184,7 +1194,10 @@ def reference_setup(scenario, overrides=None):
     kwargs.update(use_dv=s.use_dv, use_w=s.use_w, use_n=s.use_n)
     if notes:
         return ReferenceSetup(None, x0, note="; ".join(notes))
-    loop = reference.ClosedLoop(**kwargs)
+    try:
+        loop = reference.ClosedLoop(**kwargs)
+    except reference.LoopError as exc:  # e.g. a value the FMUs refuse as well
+        return ReferenceSetup(None, x0, note="the reference cannot run: %s" % exc)
     return ReferenceSetup(
         loop,
         x0,
@@ -1344,6 +1357,9 @@ class ScenarioRun:
         Seconds spent in the co-simulation and each reference.
     summary : dict
         See :func:`summarize_run`.
+    interrupted : bool
+        Ctrl-C stopped the co-simulation or the references; the summary's
+        outcome is then ``'interrupted'``.
     """
 
     scenario: Scenario
@@ -1359,6 +1375,7 @@ class ScenarioRun:
     reference_note: str
     wall_time: dict
     summary: dict = field(default_factory=dict)
+    interrupted: bool = False
 
 
 def run_scenario(scenario, step=None, stop=None, algorithm="sampled", overrides=None,
@@ -1393,7 +1410,15 @@ def run_scenario(scenario, step=None, stop=None, algorithm="sampled", overrides=
     ScenarioError
         For an unknown scenario, component or parameter, a bad value, or a
         stop time that is not a whole number of steps -- before any
-        simulation.
+        simulation; and when an FMU refuses its parameters in initialization
+        (before the first step, nothing computed), with the FMU's message.
+
+    Notes
+    -----
+    Ctrl-C during the co-simulation (the master stops at a communication
+    point) or during the references gives a run with ``interrupted`` True:
+    everything computed so far is kept, the references that did not run
+    are None.
     """
     from . import master, reference
 
@@ -1423,28 +1448,41 @@ def run_scenario(scenario, step=None, stop=None, algorithm="sampled", overrides=
     result = master.simulate(system, stop_time=stop, step=step, algorithm=algorithm,
                              outputs=_plot_outputs(s), on_error="return")
     wall["cosim"] = time.perf_counter() - t
+    if result.status == "error" and len(result) == 0:
+        # an FMU refused its parameters (or could not start): nothing was computed
+        raise ScenarioError("%s: %s" % (s.name, result.message))
     cosim = _cosim_trajectory(result)
 
     continuous = sampled = None
-    if setup.loop is not None:
+    note = setup.note
+    interrupted = result.status == "interrupted"
+    if interrupted:
+        note = "not run: the co-simulation was interrupted"
+    elif setup.loop is not None:
         grid = np.arange(n + 1) * step
-        if "continuous" in references:
-            t = time.perf_counter()
-            res = reference.simulate_continuous(
-                setup.loop, setup.x0, stop, t_eval=grid, rate_bound=setup.rate_bound
-            )
-            wall["continuous"] = time.perf_counter() - t
-            continuous = _reference_trajectory("continuous", res)
-        if "sampled" in references:
-            t = time.perf_counter()
-            res = reference.simulate_sampled(
-                setup.loop, setup.x0, stop, step, substeps=setup.substeps,
-                observer_substeps=setup.observer_substeps, rate_bound=setup.rate_bound,
-            )
-            wall["sampled"] = time.perf_counter() - t
-            sampled = _reference_trajectory("sampled", res)
+        try:
+            if "continuous" in references:
+                t = time.perf_counter()
+                res = reference.simulate_continuous(
+                    setup.loop, setup.x0, stop, t_eval=grid, rate_bound=setup.rate_bound
+                )
+                wall["continuous"] = time.perf_counter() - t
+                continuous = _reference_trajectory("continuous", res)
+            if "sampled" in references:
+                t = time.perf_counter()
+                res = reference.simulate_sampled(
+                    setup.loop, setup.x0, stop, step, substeps=setup.substeps,
+                    observer_substeps=setup.observer_substeps, rate_bound=setup.rate_bound,
+                )
+                wall["sampled"] = time.perf_counter() - t
+                sampled = _reference_trajectory("sampled", res)
+        except reference.LoopError as exc:  # e.g. x0 beyond the reference's fall angle
+            note = "the reference cannot run: %s" % exc
+        except KeyboardInterrupt:  # Ctrl-C: keep the co-simulation and what ran
+            interrupted = True
+            note = "interrupted (Ctrl-C) while the references ran"
     run = ScenarioRun(s, stop, step, algorithm, overrides, system, result, cosim,
-                      continuous, sampled, setup.note, wall)
+                      continuous, sampled, note, wall, interrupted=interrupted)
     run.summary = summarize_run(run)
     return run
 
@@ -1504,7 +1542,11 @@ def summarize_run(run):
         },
     }
     out.update(metrics)
-    out["claim_holds"] = metrics["outcome"] in s.expected
+    if run.interrupted:
+        out["outcome"] = "interrupted"
+    # an interrupted or failed run says nothing about the thesis's claim
+    out["claim_holds"] = (None if out["outcome"] in ("interrupted", "error")
+                          else out["outcome"] in s.expected)
     refs = {"note": run.reference_note}
     for label, traj in (("continuous", run.continuous), ("sampled", run.sampled)):
         key = "max_abs_error_vs_%s" % label
@@ -1591,7 +1633,7 @@ def write_csv(run, path):
         {column: unit}.
     """
     cols = _csv_columns(run)
-    with open(path, "w", newline="") as fh:
+    with atomic_file(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow([c[0] for c in cols])
         for i in range(len(run.cosim.time)):
@@ -1676,6 +1718,10 @@ def _max_error(errors):
 def write_run(run, out_dir, partner=None):
     """Write ``result.csv``, ``system.ssd``, ``NAME.png`` and ``summary.json``.
 
+    Each file is written atomically (:func:`moto_cosim.files.atomic_file`):
+    a reader sees the previous complete file or the new one, and a failure
+    or Ctrl-C while writing leaves the previous file and no temporary one.
+
     Parameters
     ----------
     run : ScenarioRun
@@ -1714,7 +1760,7 @@ def write_run(run, out_dir, partner=None):
         }
         summary["partner_run"]["overrides"] = p["settings"]["overrides"]
     summary["files"] = {k: v.name for k, v in paths.items()}
-    with open(paths["summary"], "w") as fh:
+    with atomic_file(paths["summary"], "w") as fh:  # last: the run's files are complete
         json.dump(summary, fh, indent=2, sort_keys=False)
         fh.write("\n")
     return paths
@@ -1776,8 +1822,11 @@ def cli_run(args):
 
     def run(s, step, stop, ov):
         if s.name not in cache:
-            cache[s.name] = run_scenario(s, step=step, stop=stop,
-                                         algorithm=args.algorithm, overrides=ov)
+            try:
+                cache[s.name] = run_scenario(s, step=step, stop=stop,
+                                             algorithm=args.algorithm, overrides=ov)
+            except ScenarioError as exc:  # an FMU refused a value before the first step
+                raise _usage(exc) from None
         return cache[s.name]
 
     report = sys.stderr if args.json else sys.stdout
@@ -1793,12 +1842,19 @@ def cli_run(args):
             bar.set_postfix_str(s.name)
         r = run(s, step, stop, ov)
         partner = None
-        if s.partner is not None:
+        if s.partner is not None and not r.interrupted:
             partner = run(get_scenario(s.partner), step, stop,
                           _partner_overrides(ov, s.partner))
         out = root / s.name if (args.all or not args.out) else root
         paths = write_run(r, out, partner)
         summaries[s.name] = json.loads(paths["summary"].read_text())
+        stopped = [x for x in (r, partner) if x is not None and x.interrupted]
+        if stopped:  # Ctrl-C: the rows so far are written; do not start anything else
+            print("moto-cosim run: interrupted: %s stopped at t = %s; the rows so far are "
+                  "in %s/" % (stopped[0].scenario.name,
+                              _fmt_time(stopped[0].summary["final_time"]), out),
+                  file=sys.stderr)
+            return 130
         if not args.all:
             sm = r.summary
             print("%s: %s (fall_time %s, settling_time %s, peak |u| %.4g); reference: %s"

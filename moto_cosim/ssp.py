@@ -35,6 +35,7 @@ that other tools ignore.
 """
 
 import atexit
+import copy
 import math
 import os
 import shutil
@@ -44,6 +45,8 @@ import urllib.parse
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from moto_cosim.files import atomic_file, write_atomic
 
 __all__ = [
     "System",
@@ -514,8 +517,8 @@ def _convert(variable, value):
         if isinstance(value, bool):
             raise ValueError("a Real parameter takes a number, not a bool")
         value = float(value)
-        if math.isnan(value):
-            raise ValueError("NaN is not a parameter value")
+        if not math.isfinite(value):
+            raise ValueError("a Real parameter must be finite")
         return value
     if vtype in ("Integer", "Enumeration"):
         if isinstance(value, str):
@@ -766,7 +769,34 @@ def _parse_validated(path, schema):
         raise SystemDefinitionError(
             ["line %d: %s" % (e.line, e.message) for e in xsd.error_log], source=path
         )
-    return tree.getroot()
+    root = tree.getroot()
+    if schema == "ssd":
+        _validate_inline_parameter_sets(root, path)
+    return root
+
+
+def _validate_inline_parameter_sets(root, path):
+    """Validate the inline ``ssv:ParameterSet`` of every ParameterValues.
+
+    The SSD schema accepts anything inside ``ssd:ParameterValues``; the
+    parameter sets there are checked against the SSV schema here, so that
+    a malformed one is reported instead of breaking the reader.
+    """
+    from lxml import etree
+
+    ns = NAMESPACES
+    problems = []
+    xsd = _schema("ssv")
+    for values in root.iterfind(".//ssd:ParameterBinding/ssd:ParameterValues", ns):
+        sets = values.findall("ssv:ParameterSet", ns)
+        if len(sets) != 1 or len(values) != 1:
+            problems.append("line %d: ParameterValues must hold exactly one ssv:ParameterSet"
+                            % values.sourceline)
+            continue
+        if not xsd.validate(etree.ElementTree(copy.deepcopy(sets[0]))):
+            problems += ["line %d: %s" % (e.line, e.message) for e in xsd.error_log]
+    if problems:
+        raise SystemDefinitionError(problems, source=path)
 
 
 def _source_path(base, source):
@@ -832,7 +862,13 @@ def read_system(path, validate=True):
     problems = []
 
     system_el = root.find("ssd:System", ns)
-    ssp_system = SspSystem(system_el)
+    try:
+        ssp_system = SspSystem(system_el)
+    except (AttributeError, IndexError, KeyError, TypeError, ValueError) as exc:
+        # pyssp-standard failed on something valid by the schema but unexpected
+        raise SystemDefinitionError(
+            "cannot read the system (%s: %s)" % (type(exc).__name__, exc), source=path
+        ) from None
     system = System(root.get("name") or ssp_system.name or "system")
     system.source = path
 
@@ -1167,14 +1203,12 @@ def write_system(system, path, experiment=None):
         raise AssertionError("write_system produced an invalid SSD: %s" % xsd.error_log)
     data = etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8")
 
-    path.parent.mkdir(parents=True, exist_ok=True)
     if archive:
-        tmp = path.with_name(path.name + ".tmp")
-        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        with atomic_file(path, "wb") as fh, \
+                zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_DEFLATED) as zf:
             zf.writestr("SystemStructure.ssd", data)
             for src, member in members.items():
                 zf.write(src, member)
-        os.replace(tmp, path)
     else:
-        path.write_bytes(data)
+        write_atomic(path, data)
     return path

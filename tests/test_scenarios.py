@@ -258,9 +258,12 @@ def test_diverged():
 
 
 def test_short_run_is_not_converged():
-    # stopped by the simulator before the stop time: no claim of convergence
+    # ended before the stop time: no claim of convergence; a run that failed or
+    # was interrupted says so (issue 7)
     x = np.zeros((101, 4))
-    assert summarize_trajectory(_traj(x, status="error"), 10.0)["outcome"] == "bounded"
+    assert summarize_trajectory(_traj(x), 10.0)["outcome"] == "bounded"
+    assert summarize_trajectory(_traj(x, status="error"), 10.0)["outcome"] == "error"
+    assert summarize_trajectory(_traj(x, status="interrupted"), 10.0)["outcome"] == "interrupted"
     assert summarize_trajectory(_traj(x), 1.0)["outcome"] == "converged"
 
 

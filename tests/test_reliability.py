@@ -1,0 +1,613 @@
+"""Issue 7: bad input, a fallen motorcycle and faulty FMUs give clear errors and lose nothing.
+
+Every case of the README table "What happens when ..." has a test here, at
+the level a user meets it: the co-simulation master (:mod:`moto_cosim.master`
+with :mod:`moto_cosim.ssp`), the scenario runner
+(:func:`moto_cosim.scenarios.run_scenario`, its files ``result.csv`` and
+``summary.json``) and the command line (``moto-cosim run``).
+
+Faulty FMUs are built here, in the test session, from the source
+:data:`PROBE_SOURCE`: a one-output signal source that, from ``fault_time``
+on, raises a Python exception in ``do_step`` (``mode='raise'``), outputs NaN
+(``mode='nan'``) or sends the process a SIGINT, like a user's Ctrl-C
+(``mode='sigint'``). Its output drives the plant's ``w1``.
+
+pythonfmu 0.7.0 turns every Python exception of an FMU into fmi2Fatal
+(status 4), never fmi2Error (fmu_src/README.md); the tests check the status
+the FMUs really return.
+"""
+
+import gc
+import glob
+import json
+import math
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+
+from moto_cosim import cli, design, master, model, reference, scenarios, ssp
+
+STATES = model.STATE_NAMES
+H = 0.01
+FMI_DISCARD, FMI_FATAL = 2, 4
+
+PROBE_SOURCE = '''
+"""Test FMU of tests/test_reliability.py: a signal source that fails on purpose."""
+import os
+import signal
+import sys
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real, String
+
+# pythonfmu 0.7.0 releases a borrowed reference to this module's globals at
+# every instantiation (see fmu_src/README.md): keep extra ones.
+_HOLD = []
+
+
+class ReliabilityProbe(Fmi2Slave):
+    author = "moto_cosim tests"
+    description = "y = 0; from fault_time on: raise (mode raise), NaN (nan), SIGINT (sigint)"
+
+    def __init__(self, **kwargs):
+        _HOLD.append(vars(sys.modules[__name__]))
+        super().__init__(**kwargs)
+        self.mode = "ok"
+        self.fault_time = 0.0
+        self.t = 0.0
+        self.sent = False
+        self.register_variable(String("mode", causality=Fmi2Causality.parameter,
+                                      variability=Fmi2Variability.fixed))
+        self.register_variable(Real("fault_time", causality=Fmi2Causality.parameter,
+                                    variability=Fmi2Variability.fixed))
+        self.register_variable(Real("y", causality=Fmi2Causality.output,
+                                    variability=Fmi2Variability.continuous, getter=self._y))
+
+    def _y(self):
+        if self.mode == "nan" and self.t >= self.fault_time:
+            return float("nan")
+        return 0.0
+
+    def do_step(self, current_time, step_size):
+        if current_time >= self.fault_time:
+            if self.mode == "raise":
+                raise ZeroDivisionError("probe: injected failure at t = %r s" % current_time)
+            if self.mode == "sigint" and not self.sent:
+                self.sent = True
+                os.kill(os.getpid(), signal.SIGINT)
+        self.t = current_time + step_size
+        return True
+'''
+
+
+# ------------------------------------------------------------------ fixtures
+@pytest.fixture(scope="session")
+def probe_fmu(tmp_path_factory):
+    """Path of the ReliabilityProbe FMU, built with pythonfmu in a subprocess."""
+    src = tmp_path_factory.mktemp("probe_src")
+    (src / "ReliabilityProbe.py").write_text(PROBE_SOURCE)
+    out = tmp_path_factory.mktemp("probe_fmu")
+    subprocess.run(
+        [sys.executable, "-m", "pythonfmu", "build", "-f", "ReliabilityProbe.py", "-d", str(out)],
+        cwd=src, check=True, capture_output=True, text=True, timeout=120,
+    )
+    return out / "ReliabilityProbe.fmu"
+
+
+def loop_system(fmus, plant=None, controller=None, probe=None, probe_fmu=None):
+    """Plant + state-feedback controller (u = -K x), optionally the probe on plant.w1."""
+    system = ssp.System("loop")
+    system.add_component("plant", fmus["MotorcyclePlant"], dict(plant or {}))
+    system.add_component("controller", fmus["StateFeedbackController"], dict(controller or {}))
+    for n in STATES:
+        system.connect("plant." + n, "controller." + n)
+    system.connect("controller.u", "plant.u")
+    if probe is not None:
+        system.add_component("probe", probe_fmu, dict(probe))
+        system.connect("probe.y", "plant.w1")
+    return system
+
+
+PLANT_COLUMNS = ["plant." + n for n in STATES]
+
+
+def gains(K):
+    return {"K%d" % (i + 1): float(k) for i, k in enumerate(K)}
+
+
+@pytest.fixture
+def private_tmp(tmp_path, monkeypatch):
+    """A temporary-file folder of this test alone (other processes share /tmp).
+
+    The master's extraction cache is emptied before and after, so that every
+    folder the run creates is made in it.
+    """
+    folder = tmp_path / "tmp"
+    folder.mkdir()
+    master.clear_cache()
+    monkeypatch.setattr(tempfile, "tempdir", str(folder))
+    yield folder
+    master.clear_cache()
+
+
+def our_temp_dirs(folder):
+    """The temporary folders of the master and the SSP reader in ``folder``."""
+    return sorted(glob.glob(os.path.join(folder, "moto_cosim_*")))
+
+
+def open_fds():
+    return len(os.listdir("/proc/self/fd"))
+
+
+def rss_bytes():
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+def live_fmu_instances():
+    """Python objects of pythonfmu slaves alive in this interpreter (FMU instances)."""
+    gc.collect()
+    return sum(
+        1 for o in gc.get_objects()
+        if isinstance(o, object) and any(c.__name__ == "Fmi2Slave" for c in type(o).__mro__[1:])
+    )
+
+
+def run_cli(argv, capsys):
+    code = cli.main(argv)
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+# -------------------------------------------------------------- parameters
+@pytest.mark.parametrize(
+    "component,name,value,text",
+    [
+        ("plant", "p", 0.0, "parameter 'p' must be > 0"),
+        ("plant", "p", -0.6, "parameter 'p' must be > 0"),
+        ("plant", "c", 0.0, "parameter 'c' must be > 0"),
+        ("plant", "b", -1.2, "parameter 'b' must be > 0"),
+        ("plant", "v", 0.0, "parameter 'v' must be > 0"),
+        ("controller", "u_max", -1.0, "parameter 'u_max' must be >= 0"),
+    ],
+)
+def test_out_of_range_parameter_is_refused_before_the_first_step(fmus, component, name, value,
+                                                                   text):
+    system = loop_system(fmus, plant={"alpha0": 0.05})
+    system.set_parameter("%s.%s" % (component, name), value)
+    with pytest.raises(master.MasterError) as err:
+        master.simulate(system, stop_time=0.05, step=H)
+    exc = err.value
+    assert exc.component == component
+    # in initialization mode (the controller's u is read while the inputs are
+    # propagated), before any fmi2DoStep
+    assert exc.function in ("fmi2ExitInitializationMode", "fmi2GetReal")
+    assert exc.time == 0.0
+    assert exc.status == FMI_FATAL  # pythonfmu 0.7.0: every Python exception
+    assert text in str(exc) and any(text in line for line in exc.log)
+    assert len(exc.result) == 0 and exc.result.status == "error"
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf")])
+@pytest.mark.parametrize("component,name", [("plant", "p"), ("plant", "g"), ("controller", "K1")])
+def test_non_finite_parameter_is_refused_by_the_master(fmus, component, name, value):
+    system = loop_system(fmus)
+    system.set_parameter("%s.%s" % (component, name), value)
+    with pytest.raises(ssp.SystemDefinitionError) as err:
+        master.simulate(system, stop_time=0.05, step=H)
+    assert (err.value.component, err.value.connector) == (component, name)
+    assert "component %r: parameter %r" % (component, name) in str(err.value)
+    assert "must be finite" in str(err.value)
+
+
+@pytest.mark.parametrize(
+    "name,value,text",
+    [
+        ("q", 1.0, "component 'plant' has no parameter 'q'"),
+        ("p", "heavy", "parameter 'p' (Real): bad value 'heavy'"),
+        ("p", True, "parameter 'p' (Real): bad value True"),
+        ("p", [0.6], "parameter 'p' (Real): bad value [0.6]"),
+        ("substeps", 2.5, "parameter 'substeps' (Integer): bad value 2.5"),
+        ("model", 3, "parameter 'model' (String): bad value 3"),
+    ],
+)
+def test_unknown_parameter_or_wrong_type_is_refused_by_the_master(fmus, name, value, text):
+    system = loop_system(fmus)
+    system.set_parameter("plant." + name, value)
+    with pytest.raises(ssp.SystemDefinitionError) as err:
+        master.simulate(system, stop_time=0.05, step=H)
+    assert (err.value.component, err.value.connector) == ("plant", name)
+    assert text in str(err.value)
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize(
+    "item,words",
+    [
+        ("plant.p=-1", ["plant", "'p'", "> 0"]),
+        ("plant.v=0", ["plant", "'v'", "> 0"]),
+        ("plant.b=0", ["plant", "'b'", "> 0"]),
+        ("plant.p=nan", ["plant.p", "finite"]),
+        ("plant.c=inf", ["plant.c", "finite"]),
+        ("plant.q=1", ["plant", "'q'", "unknown parameter"]),
+        ("plant.p=heavy", ["plant.p", "not a number"]),
+        ("plant.substeps=2.5", ["plant", "'substeps'", "Integer"]),
+        ("controller.u_max=-1", ["controller", "'u_max'", ">= 0"]),
+    ],
+)
+def test_cli_refuses_a_bad_parameter_in_one_line_and_writes_nothing(fmus, tmp_path, capsys,
+                                                                      item, words):
+    out = tmp_path / "out"
+    code, stdout, stderr = run_cli(
+        ["run", "ch3-state-feedback-set1", "--stop", "0.05", "--set", item, "--out", str(out)],
+        capsys,
+    )
+    assert code == 2
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("moto-cosim run: error: ")
+    for w in words:
+        assert w in lines[0]
+    assert not out.exists() or list(out.iterdir()) == []
+
+
+# ------------------------------------------------------ inputs turning non-finite
+def test_non_finite_input_stops_the_run_naming_component_input_and_time(fmus, probe_fmu):
+    plant = {"alpha0": 0.05}
+    clean = master.simulate(loop_system(fmus, plant, probe={"mode": "ok"}, probe_fmu=probe_fmu),
+                            stop_time=0.1, step=H, outputs=PLANT_COLUMNS)
+    system = loop_system(fmus, plant, probe={"mode": "nan", "fault_time": 0.025},
+                         probe_fmu=probe_fmu)
+    with pytest.raises(master.MasterError) as err:
+        master.simulate(system, stop_time=0.1, step=H, outputs=PLANT_COLUMNS)
+    exc = err.value
+    assert exc.component == "plant" and exc.function == "fmi2DoStep"
+    assert exc.time == pytest.approx(0.03, abs=1e-12)
+    assert "input 'w1' is not finite (nan) at t = 0.03" in str(exc)
+    # every row up to the failure is kept, and equals the run without the fault
+    kept = exc.result
+    assert kept.status == "error"
+    np.testing.assert_allclose(kept.time, [0.0, 0.01, 0.02, 0.03], rtol=0, atol=1e-15)
+    for c in PLANT_COLUMNS:
+        assert np.all(np.isfinite(kept[c]))
+        np.testing.assert_array_equal(kept[c], clean[c][:4])
+
+
+# ------------------------------------------------------------------- a fall
+def test_fall_ends_the_run_with_status_fell_and_keeps_every_row(fmus):
+    zero = {"K%d" % i: 0.0 for i in range(1, 5)}
+    res = master.simulate(loop_system(fmus, {"alpha0": 0.1}, zero), stop_time=3.0, step=H,
+                          outputs=PLANT_COLUMNS + ["plant.fallen"])
+    assert res.status == "fell"
+    assert "the motorcycle fell" in res.message
+    # the independent reference: the sampled loop with u = 0 (model.rk4_step, 4 substeps)
+    ref = reference.simulate_sampled(reference.ClosedLoop(plant="reduced", K=(0, 0, 0, 0)),
+                                     (0, 0, 0.1, 0), 3.0, H)
+    assert ref.status == "fell"
+    n = len(res)
+    assert 50 < n < 300
+    for c in STATES:
+        np.testing.assert_allclose(res["plant." + c], ref[c][:n], rtol=0, atol=1e-12)
+    assert np.all(np.abs(res["plant.alpha"]) < math.pi / 2)
+    # the fall happens in the step after the last row: |alpha| there is past pi/2
+    x = [res["plant." + c][-1] for c in STATES]
+    nxt = model.rk4_step(lambda t, z: model.reduced_dynamics(t, z, 0.0, model.Params()),
+                         res.time[-1], x, H, 4)
+    assert abs(nxt[2]) >= math.pi / 2
+
+
+def test_fallen_scenario_reports_fell_and_fall_time_with_every_row_in_the_files(fmus, tmp_path):
+    zero = {"controller": {"K%d" % i: 0.0 for i in range(1, 5)}}
+    run = scenarios.run_scenario("ch3-state-feedback-set2-nonlinear", stop=3.0, overrides=zero)
+    paths = scenarios.write_run(run, tmp_path)
+    summary = json.loads(paths["summary"].read_text())
+    assert summary["outcome"] == "fell"
+    n = len(run.result)
+    assert summary["fall_time"] == pytest.approx(run.result.time[-1], abs=H)
+    assert 0.0 < summary["fall_time"] < 3.0
+    rows = paths["csv"].read_text().strip().splitlines()
+    assert len(rows) == n + 1  # header + every row up to the fall
+    assert float(rows[-1].split(",")[0]) == pytest.approx(run.result.time[-1], abs=1e-12)
+
+
+# ---------------------------------------------------------- a diverging controller
+def unstable_gain(pole=20.0):
+    """u = -K x placing the poles (pole, -5, -10, -20) of the linearized loop."""
+    A, B = design.linear_matrices()
+    return control.place(A, B, [pole, -5.0, -10.0, -20.0])[0]
+
+
+def test_diverging_controller_is_reported_as_diverged_with_the_bound(fmus):
+    plant = {"model": "linear", "alpha0": 0.0, "psi_beta0": 0.001, "psi_beta_max": 1.0}
+    res = master.simulate(loop_system(fmus, plant, gains(unstable_gain(50.0))), stop_time=3.0,
+                          step=H, outputs=PLANT_COLUMNS + ["plant.diverged"])
+    assert res.status == "diverged"
+    assert "psi_beta_max = 1.0" in res.message
+    assert res.failure is not None and res.failure.component == "plant"
+    assert 5 < len(res) < 300
+    for c in PLANT_COLUMNS:
+        assert np.all(np.isfinite(res[c]))
+    assert np.all(np.abs(res["plant.psi_beta"]) <= 1.0)
+    assert np.abs(res["plant.psi_beta"][-1]) > 0.1  # it was growing, e^{50 t}
+
+
+def test_diverging_scenario_is_diverged_in_the_summary(fmus, tmp_path):
+    overrides = {"controller": gains(unstable_gain(50.0)),
+                 "plant": {"psi_beta0": 0.001, "psi_beta_max": 1.0, "psi_alpha_max": 1.0}}
+    run = scenarios.run_scenario("ch3-state-feedback-set1", stop=3.0, overrides=overrides)
+    summary = json.loads(scenarios.write_run(run, tmp_path)["summary"].read_text())
+    assert summary["outcome"] == "diverged"
+    assert summary["fall_time"] is None
+    assert "exceeds psi_" in summary["message"]
+    assert "nan" not in json.dumps(summary).lower()
+
+
+# ----------------------------------------------------- an exception in do_step
+def test_exception_in_do_step_is_a_master_error_with_the_fmu_message(fmus, probe_fmu):
+    plant = {"alpha0": 0.05}
+    clean = master.simulate(loop_system(fmus, plant, probe={"mode": "ok"}, probe_fmu=probe_fmu),
+                            stop_time=0.1, step=H, outputs=PLANT_COLUMNS)
+    system = loop_system(fmus, plant, probe={"mode": "raise", "fault_time": 0.025},
+                         probe_fmu=probe_fmu)
+    with pytest.raises(master.MasterError) as err:
+        master.simulate(system, stop_time=0.1, step=H, outputs=PLANT_COLUMNS)
+    exc = err.value
+    assert exc.component == "probe" and exc.function == "fmi2DoStep"
+    assert exc.status == FMI_FATAL
+    assert exc.time == pytest.approx(0.03, abs=1e-12)
+    # the exception's text, as the FMU logged it
+    assert any("ZeroDivisionError('probe: injected failure at t = 0.03" in line
+               for line in exc.log)
+    text = "ZeroDivisionError: probe: injected failure at t = 0.03"
+    assert exc.reason.startswith(text)
+    assert str(exc).startswith("component 'probe': fmi2DoStep returned fmi2Fatal at t = 0.03 s")
+    assert text in str(exc) and "\n" not in str(exc)
+    np.testing.assert_allclose(exc.result.time, [0.0, 0.01, 0.02, 0.03], rtol=0, atol=1e-15)
+    for c in PLANT_COLUMNS:
+        np.testing.assert_array_equal(exc.result[c], clean[c][:4])
+    # on_error='return': the same rows, status 'error'
+    res = master.simulate(system, stop_time=0.1, step=H, outputs=PLANT_COLUMNS,
+                          on_error="return")
+    assert res.status == "error" and len(res) == 4 and text in res.message
+
+
+# ----------------------------------------------- corrupt FMU and system files
+def corrupt(kind, good, path):
+    data = Path(good).read_bytes()
+    if kind == "truncated":
+        path.write_bytes(data[: len(data) // 2])
+    elif kind == "empty":
+        path.write_bytes(b"")
+    elif kind == "garbage":
+        path.write_bytes(bytes(range(256)) * 64)
+    elif kind == "no-model-description":
+        with zipfile.ZipFile(good) as zin, zipfile.ZipFile(path, "w") as zout:
+            for item in zin.infolist():
+                if item.filename != "modelDescription.xml":
+                    zout.writestr(item, zin.read(item))
+    elif kind == "broken-binary":
+        with zipfile.ZipFile(good) as zin, zipfile.ZipFile(path, "w") as zout:
+            for item in zin.infolist():
+                body = zin.read(item)
+                if item.filename.startswith("binaries/"):
+                    body = b"\x7fELF this is not a shared library"
+                zout.writestr(item, body)
+    return path
+
+
+@pytest.mark.parametrize(
+    "kind", ["truncated", "empty", "garbage", "no-model-description", "broken-binary"]
+)
+def test_corrupt_fmu_is_a_one_line_error_naming_the_file(fmus, tmp_path, private_tmp, kind):
+    folder = tmp_path / "fmus"
+    folder.mkdir()
+    bad = corrupt(kind, fmus["MotorcyclePlant"], folder / ("plant-%s.fmu" % kind))
+    system = loop_system(fmus)
+    system.components["plant"].source = bad
+    cwd = os.getcwd()
+    with pytest.raises((ssp.SystemDefinitionError, master.MasterError)) as err:
+        master.simulate(system, stop_time=0.05, step=H)
+    assert os.getcwd() == cwd  # (fmpy leaves a failed load in the binary's folder)
+    message = str(err.value)
+    assert "\n" not in message
+    assert "plant" in message and bad.name in message
+    # nothing extracted is left behind (the good controller's cached extraction aside)
+    assert len(our_temp_dirs(private_tmp)) <= 1
+    master.clear_cache()
+    assert our_temp_dirs(private_tmp) == []
+    assert sorted(p.name for p in folder.iterdir()) == [bad.name]
+
+
+def saved_system(fmus, folder):
+    """A valid closed loop saved as folder/system.ssd; returns its text."""
+    path = folder / "system.ssd"
+    ssp.write_system(loop_system(fmus, {"alpha0": 0.05}), path)
+    return path.read_text()
+
+
+def test_ssd_that_is_not_xml_is_a_one_line_error(fmus, tmp_path):
+    for name, text in (("prose.ssd", "this is not XML"),
+                       ("truncated.ssd", saved_system(fmus, tmp_path)[:400])):
+        path = tmp_path / name
+        path.write_text(text)
+        with pytest.raises(ssp.SystemDefinitionError) as err:
+            ssp.read_system(path)
+        assert "\n" not in str(err.value)
+        assert str(err.value).startswith(str(path) + ": cannot parse XML")
+
+
+@pytest.mark.parametrize(
+    "old,new,words",
+    [
+        ('endConnector="u"', 'endConnector="steering"', ["'steering'", "'plant'"]),
+        ('startElement="controller"', 'startElement="pilot"', ["'pilot'"]),
+        ('.fmu"', '-missing.fmu"', ["does not exist"]),
+    ],
+)
+def test_ssd_with_wrong_references_is_a_one_line_error_naming_them(fmus, tmp_path, old, new,
+                                                                     words):
+    text = saved_system(fmus, tmp_path)
+    assert old in text
+    path = tmp_path / "wrong.ssd"
+    path.write_text(text.replace(old, new, 1))
+    with pytest.raises(ssp.SystemDefinitionError) as err:
+        ssp.read_system(path)
+    message = str(err.value)
+    assert "\n" not in message and str(path) in message
+    for w in words:
+        assert w in message
+
+
+# --------------------------------------------------------- atomic result files
+def file_contents(folder):
+    return {p.name: p.read_bytes() for p in sorted(Path(folder).iterdir())}
+
+
+@pytest.fixture(scope="module")
+def short_runs(fmus):
+    """Two short runs of one scenario (0.05 s and 0.1 s): different result files."""
+    return [scenarios.run_scenario("ch3-state-feedback-set1", stop=stop) for stop in (0.05, 0.1)]
+
+
+def test_result_files_are_replaced_atomically(short_runs, tmp_path, monkeypatch):
+    first, second = short_runs
+    paths = scenarios.write_run(first, tmp_path)
+    before = file_contents(tmp_path)
+    assert set(before) == {p.name for p in paths.values()}
+    renamed = []
+    real_replace = os.replace
+
+    def failing_replace(src, dst):  # the disk fills up when the new file is complete
+        renamed.append((Path(src), Path(dst)))
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", failing_replace)
+    with pytest.raises(OSError, match="No space left"):
+        scenarios.write_run(second, tmp_path)
+    # written next to the target, then renamed; the failure leaves the old files, no temporaries
+    src, dst = renamed[0]
+    assert src.parent == dst.parent == tmp_path and src != dst
+    assert file_contents(tmp_path) == before
+    monkeypatch.setattr(os, "replace", real_replace)
+    scenarios.write_run(second, tmp_path)
+    after = file_contents(tmp_path)
+    assert set(after) == set(before)
+    assert len(after["result.csv"].splitlines()) == len(second.result) + 1
+
+
+def test_a_failure_while_writing_a_file_leaves_the_previous_one(short_runs, tmp_path,
+                                                                 monkeypatch):
+    first, second = short_runs
+    scenarios.write_run(first, tmp_path)
+    before = file_contents(tmp_path)
+
+    def half_dump(obj, fh, **kwargs):
+        fh.write('{"scenario": ')
+        raise KeyboardInterrupt  # Ctrl-C in the middle of summary.json
+
+    monkeypatch.setattr(json, "dump", half_dump)
+    with pytest.raises(KeyboardInterrupt):
+        scenarios.write_run(second, tmp_path)
+    after = file_contents(tmp_path)
+    assert set(after) == set(before)  # no temporary file is left
+    assert after["summary.json"] == before["summary.json"]
+    json.loads(after["summary.json"])
+
+
+def test_master_csv_is_replaced_atomically(short_runs, tmp_path, monkeypatch):
+    first, second = short_runs
+    path = tmp_path / "cosim.csv"
+    master.write_csv(first.result, path)
+    before = file_contents(tmp_path)
+    monkeypatch.setattr(os, "replace", lambda src, dst: (_ for _ in ()).throw(OSError("full")))
+    with pytest.raises(OSError):
+        master.write_csv(second.result, path)
+    assert file_contents(tmp_path) == before
+
+
+# ------------------------------------------------------------------ Ctrl-C
+def test_ctrl_c_stops_the_master_with_the_rows_so_far(fmus, probe_fmu):
+    import signal
+
+    handler = signal.getsignal(signal.SIGINT)
+    plant = {"alpha0": 0.05}
+    clean = master.simulate(loop_system(fmus, plant, probe={"mode": "ok"}, probe_fmu=probe_fmu),
+                            stop_time=1.0, step=H, outputs=PLANT_COLUMNS)
+    # the probe sends the process a real SIGINT inside its doStep at t = 0.5 s
+    system = loop_system(fmus, plant, probe={"mode": "sigint", "fault_time": 0.495},
+                         probe_fmu=probe_fmu)
+    res = master.simulate(system, stop_time=1.0, step=H, outputs=PLANT_COLUMNS)
+    assert res.status == "interrupted"
+    assert "interrupted" in res.message
+    n = len(res)
+    assert res.time[-1] == pytest.approx(0.51, abs=1e-12)  # the state reached is kept
+    for c in PLANT_COLUMNS:
+        np.testing.assert_array_equal(res[c], clean[c][:n])
+    assert signal.getsignal(signal.SIGINT) is handler  # the user's handler is back
+
+
+def test_ctrl_c_in_the_cli_writes_the_rows_so_far_and_says_interrupted(fmus, tmp_path, capsys,
+                                                                        monkeypatch):
+    import signal
+
+    propagate = master._Run.propagate
+    sent = []
+
+    def propagate_and_press_ctrl_c(self, t, *args, **kwargs):
+        if t >= 0.5 - 1e-9 and not sent:  # the user presses Ctrl-C at t = 0.5 s
+            sent.append(t)
+            os.kill(os.getpid(), signal.SIGINT)
+        return propagate(self, t, *args, **kwargs)
+
+    monkeypatch.setattr(master._Run, "propagate", propagate_and_press_ctrl_c)
+    out = tmp_path / "out"
+    code, stdout, stderr = run_cli(
+        ["run", "ch3-state-feedback-set2", "--stop", "2", "--out", str(out)], capsys)
+    assert code == 130
+    assert "interrupted" in stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["outcome"] == "interrupted"
+    assert 0.5 <= summary["final_time"] <= 0.5 + summary["settings"]["step"] + 1e-9
+    h = summary["settings"]["step"]
+    rows = (out / "result.csv").read_text().strip().splitlines()
+    times = [float(r.split(",")[0]) for r in rows[1:]]
+    assert times == pytest.approx([k * h for k in range(len(times))], abs=1e-12)
+    assert times[-1] == pytest.approx(summary["final_time"], abs=1e-12)
+    assert sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == []
+
+
+# ----------------------------------------------------------------- resources
+def test_200_runs_free_every_instance_and_temporary_folder(fmus, private_tmp):
+    name = "ch3-observer-set2-nonlinear"  # plant, controller, observer: three FMUs a run
+
+    def one_run():
+        run = scenarios.run_scenario(name, stop=0.005)
+        assert run.result.status == "completed"
+        assert len(run.result) == round(0.005 / run.step) + 1
+
+    one_run()  # imports, extraction cache, model descriptions
+    fds, dirs, instances = open_fds(), our_temp_dirs(private_tmp), live_fmu_instances()
+    assert len(dirs) == 3  # plant, controller, observer: extracted once, reused
+    for k in range(1, 201):
+        one_run()
+        if k == 50:
+            rss_50 = rss_bytes()
+    rss_200 = rss_bytes()
+    # every FMU instance of the 200 runs was freed (other tests of the session may
+    # have left some: an instance that returned fmi2Fatal is never touched again)
+    assert live_fmu_instances() == instances
+    assert open_fds() == fds  # no file or library handle left open
+    assert our_temp_dirs(private_tmp) == dirs  # no new extraction, nothing left behind
+    # stated bound: less than 20 MB between run 50 and run 200. Measured: 10.5 MB, about
+    # 24 kB per FMU instantiation: pythonfmu 0.7.0's wrapper executes the FMU's module
+    # again at every instantiation and never releases the class that creates
+    assert rss_200 - rss_50 < 20 * 2**20
+    master.clear_cache()
+    assert our_temp_dirs(private_tmp) == []
