@@ -22,8 +22,7 @@ import glob
 import json
 import math
 import os
-import re
-import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -157,7 +156,7 @@ def live_fmu_instances():
     gc.collect()
     return sum(
         1 for o in gc.get_objects()
-        if isinstance(o, object) and any(c.__name__ == "Fmi2Slave" for c in type(o).__mro__[1:])
+        if any(c.__name__ == "Fmi2Slave" for c in type(o).__mro__[1:])
     )
 
 
@@ -534,8 +533,6 @@ def test_master_csv_is_replaced_atomically(short_runs, tmp_path, monkeypatch):
 
 # ------------------------------------------------------------------ Ctrl-C
 def test_ctrl_c_stops_the_master_with_the_rows_so_far(fmus, probe_fmu):
-    import signal
-
     handler = signal.getsignal(signal.SIGINT)
     plant = {"alpha0": 0.05}
     clean = master.simulate(loop_system(fmus, plant, probe={"mode": "ok"}, probe_fmu=probe_fmu),
@@ -555,8 +552,6 @@ def test_ctrl_c_stops_the_master_with_the_rows_so_far(fmus, probe_fmu):
 
 def test_ctrl_c_in_the_cli_writes_the_rows_so_far_and_says_interrupted(fmus, tmp_path, capsys,
                                                                         monkeypatch):
-    import signal
-
     propagate = master._Run.propagate
     sent = []
 
