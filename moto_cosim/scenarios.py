@@ -1462,8 +1462,9 @@ def summarize_run(run):
     ``max_abs_error_vs_continuous`` and ``max_abs_error_vs_sampled`` (per
     state, see :func:`compare_trajectories`; None when the reference was
     skipped), ``reference`` (the metrics of each reference and the note why
-    it was skipped), ``gains``, ``partner``, ``wall_time_s``, ``rules`` and
-    ``units``.
+    it was skipped), ``gains``, ``partner``, ``rules`` and ``units``. Wall
+    times are left out (in :attr:`ScenarioRun.wall_time`), so that a rerun
+    writes the same file.
     """
     s = run.scenario
     metrics = summarize_trajectory(run.cosim, run.stop, run.step)
@@ -1526,7 +1527,6 @@ def summarize_run(run):
         for k, v in gains.items()
     }
     out["partner"] = s.partner
-    out["wall_time_s"] = {k: round(v, 3) for k, v in run.wall_time.items()}
     out["rules"] = {
         "converged": "every |state| < %g over the last %g%% of the run"
         % (CONVERGED_TOL, 100 * CONVERGED_FRACTION),
@@ -1807,6 +1807,8 @@ def cli_run(args):
                      sm["reference"]["continuous"]["outcome"]
                      if sm["reference"]["continuous"] else "skipped (%s)"
                      % sm["reference"]["note"]), file=report)
+            print("wall time: %s" % ", ".join(
+                "%s %.2f s" % kv for kv in r.wall_time.items()), file=report)
             print("results written to %s/ (%s)" % (
                 out, ", ".join(p.name for p in paths.values())), file=report)
     if args.all:
