@@ -325,7 +325,7 @@ def _table_row(sm):
 def _scenario_section(sm, extra, results_dir, link_base):
     name = sm["scenario"]
     st = sm["settings"]
-    lines = ["### %s" % name, "", "*%s* -- thesis %s, figure %s." % (
+    lines = ["### %s" % name, "", "*%s* -- thesis: %s; figure %s." % (
         sm["title"], sm["case"], ", ".join(sm["figures"])), ""]
     lines.append("- **Thesis:** %s" % sm["thesis_claim"])
     lines.append("- **Setting:** %s plant, %s controller (gains: %s)%s; x0 = %s%s; "

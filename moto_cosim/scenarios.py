@@ -338,7 +338,8 @@ def _ch3():
         out.append(
             Scenario(
                 name=name,
-                case="output feedback, gains (3.7) and %s, initial errors (%s)" % (gain, err),
+                case="output feedback, gains (3.7) and (%s), initial errors (%s)"
+                % (gain, err),
                 title="observer pole %s (%s), e0 (%s), %s plant"
                 % (pset.replace("set", "set "), poles, err,
                    "nonlinear" if nonlinear else "linearized"),

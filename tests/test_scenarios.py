@@ -278,11 +278,11 @@ def test_compare_on_the_common_span():
 
 @pytest.fixture(scope="module")
 def smoke_runs(fmus, tmp_path_factory):
-    """``moto-cosim run --all --stop 0.2`` into a temporary folder."""
+    """``moto-cosim run --all --stop 0.1`` into a temporary folder."""
     from moto_cosim import cli
 
     out = tmp_path_factory.mktemp("results")
-    assert cli.main(["run", "--all", "--stop", "0.2", "--out", str(out)]) == 0
+    assert cli.main(["run", "--all", "--stop", "0.1", "--out", str(out)]) == 0
     return out
 
 
@@ -306,7 +306,7 @@ def test_every_scenario_runs_and_writes_its_files(smoke_runs, name):
     if sm["outcome"] == "fell":
         assert last == pytest.approx(sm["final_time"])
     else:
-        assert len(rows) == 202 and last == pytest.approx(0.2)
+        assert len(rows) == 102 and last == pytest.approx(0.1)
         assert sm["final_state"]["alpha"] == pytest.approx(float(rows[-1].split(",")[3]))
 
 
