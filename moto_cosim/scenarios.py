@@ -38,6 +38,7 @@ import functools
 import json
 import math
 import os
+import re
 import sys
 import time
 from dataclasses import dataclass, field
@@ -1129,7 +1130,10 @@ def reference_setup(scenario, overrides=None):
     eff = effective_parameters(s, overrides)
     plant = eff["plant"]
     x0 = tuple(float(plant[n + "0"]) for n in model.STATE_NAMES)
-    params = model.Params(**{k: plant[k] for k in _PHYSICAL})
+    try:
+        params = model.Params(**{k: plant[k] for k in _PHYSICAL})
+    except ValueError as exc:
+        raise ScenarioError("plant: %s" % exc) from None
     notes = []
     classes = fmu_names(s)
     for comp, values in (overrides or {}).items():
@@ -1185,7 +1189,10 @@ def reference_setup(scenario, overrides=None):
     kwargs.update(use_dv=s.use_dv, use_w=s.use_w, use_n=s.use_n)
     if notes:
         return ReferenceSetup(None, x0, note="; ".join(notes))
-    loop = reference.ClosedLoop(**kwargs)
+    try:
+        loop = reference.ClosedLoop(**kwargs)
+    except ValueError as exc:
+        raise ScenarioError("scenario %r: %s" % (s.name, exc)) from None
     return ReferenceSetup(
         loop,
         x0,
@@ -1394,7 +1401,11 @@ def run_scenario(scenario, step=None, stop=None, algorithm="sampled", overrides=
     ScenarioError
         For an unknown scenario, component or parameter, a bad value, or a
         stop time that is not a whole number of steps -- before any
-        simulation.
+        simulation; or for a parameter value an FMU refuses when it is
+        initialized (before the first step).
+    moto_cosim.master.MasterError
+        When the co-simulation fails before its first step for another
+        reason.
     """
     from . import master, reference
 
@@ -1424,6 +1435,12 @@ def run_scenario(scenario, step=None, stop=None, algorithm="sampled", overrides=
     result = master.simulate(system, stop_time=stop, step=step, algorithm=algorithm,
                              outputs=_plot_outputs(s), on_error="return")
     wall["cosim"] = time.perf_counter() - t
+    if len(result.data) == 0:
+        # an FMU refused its parameters at initialization: a user error
+        found = re.search(r'FmuParameterError\("(.+?)"\)', result.message or "")
+        if found:
+            raise ScenarioError(found.group(1))
+        raise result.failure
     cosim = _cosim_trajectory(result)
 
     continuous = sampled = None
@@ -1777,8 +1794,15 @@ def cli_run(args):
 
     def run(s, step, stop, ov):
         if s.name not in cache:
-            cache[s.name] = run_scenario(s, step=step, stop=stop,
-                                         algorithm=args.algorithm, overrides=ov)
+            try:
+                r = run_scenario(s, step=step, stop=stop, algorithm=args.algorithm,
+                                 overrides=ov)
+            except ScenarioError as exc:
+                raise _usage(exc) from None
+            if r.cosim.status == "error":
+                print("moto-cosim run: warning: %s: the co-simulation stopped with an "
+                      "error: %s" % (s.name, r.cosim.message), file=sys.stderr)
+            cache[s.name] = r
         return cache[s.name]
 
     report = sys.stderr if args.json else sys.stdout

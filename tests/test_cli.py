@@ -38,9 +38,18 @@ def test_list_prints_one_line_per_scenario(capsys):
         (["run", "ch4-case1", "--stop", "1", "--step", "0.3"],
          "not a whole number of steps"),
         (["run", "ch4-case1", "--algorithm", "euler"], "invalid choice: 'euler'"),
+        # values the model or an FMU refuses, before the first step
+        (["run", "ch5-case2-linear", "--set", "plant.v=-1"], "parameter 'v' must be > 0"),
+        (["run", "ch5-case2-linear", "--set", "controller.u_max=-1"],
+         "parameter 'u_max' must be >= 0"),
+        (["run", "ch5-case2-linear", "--set", "plant.alpha0=2"],
+         "parameter 'alpha0' must satisfy |alpha0| < fall_angle"),
+        (["run", "ch5-case2-forwarding", "--set", "controller.lambda1=0"],
+         "lambda1 must be > 0"),
     ],
 )
-def test_bad_arguments_exit_2_with_one_line(fmus, capsys, argv, message):
+def test_bad_arguments_exit_2_with_one_line(fmus, capsys, tmp_path, argv, message):
+    argv = argv + ["--out", str(tmp_path)] if argv[0] == "run" else argv
     try:
         status = cli.main(argv)
     except SystemExit as exc:  # argparse's own errors
@@ -49,6 +58,7 @@ def test_bad_arguments_exit_2_with_one_line(fmus, capsys, argv, message):
     assert status == 2
     assert message in err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not any(tmp_path.iterdir())  # nothing written
 
 
 def test_error_exit_status_of_the_process(fmus, tmp_path):
