@@ -311,3 +311,173 @@ def test_adaptive_needs_state_save_and_restore(test_fmus):
     with pytest.raises(SystemDefinitionError, match="component 'integ' cannot"):
         simulate(feedback(test_fmus, integrator="OpaqueIntegrator"), stop_time=1.0,
                  adaptive=True, loop_tolerance=1e-12)
+
+
+# ---------------------------------------------------------------------------
+# part 2: the motorcycle FMUs against the monolithic references
+
+from moto_cosim import design, model, reference  # noqa: E402
+from moto_cosim.reference import ClosedLoop  # noqa: E402
+
+STATES = model.STATE_NAMES
+HATS = tuple(n + "_hat" for n in STATES)
+
+
+def loop_system(fmus, loop, x0, substeps=4):
+    """The co-simulation System of a reference ClosedLoop (same wiring, same numbers)."""
+    P = loop.params
+    system = System("closed_loop")
+    system.add_component("plant", fmus["MotorcyclePlant"], dict(
+        p=P.p, c=P.c, b=P.b, v=P.v, g=P.g, model=loop.plant, substeps=substeps,
+        **{n + "0": float(v) for n, v in zip(STATES, x0)}))
+    system.add_component("disturbance", fmus["Disturbance"], dict(loop.disturbance))
+    channels = ((["dv"] if loop.use_dv else []) + (["w1", "w2", "w3", "w4"] if loop.use_w else [])
+                + (["n1", "n2", "n3", "n4"] if loop.use_n else []))
+    for ch in channels:
+        system.connect("disturbance." + ch, "plant." + ch)
+    if loop.controller == "forwarding":
+        f = loop.forwarding
+        system.add_component("controller", fmus["ForwardingController"], dict(
+            p=P.p, c=P.c, v=P.v, g=P.g, L1=f["L1"], L2=f["L2"], lambda1=f["lambda1"],
+            lambda2=f["lambda2"], **{"k2_%d" % (i + 1): f["k2"][i] for i in range(3)},
+            **{"k3_%d" % (i + 1): f["k3"][i] for i in range(4)}))
+    else:
+        name = {"state-feedback": "StateFeedbackController", "hinf": "HinfController"}
+        system.add_component("controller", fmus[name[loop.controller]], dict(
+            {"K%d" % (i + 1): loop.K[i] for i in range(4)}, u_max=loop.u_max or 0.0))
+    system.connect("controller.u", "plant.u")
+    if loop.has_observer:
+        system.add_component("observer", fmus["LuenbergerObserver"], dict(
+            p=P.p, c=P.c, v=P.v, g=P.g, substeps=substeps,
+            **{"Ke%d%d" % (i + 1, j + 1): loop.Ke[i][j] for i in range(4) for j in range(2)},
+            **{n + "0": float(v) for n, v in zip(HATS, loop.xhat0)}))
+        system.connect("plant.beta_meas", "observer.y1")
+        system.connect("plant.alpha_meas", "observer.y2")
+        system.connect("controller.u", "observer.u")
+        for n in STATES:
+            system.connect("observer.%s_hat" % n, "controller." + n)
+    else:
+        for n in STATES:
+            system.connect("plant.%s_meas" % n, "controller." + n)
+    return system
+
+
+def _forwarding_gains():
+    fw = design.design_forwarding()
+    return {k: getattr(fw, k) for k in ("L1", "L2", "lambda1", "lambda2", "k2", "k3")}
+
+
+X0 = (0.1, 0.1, 0.1, 0.1)  # figures 3.1-3.3, 3.6
+
+CLOSED_LOOPS = {
+    # chapter 3: pole sets (3.6) and (3.7) on the nonlinear plant
+    "state feedback set 1": lambda: (ClosedLoop(
+        controller="state-feedback", K=design.place_state_feedback(poles=design.POLES_SET1)), X0),
+    "state feedback set 2": lambda: (ClosedLoop(
+        controller="state-feedback", K=design.place_state_feedback(poles=design.POLES_SET2)), X0),
+    # figure 3.7: initial error e0 = (0.2, 0, 0.2, 0), xhat0 = x0 - e0
+    "observer + state feedback": lambda: (ClosedLoop(
+        controller="state-feedback", K=design.place_state_feedback(),
+        Ke=design.place_observer(), xhat0=(-0.1, 0.1, -0.1, 0.1)), X0),
+    # chapter 4, case 3: nonlinear plant, noise and the thesis's disturbances
+    "H-infinity": lambda: (ClosedLoop(
+        controller="hinf", K=design.design_hinf().K,
+        disturbance=dict(profile="ch4-case3")), (0.3, 0.2, 0.3, 0.2)),
+    # chapter 5 from the initial state of chapter 4, case 4
+    "forwarding": lambda: (ClosedLoop(
+        controller="forwarding", forwarding=_forwarding_gains()), (1.0, 5.0, 1.0, 5.0)),
+}
+
+
+@pytest.mark.parametrize("name", list(CLOSED_LOOPS))
+def test_sampled_cosimulation_equals_the_sampled_reference(name, fmus):
+    loop, x0 = CLOSED_LOOPS[name]()
+    h, t_stop = 2e-3, 1.0
+    result = simulate(loop_system(fmus, loop, x0), stop_time=t_stop, step=h)
+    ref = reference.simulate_sampled(loop, x0, t_stop, h)
+    assert result.status == ref.status == "completed"
+    assert len(result) == len(ref) == 501
+    np.testing.assert_array_equal(result.time, ref["time"])
+    pairs = [("plant." + n, n) for n in STATES] + [("controller.u", "u")]
+    if loop.has_observer:
+        pairs += [("observer." + n, n) for n in HATS]
+    for cosim, mono in pairs:
+        assert np.max(np.abs(result[cosim] - ref[mono])) <= 1e-10, cosim
+    # the loop moved: a comparison of two constant trajectories would prove nothing
+    assert np.ptp(result["plant.alpha"]) > 0.02
+
+
+def observer_loop():
+    return CLOSED_LOOPS["observer + state feedback"]()
+
+
+@pytest.fixture(scope="module")
+def continuous_observer_loop():
+    loop, x0 = observer_loop()
+    grid = np.arange(2001) * 5e-4  # the finest grid contains every coarser one
+    return reference.simulate_continuous(loop, x0, 1.0, t_eval=grid)
+
+
+@pytest.mark.parametrize("algorithm", ["sampled", "jacobi", "gauss-seidel"])
+def test_convergence_to_the_continuous_reference(algorithm, fmus, continuous_observer_loop,
+                                                 capsys):
+    """Error in alpha, observer loop (the three schemes differ there), order one."""
+    loop, x0 = observer_loop()
+    system = loop_system(fmus, loop, x0)
+    cont = continuous_observer_loop
+    steps = (4e-3, 2e-3, 1e-3, 5e-4)
+    errors = []
+    for h in steps:
+        result = simulate(system, stop_time=1.0, step=h, algorithm=algorithm,
+                          outputs=["plant.alpha"])
+        stride = int(round(h / 5e-4))
+        np.testing.assert_allclose(result.time, cont["time"][::stride], rtol=0, atol=1e-12)
+        errors.append(np.max(np.abs(result["plant.alpha"] - cont["alpha"][::stride])))
+    orders = [math.log2(errors[i] / errors[i + 1]) for i in range(3)]
+    with capsys.disabled():
+        print("\n%s: max |alpha - alpha_continuous| = %.3e rad at h = 1e-3; observed orders %s"
+              % (algorithm, errors[2], ", ".join("%.3f" % p for p in orders)))
+    assert all(0.8 <= p <= 1.2 for p in orders), orders
+
+
+def test_jacobi_is_the_sampled_loop_with_u_one_step_late(fmus):
+    """Plant + static controller under jacobi = the sampled-data recursion with
+    u_0 = -K x_0 and u_k = -K x_{k-1}, written with the model's RK4 and law."""
+    K = design.place_state_feedback()
+    loop = ClosedLoop(controller="state-feedback", K=K)
+    h, n_steps, P = 5e-3, 200, loop.params
+    result = simulate(loop_system(fmus, loop, X0), stop_time=n_steps * h, step=h,
+                      algorithm="jacobi")
+    x = [list(X0)]
+    u = [model.linear_feedback(X0, loop.K)]
+    for k in range(n_steps):
+        x.append(model.rk4_step(
+            lambda t, s: model.reduced_dynamics(t, s, u[k], P), k * h, x[k], h, 4))
+        u.append(model.linear_feedback(x[k], loop.K))  # applied over [t_k+1, t_k+2]
+    x = np.array(x)
+    for i, n in enumerate(STATES):
+        assert np.max(np.abs(result["plant." + n] - x[:, i])) <= 1e-10, n
+    assert np.max(np.abs(result["controller.u"] - np.array(u))) <= 1e-10
+    # and it is not the undelayed loop
+    sampled = reference.simulate_sampled(loop, X0, n_steps * h, h)
+    assert np.max(np.abs(result["plant.alpha"] - sampled["alpha"])) > 1e-4
+
+
+def test_adaptive_step_meets_its_tolerance(fmus):
+    """Forwarding control of the nonlinear plant from (1, 5, 1, 5): u starts near -395
+    and the transient needs steps ~1e-5 s, the rest ~1e-2 s."""
+    loop, x0 = CLOSED_LOOPS["forwarding"]()
+    rtol, atol, t_stop = 0.05, 0.01, 0.5
+    outputs = ["plant." + n for n in STATES]
+    result = simulate(loop_system(fmus, loop, x0), stop_time=t_stop, adaptive=True,
+                      rtol=rtol, atol=atol, outputs=outputs)
+    assert result.status == "completed"
+    assert result.time[-1] == t_stop and result.forced_steps == 0
+    cont = reference.simulate_continuous(loop, x0, t_stop, t_eval=result.time)
+    for n in STATES:
+        error = np.abs(result["plant." + n] - cont[n])
+        assert np.all(error <= atol + rtol * np.abs(cont[n])), n
+    h = np.diff(result.time)
+    assert h.max() > 100 * h.min()
+    # far fewer steps than a fixed step as small as the smallest one
+    assert result.accepted_steps < 0.1 * t_stop / h.min()
