@@ -26,23 +26,25 @@ Coupling schemes (``algorithm``)
     At each t_k: (1) every input is set from its source in dependency order;
     (2) row k of the result is recorded; (3) every FMU steps from t_k over h
     with its inputs held. A plant with a static controller is then exactly
-    the sampled-data loop u_k = k(x_k) held over [t_k, t_k+1].
+    the sampled-data loop u_k = law(x_k) held over [t_k, t_k+1].
 ``'gauss-seidel'``
     At each t_k the FMUs step one after another in the step order; just
     before an FMU steps, each of its inputs is set from its source's current
     output: the value at t_k+1 for sources that already stepped in this
     macro step, at t_k for the others. Row k+1 is recorded when all have
-    stepped. The step order sorts the components by the rank, in the
-    feedthrough graph's topological order, of their first output (outputs
-    without direct feedthrough come first), ties in the order the
-    components were added; so a plant steps before a controller that reads
-    it, and the controller steps seeing x_k+1.
+    stepped. Step order: first the components with an output that depends
+    on no connected input (plants, observers, signal sources), in the order
+    they were added; then the others by the rank of their first output in
+    the feedthrough graph's topological order. So a plant steps before a
+    static controller that reads it, and the controller steps seeing
+    x_k+1 (for a plant with a static controller this equals 'sampled').
 ``'jacobi'``
     Every FMU steps from t_k with the inputs set after the previous step;
     then every connected output is read, row k+1 is recorded from these
     values, and only then are all inputs set (libcosim's fixed-step
     algorithm). A static controller's output therefore reaches the plant one
-    step late: u applied over [t_k, t_k+1] is k(x_k-1) for k >= 1.
+    step late: u applied over [t_k, t_k+1] is law(x_k-1) for k >= 1 (and
+    law(x_0) in the first step).
 
 In all three, the system is initialized with one propagation in dependency
 order, so row 0 (at t0) is consistent, and every scheme records one row at
@@ -54,11 +56,14 @@ one step H and, after a rollback (fmi2SetFMUstate), two steps H/2. For a
 coupling of order one the difference d of the error outputs (default: the
 Real outputs without direct feedthrough, i.e. the states of plants and
 observers) estimates the local error of the two-half-step solution, which is
-kept when ``|d| <= (atol + rtol |y|) H / (stop - t0)`` for every output
-(error per unit step: the local errors of a run add up to at most the
-tolerance, so for a stable system the global error stays near
-``atol + rtol |y|``); H then changes by ``min(5, max(0.2, 0.9 / err))``
-within ``[min_step, max_step]``, err being the largest ratio of the two sides.
+kept when ``|d| <= (atol + rtol |y|) H / (stop - t0)`` for every output.
+This is error per unit step: the local errors of all accepted steps add up
+to at most ``atol + rtol |y|``, which bounds the global error as long as the
+system does not amplify earlier errors (a first-order scheme controlled per
+step only would let the global error grow like the number of steps). H then
+changes by ``min(5, max(0.2, 0.9 / err))`` within ``[min_step, max_step]``,
+err being the largest ratio of the two sides; the rows are the accepted
+points.
 A step of ``min_step`` is accepted whatever its error (counted in
 ``Result.forced_steps``).
 
@@ -489,11 +494,13 @@ class _Instance:
                                  modelIdentifier=md.coSimulation.modelIdentifier,
                                  instanceName=rc.name)
         except Exception as exc:  # fmpy raises plain Exception for a missing binary
+            _LOG_SINKS.pop(self.env, None)
             raise _Stop(MasterError(self.name, "fmi2Instantiate", 3, None, self.log,
                                     "cannot load the FMU: %s" % exc)) from None
         try:
             self.fmu.instantiate(callbacks=cb, loggingOn=log_on)
         except Exception:
+            _LOG_SINKS.pop(self.env, None)
             self.fmu.freeLibrary()
             self.fmu = None
             raise _Stop(MasterError(self.name, "fmi2Instantiate", 3, None, self.log,
@@ -810,7 +817,7 @@ class _Run:
         for get, c, vrs, n, base, stride, inst in self.record_ops:
             st = get(c, vrs, n, base + k * stride)
             if st > 1:
-                raise _Stop(inst.error(get_name(get, inst), st, t))
+                raise _Stop(inst.error(_getter_name(get, inst), st, t))
         self.nrows = k + 1
 
     def propagate(self, t, transfers=None):
@@ -909,7 +916,7 @@ class _Run:
         return out
 
 
-def get_name(getter, inst):
+def _getter_name(getter, inst):
     """FMI name of one of ``inst``'s raw getters (for error messages)."""
     for vtype, fn in inst.get.items():
         if fn is getter:

@@ -312,3 +312,34 @@ def test_bad_parameter_values(value, vtype, test_fmus):
 def test_bad_experiment(kwargs, text):
     with pytest.raises(SystemDefinitionError, match=text):
         Experiment(**kwargs)
+
+
+def test_motorcycle_loop_as_ssp_archive(fmus, tmp_path):
+    """A real closed loop saved as .ssp: units in ssd:Units, fmpy reads it, it runs the same."""
+    from fmpy.ssp.ssd import read_ssd
+
+    system = System("state_feedback", Experiment(0.0, 0.5, 0.01, "sampled"))
+    system.add_component("plant", fmus["MotorcyclePlant"], {"alpha0": 0.2, "model": "reduced"})
+    system.add_component("controller", fmus["StateFeedbackController"])
+    for n in ("beta", "psi_beta", "alpha", "psi_alpha"):
+        system.connect("plant.%s_meas" % n, "controller." + n)
+    system.connect("controller.u", "plant.u")
+    archive = write_system(system, tmp_path / "loop.ssp")
+    import zipfile
+
+    with zipfile.ZipFile(archive) as zf:
+        root = etree.fromstring(zf.read("SystemStructure.ssd"))
+    units = {u.get("name"): dict(u.find("ssc:BaseUnit", ssp.NAMESPACES).attrib)
+             for u in root.iterfind("ssd:Units/ssc:Unit", ssp.NAMESPACES)}
+    assert units["rad/s"] == {"rad": "1", "s": "-1"}
+    assert units["1/(m.s)"] == {"m": "-1", "s": "-1"}
+    u_connector = root.find(".//ssd:Component[@name='plant']/ssd:Connectors/"
+                            "ssd:Connector[@name='u']/ssc:Real", ssp.NAMESPACES)
+    assert u_connector.get("unit") == "1/(m.s)"
+    ssd = read_ssd(str(archive))
+    assert [c.name for c in ssd.system.elements] == ["plant", "controller"]
+    direct = master.simulate(system)
+    again = master.simulate(archive)
+    assert direct.status == again.status == "completed" and len(direct) == 51
+    np.testing.assert_array_equal(direct.data, again.data)
+    assert direct.columns["plant.alpha"].unit == "rad"
