@@ -21,7 +21,8 @@ What the base class adds to pythonfmu's ``Fmi2Slave``:
   :meth:`MotoSlave._configure` checks the rest; a bad value raises
   :class:`FmuParameterError` naming the parameter in
   ``exit_initialization_mode`` (and when a tunable parameter is changed
-  later), which the host receives as fmi2Error with the message in its log;
+  later); pythonfmu 0.7.0's C++ layer maps every Python exception to
+  fmi2Fatal (a status >= fmi2Error), and the message reaches the host's log;
 * FMU state get/set/serialize that holds everything that determines the next
   step: all variable values, the time, and the internal state returned by
   :meth:`MotoSlave._internal_state` (JSON; Python's float ``repr`` round-trips
@@ -52,7 +53,11 @@ from pythonfmu import (
 )
 from pythonfmu.enums import Fmi2Status
 
-from moto_cosim import model
+# Import every embedded module now: the moto_cosim package is imported once
+# per process, from the resources folder of the first FMU loaded, and a
+# submodule imported later would be looked up there (HinfController loaded
+# before Disturbance would otherwise not find ``signals``).
+from moto_cosim import model, signals  # noqa: F401
 
 __all__ = [
     "FmuParameterError",
