@@ -82,11 +82,7 @@ def make_parser():
     p.add_argument("--out", default=None, help="output folder (default results/NAME)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
-    p = sub.add_parser("report", help="write results/REPORT.md from the committed results")
-    p.add_argument("--results", default="results",
-                   help="folder of the scenario results (default results)")
-    p.add_argument("--out", default=None,
-                   help="Markdown file to write (default RESULTS/REPORT.md)")
+    sub.add_parser("report", help="write results/REPORT.md from the committed results")
 
     p = sub.add_parser("crosscheck", help="write FMI cross-check files for every FMU")
     p.add_argument("--out", default=None, help="output folder")
@@ -129,11 +125,14 @@ def main(argv=None):
     except KeyboardInterrupt:
         sys.stderr.write("moto-cosim %s: interrupted\n" % args.command)
         return 130
+    except BrokenPipeError:  # e.g. `moto-cosim design --json | head`
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover
-    # run the canonical module's main: the handlers raise moto_cosim.cli.UsageError,
-    # which is not the class of this copy of the module when run as __main__
+    # Run the imported module's main so that `python -m moto_cosim.cli` and the
+    # console script share one UsageError class.
     from moto_cosim.cli import main as _main
 
     sys.exit(_main())

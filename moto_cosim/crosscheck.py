@@ -1,0 +1,495 @@
+"""FMI cross-check files for every FMU of moto_cosim.
+
+``moto-cosim crosscheck [--out DIR]`` writes, for every FMU, the layout of the
+FMI cross-check repository (modelica/fmi-cross-check, rules 4.1)::
+
+    DIR/fmus/2.0/cs/<platform>/moto_cosim/<version>/<Model>/
+        <Model>.fmu        the FMU, copied
+        <Model>_in.csv     the input signals (FMUs with inputs)
+        <Model>_ref.csv    the reference result of the key outputs
+        <Model>_ref.opt    StartTime, StopTime, StepSize, RelTol
+        README.md          what the case is, the columns and their units
+
+The CSV files follow the cross-check CSV rules: comma separated, the first
+line holds the quoted variable names exactly as in ``modelDescription.xml``,
+the first column is ``time`` (s), then one number per cell (Python's
+shortest round-trip ``repr``), one row per communication point
+``t_k = START + k STEP``, no units (the README lists them, from the model
+description). ``<Model>_in.csv`` has a column for every input of the FMU.
+
+An importer runs the FMU with its default parameters (the cross-check has
+no parameter file), so every reference is computed at the start values of
+the FMUs' model descriptions, never by an FMU: by
+:func:`moto_cosim.reference.simulate_sampled` (the sampled-data loop built
+on :mod:`moto_cosim.model`, inputs held over each step as a co-simulation
+host holds them) and by the plain functions of :mod:`moto_cosim.model` and
+:mod:`moto_cosim.signals`:
+
+* one *driving loop* gives the signals: the plant (``MotorcyclePlant``'s
+  defaults: the reduced model (2.2) from the upright state, ``substeps`` RK4
+  substeps per step) with the observer-based state feedback u = -K xhat
+  (``LuenbergerObserver``'s and ``StateFeedbackController``'s default gains),
+  pushed by the roll gust ``w4 = DRIVE_AMPLITUDE sin(2 pi DRIVE_FREQUENCY t)``
+  (the ``sine`` profile of :mod:`moto_cosim.signals`);
+* ``MotorcyclePlant``: inputs the loop's u and w1..w4 (dv, tau, n1..n4 are
+  0), reference the loop's states and the steering angle;
+* ``StateFeedbackController``: inputs the loop's estimates, reference the
+  loop's u; ``HinfController`` and ``ForwardingController``: inputs the
+  loop's states, reference u = law(x) at each ``t_k`` with their default
+  gains;
+* ``LuenbergerObserver``: inputs the loop's u and measured (beta, alpha),
+  reference the loop's estimates;
+* ``Disturbance``: no inputs, reference ``signals.evaluate`` at each ``t_k``
+  for the default profile (``none``: every channel 0).
+
+A host that reads a direct-feedthrough output (a controller's u) after a
+step and before it sets the next inputs sees the law of the previous
+inputs: such a result lies one step behind the reference, well inside the
+band of :func:`fmpy.util.validate_result`.
+"""
+
+import math
+import os
+import shutil
+from pathlib import Path
+
+from . import __version__, model, signals
+
+__all__ = [
+    "START",
+    "STOP",
+    "STEP",
+    "REL_TOL",
+    "TOOL_NAME",
+    "DRIVE_PROFILE",
+    "DRIVE_AMPLITUDE",
+    "DRIVE_FREQUENCY",
+    "DEFAULT_OUT",
+    "REFERENCE_OUTPUTS",
+    "CrosscheckError",
+    "model_folder",
+    "reference_results",
+    "write_crosscheck",
+    "cli_crosscheck",
+]
+
+#: Start time of every case, s.
+START = 0.0
+#: Stop time of every case, s (401 rows at STEP: well under the 1 MB limit).
+STOP = 4.0
+#: Communication step of every case, s.
+STEP = 0.01
+#: Relative tolerance written to ``_ref.opt`` (the tests hold fmpy's result
+#: within ``REL_TOL * max|reference|`` of the reference).
+REL_TOL = 1e-6
+#: The exporting tool's name in the cross-check layout.
+TOOL_NAME = "moto_cosim"
+#: Disturbance that drives the loop: a sine on w4 (roll acceleration).
+DRIVE_PROFILE = dict(profile="sine", channel="w4", start_time=0.0)
+#: Amplitude of the driving gust, rad/s^2.
+DRIVE_AMPLITUDE = 2.0
+#: Frequency of the driving gust, Hz.
+DRIVE_FREQUENCY = 0.5
+#: Default output folder: ``<repo>/build/crosscheck``.
+DEFAULT_OUT = Path(__file__).resolve().parent.parent / "build" / "crosscheck"
+
+_HAT = tuple(n + "_hat" for n in model.STATE_NAMES)
+
+#: FMU -> the outputs its reference holds (at most 10, as the rules advise).
+REFERENCE_OUTPUTS = {
+    "MotorcyclePlant": model.STATE_NAMES + ("phi",),
+    "StateFeedbackController": ("u",),
+    "HinfController": ("u",),
+    "ForwardingController": ("u",),
+    "LuenbergerObserver": _HAT,
+    "Disturbance": signals.CHANNELS,
+}
+
+
+class CrosscheckError(ValueError):
+    """An FMU does not have the variables or defaults a cross-check case needs."""
+
+
+# --------------------------------------------------------------- model data
+def _start_values(md):
+    """{name: start value} of a model description, typed."""
+    out = {}
+    for v in md.modelVariables:
+        if v.start is None:
+            continue
+        if v.type == "Real":
+            out[v.name] = float(v.start)
+        elif v.type in ("Integer", "Enumeration"):
+            out[v.name] = int(v.start)
+        elif v.type == "Boolean":
+            out[v.name] = v.start in ("true", "1")
+        else:
+            out[v.name] = v.start
+    return out
+
+
+def _names(md, causality):
+    return [v.name for v in md.modelVariables if v.causality == causality]
+
+
+def _need(name, starts, keys):
+    missing = [k for k in keys if k not in starts]
+    if missing:
+        raise CrosscheckError(
+            "%s has no start value for %s" % (name, ", ".join(repr(k) for k in missing))
+        )
+    return [starts[k] for k in keys]
+
+
+def _params(name, starts, keys=("p", "c", "b", "v", "g")):
+    values = dict(zip(keys, _need(name, starts, keys)))
+    return model.Params(**values)
+
+
+# ------------------------------------------------------------- the references
+#: Number of communication steps of every case.
+_STEPS = int(round((STOP - START) / STEP))
+
+
+def _grid(n=_STEPS):
+    """The communication points t_k = START + k STEP, k = 0..n (s)."""
+    return [START + k * STEP for k in range(n + 1)]
+
+
+def _driving_loop(starts, n):
+    """The driving loop on the grid: the reference.simulate_sampled data.
+
+    Plant, observer and state feedback at their FMUs' defaults, the gust on
+    w4, the controller acting on the estimate; fields time, the states, u,
+    the estimates and the nine signal channels.
+    """
+    from . import reference
+
+    plant = starts["MotorcyclePlant"]
+    sf = starts["StateFeedbackController"]
+    obs = starts["LuenbergerObserver"]
+    params = _params("MotorcyclePlant", plant)
+    observer_params = _params("LuenbergerObserver", obs, ("p", "c", "v", "g"))
+    for key in ("p", "c", "v", "g"):
+        if getattr(observer_params, key) != getattr(params, key):
+            raise CrosscheckError(
+                "LuenbergerObserver's default %s = %r differs from MotorcyclePlant's %r"
+                % (key, getattr(observer_params, key), getattr(params, key))
+            )
+    kind, substeps = _need("MotorcyclePlant", plant, ("model", "substeps"))
+    if kind not in reference.PLANTS:
+        raise CrosscheckError(
+            "MotorcyclePlant's default model is %r; the cross-check loop needs one of %s"
+            % (kind, ", ".join(reference.PLANTS))
+        )
+    K = _need("StateFeedbackController", sf, ("K1", "K2", "K3", "K4"))
+    (u_max,) = _need("StateFeedbackController", sf, ("u_max",))
+    loop = reference.ClosedLoop(
+        plant=kind,
+        params=params,
+        controller="state-feedback",
+        K=K,
+        u_max=u_max if u_max > 0.0 else None,
+        Ke=[_need("LuenbergerObserver", obs, ("Ke%d1" % i, "Ke%d2" % i)) for i in range(1, 5)],
+        xhat0=_need("LuenbergerObserver", obs, tuple(s + "_hat0" for s in model.STATE_NAMES)),
+        disturbance=dict(DRIVE_PROFILE, amplitude=DRIVE_AMPLITUDE, frequency=DRIVE_FREQUENCY),
+        use_dv=False,
+        use_w=True,
+        use_n=False,
+    )
+    x0 = _need("MotorcyclePlant", plant, tuple(s + "0" for s in model.STATE_NAMES))
+    (observer_substeps,) = _need("LuenbergerObserver", obs, ("substeps",))
+    result = reference.simulate_sampled(
+        loop, x0, START + n * STEP, STEP, t0=START, substeps=substeps,
+        observer_substeps=observer_substeps,
+    )
+    if result.status != "completed" or len(result.data) != n + 1:
+        raise CrosscheckError("the driving loop did not complete: %s" % result.message)
+    return {name: [float(v) for v in result.data[name]] for name in result.data.dtype.names}
+
+
+def _states(loop, names=model.STATE_NAMES):
+    return [[loop[s][k] for s in names] for k in range(len(loop["time"]))]
+
+
+def _plant_case(starts, loop):
+    params = _params("MotorcyclePlant", starts)
+    zeros = [0.0] * len(loop["time"])
+    inputs = {"u": loop["u"], "dv": zeros, "tau": zeros}
+    for i in range(1, 5):
+        inputs["w%d" % i] = loop["w%d" % i]
+        inputs["n%d" % i] = zeros
+    ref = {name: loop[name] for name in model.STATE_NAMES}
+    ref["phi"] = [model.steer_angle(pb, params) for pb in loop["psi_beta"]]
+    return inputs, ref
+
+
+def _state_feedback_case(starts, loop):
+    # in the loop the controller acts on the estimate: its u is the loop's
+    inputs = {s: loop[s + "_hat"] for s in model.STATE_NAMES}
+    return inputs, {"u": loop["u"]}
+
+
+def _hinf_case(starts, loop):
+    name = "HinfController"
+    K = _need(name, starts, ("K1", "K2", "K3", "K4"))
+    (u_max,) = _need(name, starts, ("u_max",))
+    inputs = {s: loop[s] for s in model.STATE_NAMES}
+    u = [model.linear_feedback(x, K, 1.0, u_max if u_max > 0.0 else None)
+         for x in _states(loop)]
+    return inputs, {"u": u}
+
+
+def _forwarding_case(starts, loop):
+    name = "ForwardingController"
+    params = _params(name, starts, ("p", "c", "v", "g"))
+    L1, L2, lambda1, lambda2 = _need(name, starts, ("L1", "L2", "lambda1", "lambda2"))
+    k2 = _need(name, starts, ("k2_1", "k2_2", "k2_3"))
+    k3 = _need(name, starts, ("k3_1", "k3_2", "k3_3", "k3_4"))
+    inputs = {s: loop[s] for s in model.STATE_NAMES}
+    u = [model.forwarding_control(x, params, L1, L2, lambda1, lambda2, k2, k3)
+         for x in _states(loop)]
+    return inputs, {"u": u}
+
+
+def _observer_case(starts, loop):
+    inputs = {"u": loop["u"], "y1": loop["beta"], "y2": loop["alpha"]}
+    return inputs, {h: loop[h] for h in _HAT}
+
+
+def _disturbance_case(starts, loop):
+    keys = ("profile", "c", "p", "amplitude", "frequency", "start_time", "channel",
+            "seed", "noise_period")
+    kwargs = dict(zip(keys, _need("Disturbance", starts, keys)))
+    profile = kwargs.pop("profile")
+    values = [signals.evaluate(profile, t, **kwargs) for t in loop["time"]]
+    return None, {c: [row[i] for row in values] for i, c in enumerate(signals.CHANNELS)}
+
+
+_CASES = {
+    "MotorcyclePlant": _plant_case,
+    "StateFeedbackController": _state_feedback_case,
+    "HinfController": _hinf_case,
+    "ForwardingController": _forwarding_case,
+    "LuenbergerObserver": _observer_case,
+    "Disturbance": _disturbance_case,
+}
+
+_DESCRIPTIONS = {
+    "MotorcyclePlant": "the plant driven open loop by the input sequence of the driving "
+    "loop (u, w1..w4; dv, tau and the noise n1..n4 are 0): it reproduces the loop's states",
+    "StateFeedbackController": "u = -K xhat of the driving loop, for the loop's estimates "
+    "xhat as inputs",
+    "HinfController": "u = +K x at every t_k for the states x of the driving loop",
+    "ForwardingController": "the forwarding law (5.43) at every t_k for the states of "
+    "the driving loop",
+    "LuenbergerObserver": "the estimates of the driving loop, for the loop's u and "
+    "measured (beta, alpha) as inputs",
+    "Disturbance": "signals.evaluate of the default profile at every t_k (no inputs)",
+}
+
+
+def reference_results(model_descriptions):
+    """Compute the input signals and reference results of every FMU.
+
+    Parameters
+    ----------
+    model_descriptions : dict
+        FMU name -> :class:`fmpy.model_description.ModelDescription`, for all
+        six FMUs of :data:`REFERENCE_OUTPUTS` (the defaults of the plant, the
+        observer and the state feedback define the driving loop).
+
+    Returns
+    -------
+    dict
+        FMU name -> ``(inputs, reference)``: ``inputs`` is None (no inputs)
+        or a dict {input name: list of n + 1 floats}, ``reference`` a dict
+        {output name: list of n + 1 floats}, on the grid ``t_k = START + k
+        STEP``, ``n = STOP / STEP``, in the units of the model description.
+
+    Raises
+    ------
+    CrosscheckError
+        (a ValueError) if an FMU is missing, or lacks a variable, a default
+        or an input the case needs.
+    """
+    missing = [name for name in REFERENCE_OUTPUTS if name not in model_descriptions]
+    if missing:
+        raise CrosscheckError("no model description for %s" % ", ".join(missing))
+    starts = {name: _start_values(md) for name, md in model_descriptions.items()}
+    loop = _driving_loop(starts, _STEPS)
+    out = {}
+    for name, case in _CASES.items():
+        md = model_descriptions[name]
+        inputs, ref = case(starts[name], loop)
+        declared = _names(md, "input")
+        given = [] if inputs is None else list(inputs)
+        if sorted(declared) != sorted(given):
+            raise CrosscheckError(
+                "%s has the inputs %s; its cross-check case gives %s"
+                % (name, declared, given)
+            )
+        outputs = _names(md, "output")
+        for key in REFERENCE_OUTPUTS[name]:
+            if key not in outputs:
+                raise CrosscheckError("%s has no output %r" % (name, key))
+        if inputs is not None:
+            inputs = {key: inputs[key] for key in declared}  # model description order
+        ref = {key: ref[key] for key in REFERENCE_OUTPUTS[name]}
+        out[name] = (inputs, ref)
+    return out
+
+
+# -------------------------------------------------------------------- files
+def model_folder(out, name, platform=None):
+    """Folder of one FMU in the cross-check layout under ``out`` (a Path)."""
+    if platform is None:
+        import fmpy
+
+        platform = fmpy.platform
+    return Path(out) / "fmus" / "2.0" / "cs" / platform / TOOL_NAME / __version__ / name
+
+
+def _number(value):
+    """A CSV cell: the shortest round-trip literal, -0.0 written as 0.0."""
+    value = float(value) + 0.0
+    if not math.isfinite(value):
+        raise CrosscheckError("a cross-check signal is not finite: %r" % value)
+    return repr(value)
+
+
+def _write_csv(path, time, columns):
+    names = ["time"] + list(columns)
+    with open(path, "w", newline="\n") as f:
+        f.write(",".join('"%s"' % n for n in names) + "\n")
+        for k, t in enumerate(time):
+            f.write(",".join([_number(t)] + [_number(columns[c][k]) for c in columns]) + "\n")
+
+
+def _units(md):
+    return {v.name: (v.unit or (v.declaredType.unit if v.declaredType else None) or "1")
+            for v in md.modelVariables}
+
+
+def _readme(name, md, inputs, ref):
+    units = _units(md)
+    lines = [
+        "# %s: FMI cross-check case" % name,
+        "",
+        "Exported by moto_cosim %s (pythonfmu), FMI 2.0 co-simulation, GUID `%s`."
+        % (__version__, md.guid),
+        "",
+        "Simulate from t = %r s to %r s with the fixed communication step %r s and "
+        "the FMU's default parameters%s." % (
+            START, STOP, STEP,
+            ", setting the inputs of `%s_in.csv` at every communication point" % name
+            if inputs else ""),
+        "",
+        "Reference: %s; computed without the FMU by moto_cosim.reference.simulate_sampled "
+        "and moto_cosim.model / moto_cosim.signals (`moto-cosim crosscheck`)."
+        % _DESCRIPTIONS[name],
+        "",
+        "| file | column | unit |",
+        "|---|---|---|",
+        "| both | time | s |",
+    ]
+    for key in inputs or ():
+        lines.append("| `%s_in.csv` | %s | %s |" % (name, key, units.get(key, "1")))
+    for key in ref:
+        lines.append("| `%s_ref.csv` | %s | %s |" % (name, key, units.get(key, "1")))
+    lines += [
+        "",
+        "With fmpy:",
+        "",
+        "```python",
+        "import fmpy, fmpy.util",
+        "opts = fmpy.util.read_ref_opt_file('%s_ref.opt')" % name,
+        "result = fmpy.simulate_fmu('%s.fmu', stop_time=opts['StopTime'],"
+        " output_interval=opts['StepSize'],%s" % (
+            name, "\n                            input=fmpy.util.read_csv('%s_in.csv'))"
+            % name if inputs else ")"),
+        "fmpy.util.validate_result(result, fmpy.util.read_csv('%s_ref.csv'))  # 0: no outlier"
+        % name,
+        "```",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write_crosscheck(out=None, fmus=None):
+    """Write the cross-check files of every FMU.
+
+    Parameters
+    ----------
+    out : str or path or None
+        Root of the layout (default :data:`DEFAULT_OUT`); created if needed.
+    fmus : dict or None
+        FMU name -> path of the ``.fmu``; default: the FMUs of
+        :func:`moto_cosim.build.fmu_path` (built if missing).
+
+    Returns
+    -------
+    dict
+        FMU name -> Path of its folder
+        ``out/fmus/2.0/cs/<platform>/moto_cosim/<version>/<Model>``.
+
+    Raises
+    ------
+    CrosscheckError
+        (a ValueError) if ``out`` is a file, an FMU file does not exist, or an
+        FMU does not fit its case; nothing is written then.
+    """
+    import fmpy
+
+    out = Path(DEFAULT_OUT if out is None else out)
+    if out.exists() and not out.is_dir():
+        raise CrosscheckError("output folder %s is a file" % out)
+    if fmus is None:
+        from . import build
+
+        fmus = {name: build.fmu_path(name) for name in REFERENCE_OUTPUTS}
+    fmus = {name: Path(path) for name, path in fmus.items()}
+    for name, path in fmus.items():
+        if not path.is_file():
+            raise CrosscheckError("FMU %s: %s does not exist" % (name, path))
+    mds = {name: fmpy.read_model_description(str(path)) for name, path in fmus.items()}
+    results = reference_results(mds)
+
+    folders = {}
+    for name, (inputs, ref) in results.items():
+        folder = model_folder(out, name)
+        folder.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(fmus[name], folder / (name + ".fmu"))
+        time = _grid()
+        in_path = folder / (name + "_in.csv")
+        if inputs is not None:
+            _write_csv(in_path, time, inputs)
+        elif in_path.exists():
+            os.remove(in_path)
+        _write_csv(folder / (name + "_ref.csv"), time, ref)
+        with open(folder / (name + "_ref.opt"), "w", newline="\n") as f:
+            f.write("StartTime, %r\nStopTime, %r\nStepSize, %r\nRelTol, %r\n"
+                    % (START, STOP, STEP, REL_TOL))
+        with open(folder / "README.md", "w", newline="\n") as f:
+            f.write(_readme(name, mds[name], inputs, ref))
+        folders[name] = folder
+    return folders
+
+
+def cli_crosscheck(args):
+    """``moto-cosim crosscheck [--out DIR]``: write the files, print the folders."""
+    import sys
+
+    from .build import BuildError
+    from .cli import UsageError
+
+    try:
+        folders = write_crosscheck(args.out)
+    except CrosscheckError as exc:
+        raise UsageError(str(exc)) from None
+    except BuildError as exc:
+        sys.stderr.write("moto-cosim crosscheck: error: %s\n" % exc)
+        return 1
+    for folder in folders.values():
+        print(folder)
+    return 0
