@@ -82,7 +82,11 @@ def make_parser():
     p.add_argument("--out", default=None, help="output folder (default results/NAME)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
-    sub.add_parser("report", help="write results/REPORT.md from the committed results")
+    p = sub.add_parser("report", help="write results/REPORT.md from the committed results")
+    p.add_argument("--results", default="results",
+                   help="folder of the scenario results (default results)")
+    p.add_argument("--out", default=None,
+                   help="Markdown file to write (default RESULTS/REPORT.md)")
 
     p = sub.add_parser("crosscheck", help="write FMI cross-check files for every FMU")
     p.add_argument("--out", default=None, help="output folder")
