@@ -155,7 +155,7 @@ class MasterError(RuntimeError):
         :func:`simulate`.
     """
 
-    def __init__(self, component, function, status, time=None, log=(), detail=None):
+    def __init__(self, component, function, status, log=(), time=None, detail=None):
         self.component = component
         self.function = function
         self.status = status
@@ -495,16 +495,16 @@ class _Instance:
                                  instanceName=rc.name)
         except Exception as exc:  # fmpy raises plain Exception for a missing binary
             _LOG_SINKS.pop(self.env, None)
-            raise _Stop(MasterError(self.name, "fmi2Instantiate", 3, None, self.log,
-                                    "cannot load the FMU: %s" % exc)) from None
+            raise _Stop(MasterError(self.name, "fmi2Instantiate", 3, self.log,
+                                    detail="cannot load the FMU: %s" % exc)) from None
         try:
             self.fmu.instantiate(callbacks=cb, loggingOn=log_on)
         except Exception:
             _LOG_SINKS.pop(self.env, None)
             self.fmu.freeLibrary()
             self.fmu = None
-            raise _Stop(MasterError(self.name, "fmi2Instantiate", 3, None, self.log,
-                                    "the FMU returned no instance")) from None
+            raise _Stop(MasterError(self.name, "fmi2Instantiate", 3, self.log,
+                                    detail="the FMU returned no instance")) from None
         _dedupe_sys_path(folder)
         self.instantiated = True
         self.initialized = False
@@ -528,7 +528,7 @@ class _Instance:
             self.fatal = True
         elif status == 3:
             self.errored = True
-        return MasterError(self.name, function, status, t, list(self.log)[-_LOG_REPORT:], detail)
+        return MasterError(self.name, function, status, list(self.log)[-_LOG_REPORT:], t, detail)
 
     def call(self, function, *args, t=None):
         """Call an fmpy high-level method; turn its exception into MasterError."""

@@ -344,6 +344,12 @@ class System:
             len(self.connections),
         )
 
+    @property
+    def parameters(self):
+        """Every parameter value, as a new dict 'component.variable' -> value."""
+        return {"%s.%s" % (c.name, k): v for c in self.components.values()
+                for k, v in c.parameters.items()}
+
     def add_component(self, name, fmu_path, parameters=None):
         """Add an FMU instance.
 
@@ -799,7 +805,9 @@ def read_system(path, validate=True):
         Component sources are resolved relative to the SSD's folder
         (the archive's root).
     validate : bool
-        Also check the system against its FMUs (:meth:`System.resolve`).
+        Also check the system against its FMUs (:meth:`System.resolve`) and
+        convert the parameter values (text in the file) to the variables'
+        types; without it they stay strings until the system is resolved.
 
     Returns
     -------
@@ -990,7 +998,10 @@ def read_system(path, validate=True):
     if problems:
         raise SystemDefinitionError(problems, source=path)
     if validate:
-        system.resolve()
+        # the values of the parameter sets are text: keep them in the variables' types
+        for name, rc in system.resolve().components.items():
+            system.components[name].parameters.update(
+                {var.name: value for var, value in rc.parameters})
     return system
 
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from moto_cosim import master
+from moto_cosim import master, ssp
 from moto_cosim.master import AlgebraicLoopError, MasterError, simulate
 from moto_cosim.ssp import Experiment, System, SystemDefinitionError
 
@@ -481,3 +481,37 @@ def test_adaptive_step_meets_its_tolerance(fmus):
     assert h.max() > 100 * h.min()
     # far fewer steps than a fixed step as small as the smallest one
     assert result.accepted_steps < 0.1 * t_stop / h.min()
+
+
+def test_jacobi_equals_libcosim_on_the_written_ssd(fmus, tmp_path):
+    """libcosim (an independent master) opens the .ssd written by write_system and its
+    fixed-step algorithm gives, step for step, what 'jacobi' gives."""
+    pytest.importorskip("libcosimpy")
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    from moto_cosim.ssp import write_system
+
+    loop = ClosedLoop(controller="state-feedback", K=design.place_state_feedback())
+    system = loop_system(fmus, loop, X0)
+    del system.components["disturbance"]  # keep the comparison to plant and controller
+    system.connections = [c for c in system.connections if c.start_component != "disturbance"]
+    h, n_steps = 5e-3, 100
+    ours = simulate(system, stop_time=n_steps * h, step=h, algorithm="jacobi")
+    write_system(system, tmp_path / "SystemStructure.ssd")
+
+    log_output_level(CosimLogLevel.ERROR)
+    execution = CosimExecution.from_ssp_file(str(tmp_path), step_size=int(round(h * 1e9)))
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    plant = execution.slave_index_from_instance_name("plant")
+    md = ssp.model_description(fmus["MotorcyclePlant"])
+    vrs = [v.valueReference for v in md.modelVariables if v.name in STATES]
+    theirs = []
+    for _ in range(n_steps):
+        execution.step()
+        theirs.append(observer.last_real_values(plant, vrs))
+    theirs = np.array(theirs)
+    for i, n in enumerate(STATES):
+        np.testing.assert_allclose(ours["plant." + n][1:], theirs[:, i], rtol=0, atol=1e-12)

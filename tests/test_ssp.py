@@ -46,6 +46,7 @@ def test_write_read_ssd_round_trip(test_fmus, tmp_path):
     assert [str(c) for c in back.connections] == ["integ.x -> gain.u", "gain.y -> integ.u"]
     assert (back.experiment.start_time, back.experiment.stop_time, back.experiment.step,
             back.experiment.algorithm) == (0.0, 1.0, 0.1, "sampled")
+    assert back.parameters == system.parameters
     values = {(n, v.name): value for n, rc in back.resolve().components.items()
               for v, value in rc.parameters}
     assert values == {("integ", "x0"): 1.0, ("integ", "limit"): 7.5, ("gain", "k"): -0.5,
@@ -107,7 +108,7 @@ def test_external_ssv_and_prefix(test_fmus, tmp_path):
         '<ssd:ParameterBinding source="p.ssv" prefix="my."/></ssd:ParameterBindings>'
         '</ssd:Component>', "", 'startTime="0.5" stopTime="1"'))
     system = read_system(tmp_path / "s.ssd")
-    assert system.components["integ"].parameters == {"x0": "2.5"}
+    assert system.parameters == {"integ.x0": 2.5}
     assert system.experiment.start_time == 0.5 and system.experiment.step is None
     result = master.simulate(system, step=0.25, outputs=["integ.x"])
     np.testing.assert_array_equal(result["integ.x"], [2.5, 2.5, 2.5])
