@@ -1110,6 +1110,9 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
     SystemDefinitionError
         (a ValueError) for a system that cannot run, including an algebraic
         loop without ``loop_tolerance`` -- before anything is instantiated.
+    AlgebraicLoopError
+        (a SystemDefinitionError) also when the fixed-point iteration of a
+        loop does not converge in ``loop_max_iterations``.
     ValueError
         For bad arguments.
     MasterError
@@ -1182,7 +1185,7 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
         error_vars = _error_variables(run, resolved, error_outputs)
 
     status, message, failure = "completed", "", None
-    counts = [0, 0, 0]
+    run.counts = [0, 0, 0]  # accepted, rejected, forced: kept up to date by the loops
     deadline = None if timeout is None else _time.monotonic() + timeout
     try:
         try:
@@ -1197,11 +1200,10 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
                 inst.call("exitInitializationMode", t=t0)
                 inst.initialized = True
             if adaptive:
-                counts = _run_adaptive(run, t0, stop, initial_step, min_step, max_step,
-                                       rtol, atol, error_vars, deadline)
+                _run_adaptive(run, t0, stop, initial_step, min_step, max_step,
+                              rtol, atol, error_vars, deadline)
             else:
                 _LOOPS[algorithm](run, t0, h, n_steps, deadline)
-                counts = [max(run.nrows - 1, 0), 0, 0]
             t_end = float(run.time_rec[run.nrows - 1])
             message = "completed at t = %.12g s" % t_end
             if run.loops:
@@ -1222,10 +1224,9 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
             status, message = "interrupted", str(exc)
         except KeyboardInterrupt:
             status, message = "interrupted", "interrupted by the user (KeyboardInterrupt)"
-        if run.nrows == 0 and status == "completed":  # pragma: no cover - defensive
-            status = "error"
-        if not adaptive and status != "completed":
-            counts = [max(run.nrows - 1, 0), 0, 0]
+        if not adaptive:
+            run.counts = [max(run.nrows - 1, 0), 0, 0]
+        counts = run.counts
         result = Result(
             run.data() if hasattr(run, "time_rec") else _empty(run),
             run.column_info, status, message, algorithm, None if adaptive else h,
@@ -1374,7 +1375,7 @@ def _error_variables(run, resolved, error_outputs):
 
 
 def _run_adaptive(run, t0, stop, H, hmin, hmax, rtol, atol, error_vars, deadline):
-    """Step doubling with rollback; returns [accepted, rejected, forced]."""
+    """Step doubling with rollback; counts steps in ``run.counts``."""
     by_name = {inst.name: inst for inst in run.instances}
     groups = {}
     for name, var in error_vars:
@@ -1403,7 +1404,7 @@ def _run_adaptive(run, t0, stop, H, hmin, hmax, rtol, atol, error_vars, deadline
                 error = inst.error("fmi2DoStep", st, t, "step of %.6g s" % dt)
                 raise _Stop(error, _fallen(run) if st == 2 else None)
 
-    accepted = rejected = forced = 0
+    counts = run.counts
     span = stop - t0
     t = t0
     run.propagate(t)
@@ -1451,8 +1452,8 @@ def _run_adaptive(run, t0, stop, H, hmin, hmax, rtol, atol, error_vars, deadline
             at_min = H <= hmin * (1.0 + 1e-12)
             if err <= 1.0 or (at_min and discard is None):
                 if err > 1.0:
-                    forced += 1
-                accepted += 1
+                    counts[2] += 1
+                counts[0] += 1
                 t = stop if last else t + H
                 k += 1
                 run.record(k, t)
@@ -1463,11 +1464,11 @@ def _run_adaptive(run, t0, stop, H, hmin, hmax, rtol, atol, error_vars, deadline
             else:
                 if discard is not None and at_min:
                     raise discard
-                rejected += 1
+                counts[1] += 1
                 run.restore(states, t)
                 run.propagate(t)
                 factor = 0.25 if discard is not None else max(0.2, 0.9 / err)
             H = min(max(H * factor, hmin), hmax)
     finally:
         run.free(states)
-    return [accepted, rejected, forced]
+

@@ -10,7 +10,6 @@ import importlib.util
 import json
 import math
 import os
-import shutil
 import sys
 import zipfile
 from pathlib import Path
@@ -18,9 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from moto_cosim import master, ssp
+from moto_cosim import design, master, model, reference, ssp
 from moto_cosim.master import AlgebraicLoopError, MasterError, simulate
-from moto_cosim.ssp import Experiment, System, SystemDefinitionError
+from moto_cosim.reference import ClosedLoop
+from moto_cosim.ssp import System, SystemDefinitionError
 
 _spec = importlib.util.spec_from_file_location(
     "cosim_testfmus", Path(__file__).parent / "fmus" / "testfmus.py")
@@ -316,9 +316,6 @@ def test_adaptive_needs_state_save_and_restore(test_fmus):
 # ---------------------------------------------------------------------------
 # part 2: the motorcycle FMUs against the monolithic references
 
-from moto_cosim import design, model, reference  # noqa: E402
-from moto_cosim.reference import ClosedLoop  # noqa: E402
-
 STATES = model.STATE_NAMES
 HATS = tuple(n + "_hat" for n in STATES)
 
@@ -491,15 +488,13 @@ def test_jacobi_equals_libcosim_on_the_written_ssd(fmus, tmp_path):
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
 
-    from moto_cosim.ssp import write_system
-
     loop = ClosedLoop(controller="state-feedback", K=design.place_state_feedback())
     system = loop_system(fmus, loop, X0)
     del system.components["disturbance"]  # keep the comparison to plant and controller
     system.connections = [c for c in system.connections if c.start_component != "disturbance"]
     h, n_steps = 5e-3, 100
     ours = simulate(system, stop_time=n_steps * h, step=h, algorithm="jacobi")
-    write_system(system, tmp_path / "SystemStructure.ssd")
+    ssp.write_system(system, tmp_path / "SystemStructure.ssd")
 
     log_output_level(CosimLogLevel.ERROR)
     execution = CosimExecution.from_ssp_file(str(tmp_path), step_size=int(round(h * 1e9)))
@@ -515,3 +510,25 @@ def test_jacobi_equals_libcosim_on_the_written_ssd(fmus, tmp_path):
     theirs = np.array(theirs)
     for i, n in enumerate(STATES):
         np.testing.assert_allclose(ours["plant." + n][1:], theirs[:, i], rtol=0, atol=1e-12)
+
+
+def test_a_fall_stops_the_run_with_every_row_before_it(fmus):
+    """Chapter 4, case 4: the H-infinity loop from (1, 5, 1, 5) falls. The plant discards
+    the step in which |alpha| reaches the fall angle; the result is the sampled reference
+    up to the last grid point before the fall."""
+    loop = ClosedLoop(controller="hinf", K=design.design_hinf().K)
+    x0 = (1.0, 5.0, 1.0, 5.0)
+    system = loop_system(fmus, loop, x0)
+    system.set_parameter("plant.fall_angle", reference.FALL_THRESHOLD)
+    h = 1e-3
+    result = simulate(system, stop_time=2.0, step=h)
+    ref = reference.simulate_sampled(loop, x0, 2.0, h)
+    assert result.status == ref.status == "fell"
+    assert len(result) == len(ref) - 1  # the reference keeps the row of the fall
+    for n in STATES:
+        assert np.max(np.abs(result["plant." + n] - ref[n][:-1])) <= 1e-10, n
+    failure = result.failure
+    assert (failure.component, failure.function, failure.status) == ("plant", "fmi2DoStep", 2)
+    assert failure.time == pytest.approx(ref.event_time - h, abs=1e-12)
+    assert any("fell" in line for line in failure.log)
+    assert not result["plant.fallen"].any()  # the rows are the accepted states
