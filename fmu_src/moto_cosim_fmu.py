@@ -190,6 +190,7 @@ class MotoSlave(Fmi2Slave):
         self._real_parameters = []
         self._parameter_names = []
         self._checked_key = None
+        self._parameter_version = 0
         self._config = None
         self._initialized = False
         self._time = 0.0
@@ -216,7 +217,7 @@ class MotoSlave(Fmi2Slave):
             self._units[name] = unit
         self.register_variable(var)
 
-    def _setter(self, name, convert):
+    def _setter(self, name, convert, parameter=False):
         def set_value(value):
             if self._initialized and name in self._fixed:
                 raise FmuParameterError(
@@ -224,6 +225,8 @@ class MotoSlave(Fmi2Slave):
                     "initialization" % (type(self).__name__, self.instance_name, name)
                 )
             self._values[name] = convert(value)
+            if parameter:
+                self._parameter_version += 1
 
         return set_value
 
@@ -242,7 +245,7 @@ class MotoSlave(Fmi2Slave):
             variability=_VARIABILITY[variability],
             description=description,
             getter=lambda: self._values[name],
-            setter=self._setter(name, convert),
+            setter=self._setter(name, convert, parameter=True),
         )
         if variability == "fixed":
             self._fixed.add(name)
@@ -303,7 +306,9 @@ class MotoSlave(Fmi2Slave):
 
     # ------------------------------------------------------------ parameters
     def _parameter_key(self):
-        return tuple(self._values[n] for n in self._parameter_names)
+        # A counter bumped by every parameter write and state restore: cheaper
+        # than comparing all values at every output read.
+        return self._parameter_version
 
     def _checked(self):
         """The validated configuration for the current parameter values.
@@ -416,6 +421,7 @@ class MotoSlave(Fmi2Slave):
 
     def _set_fmu_state(self, state):
         self._values.update(state["values"])
+        self._parameter_version += 1
         self._time = state["time"]
         self._initialized = state["initialized"]
         self._restore_internal(state["internal"])
