@@ -21,7 +21,8 @@ What the base class adds to pythonfmu's ``Fmi2Slave``:
   :meth:`MotoSlave._configure` checks the rest; a bad value raises
   :class:`FmuParameterError` naming the parameter in
   ``exit_initialization_mode`` (and when a tunable parameter is changed
-  later), which the host receives as fmi2Error with the message in its log;
+  later); pythonfmu 0.7.0's C++ layer maps every Python exception to
+  fmi2Fatal (a status >= fmi2Error), and the message reaches the host's log;
 * FMU state get/set/serialize that holds everything that determines the next
   step: all variable values, the time, and the internal state returned by
   :meth:`MotoSlave._internal_state` (JSON; Python's float ``repr`` round-trips
@@ -52,7 +53,11 @@ from pythonfmu import (
 )
 from pythonfmu.enums import Fmi2Status
 
-from moto_cosim import model
+# Import every embedded module now: the moto_cosim package is imported once
+# per process, from the resources folder of the first FMU loaded, and a
+# submodule imported later would be looked up there (HinfController loaded
+# before Disturbance would otherwise not find ``signals``).
+from moto_cosim import model, signals  # noqa: F401
 
 __all__ = [
     "FmuParameterError",
@@ -185,6 +190,7 @@ class MotoSlave(Fmi2Slave):
         self._real_parameters = []
         self._parameter_names = []
         self._checked_key = None
+        self._parameter_version = 0
         self._config = None
         self._initialized = False
         self._time = 0.0
@@ -211,7 +217,7 @@ class MotoSlave(Fmi2Slave):
             self._units[name] = unit
         self.register_variable(var)
 
-    def _setter(self, name, convert):
+    def _setter(self, name, convert, parameter=False):
         def set_value(value):
             if self._initialized and name in self._fixed:
                 raise FmuParameterError(
@@ -219,6 +225,8 @@ class MotoSlave(Fmi2Slave):
                     "initialization" % (type(self).__name__, self.instance_name, name)
                 )
             self._values[name] = convert(value)
+            if parameter:
+                self._parameter_version += 1
 
         return set_value
 
@@ -237,7 +245,7 @@ class MotoSlave(Fmi2Slave):
             variability=_VARIABILITY[variability],
             description=description,
             getter=lambda: self._values[name],
-            setter=self._setter(name, convert),
+            setter=self._setter(name, convert, parameter=True),
         )
         if variability == "fixed":
             self._fixed.add(name)
@@ -298,7 +306,9 @@ class MotoSlave(Fmi2Slave):
 
     # ------------------------------------------------------------ parameters
     def _parameter_key(self):
-        return tuple(self._values[n] for n in self._parameter_names)
+        # A counter bumped by every parameter write and state restore: cheaper
+        # than comparing all values at every output read.
+        return self._parameter_version
 
     def _checked(self):
         """The validated configuration for the current parameter values.
@@ -411,6 +421,7 @@ class MotoSlave(Fmi2Slave):
 
     def _set_fmu_state(self, state):
         self._values.update(state["values"])
+        self._parameter_version += 1
         self._time = state["time"]
         self._initialized = state["initialized"]
         self._restore_internal(state["internal"])

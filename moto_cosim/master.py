@@ -26,23 +26,25 @@ Coupling schemes (``algorithm``)
     At each t_k: (1) every input is set from its source in dependency order;
     (2) row k of the result is recorded; (3) every FMU steps from t_k over h
     with its inputs held. A plant with a static controller is then exactly
-    the sampled-data loop u_k = k(x_k) held over [t_k, t_k+1].
+    the sampled-data loop u_k = law(x_k) held over [t_k, t_k+1].
 ``'gauss-seidel'``
     At each t_k the FMUs step one after another in the step order; just
     before an FMU steps, each of its inputs is set from its source's current
     output: the value at t_k+1 for sources that already stepped in this
     macro step, at t_k for the others. Row k+1 is recorded when all have
-    stepped. The step order sorts the components by the rank, in the
-    feedthrough graph's topological order, of their first output (outputs
-    without direct feedthrough come first), ties in the order the
-    components were added; so a plant steps before a controller that reads
-    it, and the controller steps seeing x_k+1.
+    stepped. Step order: first the components with an output that depends
+    on no connected input (plants, observers, signal sources), in the order
+    they were added; then the others by the rank of their first output in
+    the feedthrough graph's topological order. So a plant steps before a
+    static controller that reads it, and the controller steps seeing
+    x_k+1 (for a plant with a static controller this equals 'sampled').
 ``'jacobi'``
     Every FMU steps from t_k with the inputs set after the previous step;
     then every connected output is read, row k+1 is recorded from these
     values, and only then are all inputs set (libcosim's fixed-step
     algorithm). A static controller's output therefore reaches the plant one
-    step late: u applied over [t_k, t_k+1] is k(x_k-1) for k >= 1.
+    step late: u applied over [t_k, t_k+1] is law(x_k-1) for k >= 1 (and
+    law(x_0) in the first step).
 
 In all three, the system is initialized with one propagation in dependency
 order, so row 0 (at t0) is consistent, and every scheme records one row at
@@ -54,11 +56,14 @@ one step H and, after a rollback (fmi2SetFMUstate), two steps H/2. For a
 coupling of order one the difference d of the error outputs (default: the
 Real outputs without direct feedthrough, i.e. the states of plants and
 observers) estimates the local error of the two-half-step solution, which is
-kept when ``|d| <= (atol + rtol |y|) H / (stop - t0)`` for every output
-(error per unit step: the local errors of a run add up to at most the
-tolerance, so for a stable system the global error stays near
-``atol + rtol |y|``); H then changes by ``min(5, max(0.2, 0.9 / err))``
-within ``[min_step, max_step]``, err being the largest ratio of the two sides.
+kept when ``|d| <= (atol + rtol |y|) H / (stop - t0)`` for every output.
+This is error per unit step: the local errors of all accepted steps add up
+to at most ``atol + rtol |y|``, which bounds the global error as long as the
+system does not amplify earlier errors (a first-order scheme controlled per
+step only would let the global error grow like the number of steps). H then
+changes by ``min(5, max(0.2, 0.9 / err))`` within ``[min_step, max_step]``,
+err being the largest ratio of the two sides; the rows are the accepted
+points.
 A step of ``min_step`` is accepted whatever its error (counted in
 ``Result.forced_steps``).
 
@@ -163,7 +168,7 @@ class MasterError(RuntimeError):
         :func:`simulate`.
     """
 
-    def __init__(self, component, function, status, time=None, log=(), detail=None):
+    def __init__(self, component, function, status, log=(), time=None, detail=None):
         self.component = component
         self.function = function
         self.status = status
@@ -538,16 +543,18 @@ class _Instance:
         except Exception as exc:  # fmpy raises plain Exception for a missing binary
             os.chdir(cwd)  # fmpy changes to the binary's folder and stays there on failure
             _forget(rc.source)
-            raise _Stop(MasterError(self.name, "fmi2Instantiate", 3, None, self.log,
-                                    "cannot load the FMU %s: %s"
+            _LOG_SINKS.pop(self.env, None)
+            raise _Stop(MasterError(self.name, "fmi2Instantiate", 3, self.log,
+                                    detail="cannot load the FMU %s: %s"
                                     % (rc.source, " ".join(str(exc).split())))) from None
         try:
             self.fmu.instantiate(callbacks=cb, loggingOn=log_on)
         except Exception:
+            _LOG_SINKS.pop(self.env, None)
             self.fmu.freeLibrary()
             self.fmu = None
-            raise _Stop(MasterError(self.name, "fmi2Instantiate", 3, None, self.log,
-                                    "the FMU returned no instance")) from None
+            raise _Stop(MasterError(self.name, "fmi2Instantiate", 3, self.log,
+                                    detail="the FMU returned no instance")) from None
         _dedupe_sys_path(folder)
         self.instantiated = True
         self.initialized = False
@@ -571,7 +578,7 @@ class _Instance:
             self.fatal = True
         elif status == 3:
             self.errored = True
-        return MasterError(self.name, function, status, t, list(self.log)[-_LOG_REPORT:], detail)
+        return MasterError(self.name, function, status, list(self.log)[-_LOG_REPORT:], t, detail)
 
     def call(self, function, *args, t=None):
         """Call an fmpy high-level method; turn its exception into MasterError."""
@@ -860,7 +867,7 @@ class _Run:
         for get, c, vrs, n, base, stride, inst in self.record_ops:
             st = get(c, vrs, n, base + k * stride)
             if st > 1:
-                raise _Stop(inst.error(get_name(get, inst), st, t))
+                raise _Stop(inst.error(_getter_name(get, inst), st, t))
         self.nrows = k + 1
 
     def propagate(self, t, transfers=None):
@@ -959,7 +966,7 @@ class _Run:
         return out
 
 
-def get_name(getter, inst):
+def _getter_name(getter, inst):
     """FMI name of one of ``inst``'s raw getters (for error messages)."""
     for vtype, fn in inst.get.items():
         if fn is getter:
@@ -1153,6 +1160,9 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
     SystemDefinitionError
         (a ValueError) for a system that cannot run, including an algebraic
         loop without ``loop_tolerance`` -- before anything is instantiated.
+    AlgebraicLoopError
+        (a SystemDefinitionError) also when the fixed-point iteration of a
+        loop does not converge in ``loop_max_iterations``.
     ValueError
         For bad arguments.
     MasterError
@@ -1225,7 +1235,7 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
         error_vars = _error_variables(run, resolved, error_outputs)
 
     status, message, failure = "completed", "", None
-    counts = [0, 0, 0]
+    run.counts = [0, 0, 0]  # accepted, rejected, forced: kept up to date by the loops
     watch = _Watch(timeout)
     try:
         try:
@@ -1241,11 +1251,10 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
                 inst.call("exitInitializationMode", t=t0)
                 inst.initialized = True
             if adaptive:
-                counts = _run_adaptive(run, t0, stop, initial_step, min_step, max_step,
-                                       rtol, atol, error_vars, watch)
+                _run_adaptive(run, t0, stop, initial_step, min_step, max_step,
+                              rtol, atol, error_vars, watch)
             else:
                 _LOOPS[algorithm](run, t0, h, n_steps, watch)
-                counts = [max(run.nrows - 1, 0), 0, 0]
             t_end = float(run.time_rec[run.nrows - 1])
             message = "completed at t = %.12g s" % t_end
             if run.loops:
@@ -1268,10 +1277,9 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
             status, message = "interrupted", "interrupted by the user (KeyboardInterrupt)"
         finally:
             watch.stop()
-        if run.nrows == 0 and status == "completed":  # pragma: no cover - defensive
-            status = "error"
-        if not adaptive and status != "completed":
-            counts = [max(run.nrows - 1, 0), 0, 0]
+        if not adaptive:
+            run.counts = [max(run.nrows - 1, 0), 0, 0]
+        counts = run.counts
         result = Result(
             run.data() if hasattr(run, "time_rec") else _empty(run),
             run.column_info, status, message, algorithm, None if adaptive else h,
@@ -1465,7 +1473,7 @@ def _error_variables(run, resolved, error_outputs):
 
 
 def _run_adaptive(run, t0, stop, H, hmin, hmax, rtol, atol, error_vars, watch):
-    """Step doubling with rollback; returns [accepted, rejected, forced]."""
+    """Step doubling with rollback; counts steps in ``run.counts``."""
     by_name = {inst.name: inst for inst in run.instances}
     groups = {}
     for name, var in error_vars:
@@ -1494,7 +1502,7 @@ def _run_adaptive(run, t0, stop, H, hmin, hmax, rtol, atol, error_vars, watch):
                 error = inst.error("fmi2DoStep", st, t, "step of %.6g s" % dt)
                 raise _Stop(error, _discard_outcome(run) if st == 2 else None)
 
-    accepted = rejected = forced = 0
+    counts = run.counts
     span = stop - t0
     t = t0
     run.propagate(t)
@@ -1542,8 +1550,8 @@ def _run_adaptive(run, t0, stop, H, hmin, hmax, rtol, atol, error_vars, watch):
             at_min = H <= hmin * (1.0 + 1e-12)
             if err <= 1.0 or (at_min and discard is None):
                 if err > 1.0:
-                    forced += 1
-                accepted += 1
+                    counts[2] += 1
+                counts[0] += 1
                 t = stop if last else t + H
                 k += 1
                 run.record(k, t)
@@ -1554,11 +1562,11 @@ def _run_adaptive(run, t0, stop, H, hmin, hmax, rtol, atol, error_vars, watch):
             else:
                 if discard is not None and at_min:
                     raise discard
-                rejected += 1
+                counts[1] += 1
                 run.restore(states, t)
                 run.propagate(t)
                 factor = 0.25 if discard is not None else max(0.2, 0.9 / err)
             H = min(max(H * factor, hmin), hmax)
     finally:
         run.free(states)
-    return [accepted, rejected, forced]
+

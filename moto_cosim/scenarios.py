@@ -343,7 +343,8 @@ def _ch3():
         out.append(
             Scenario(
                 name=name,
-                case="output feedback, gains (3.7) and %s, initial errors (%s)" % (gain, err),
+                case="output feedback, gains (3.7) and (%s), initial errors (%s)"
+                % (gain, err),
                 title="observer pole %s (%s), e0 (%s), %s plant"
                 % (pset.replace("set", "set "), poles, err,
                    "nonlinear" if nonlinear else "linearized"),
@@ -1137,8 +1138,8 @@ def reference_setup(scenario, overrides=None):
     x0 = tuple(float(plant[n + "0"]) for n in model.STATE_NAMES)
     try:
         params = model.Params(**{k: plant[k] for k in _PHYSICAL})
-    except model.ParameterError as exc:  # the plant FMU refuses it too, naming it
-        return ReferenceSetup(None, x0, note="plant: %s" % exc)
+    except ValueError as exc:
+        raise ScenarioError("plant: %s" % exc) from None
     notes = []
     classes = fmu_names(s)
     for comp, values in (overrides or {}).items():
@@ -1196,8 +1197,8 @@ def reference_setup(scenario, overrides=None):
         return ReferenceSetup(None, x0, note="; ".join(notes))
     try:
         loop = reference.ClosedLoop(**kwargs)
-    except reference.LoopError as exc:  # e.g. a value the FMUs refuse as well
-        return ReferenceSetup(None, x0, note="the reference cannot run: %s" % exc)
+    except ValueError as exc:
+        raise ScenarioError("scenario %r: %s" % (s.name, exc)) from None
     return ReferenceSetup(
         loop,
         x0,
@@ -1410,8 +1411,9 @@ def run_scenario(scenario, step=None, stop=None, algorithm="sampled", overrides=
     ScenarioError
         For an unknown scenario, component or parameter, a bad value, or a
         stop time that is not a whole number of steps -- before any
-        simulation; and when an FMU refuses its parameters in initialization
-        (before the first step, nothing computed), with the FMU's message.
+        simulation; or for a parameter value an FMU refuses when it is
+        initialized (before the first step, nothing computed), or an FMU
+        that cannot start: the message is the FMU's.
 
     Notes
     -----
@@ -1448,8 +1450,12 @@ def run_scenario(scenario, step=None, stop=None, algorithm="sampled", overrides=
     result = master.simulate(system, stop_time=stop, step=step, algorithm=algorithm,
                              outputs=_plot_outputs(s), on_error="return")
     wall["cosim"] = time.perf_counter() - t
-    if result.status == "error" and len(result) == 0:
-        # an FMU refused its parameters (or could not start): nothing was computed
+    if len(result.data) == 0:
+        # nothing was computed: an FMU refused its parameters at initialization
+        # (a user error, in the FMU's words) or could not start
+        reason = getattr(result.failure, "reason", None) or ""
+        if reason.startswith("FmuParameterError: "):
+            raise ScenarioError(reason[len("FmuParameterError: "):])
         raise ScenarioError("%s: %s" % (s.name, result.message))
     cosim = _cosim_trajectory(result)
 
@@ -1500,8 +1506,9 @@ def summarize_run(run):
     ``max_abs_error_vs_continuous`` and ``max_abs_error_vs_sampled`` (per
     state, see :func:`compare_trajectories`; None when the reference was
     skipped), ``reference`` (the metrics of each reference and the note why
-    it was skipped), ``gains``, ``partner``, ``wall_time_s``, ``rules`` and
-    ``units``.
+    it was skipped), ``gains``, ``partner``, ``rules`` and ``units``. Wall
+    times are left out (in :attr:`ScenarioRun.wall_time`), so that a rerun
+    writes the same file.
     """
     s = run.scenario
     metrics = summarize_trajectory(run.cosim, run.stop, run.step)
@@ -1568,7 +1575,6 @@ def summarize_run(run):
         for k, v in gains.items()
     }
     out["partner"] = s.partner
-    out["wall_time_s"] = {k: round(v, 3) for k, v in run.wall_time.items()}
     out["rules"] = {
         "converged": "every |state| < %g over the last %g%% of the run"
         % (CONVERGED_TOL, 100 * CONVERGED_FRACTION),
@@ -1823,10 +1829,14 @@ def cli_run(args):
     def run(s, step, stop, ov):
         if s.name not in cache:
             try:
-                cache[s.name] = run_scenario(s, step=step, stop=stop,
-                                             algorithm=args.algorithm, overrides=ov)
-            except ScenarioError as exc:  # an FMU refused a value before the first step
+                r = run_scenario(s, step=step, stop=stop, algorithm=args.algorithm,
+                                 overrides=ov)
+            except ScenarioError as exc:  # also: an FMU refused a value before the first step
                 raise _usage(exc) from None
+            if r.cosim.status == "error":
+                print("moto-cosim run: warning: %s: the co-simulation stopped with an "
+                      "error: %s" % (s.name, r.cosim.message), file=sys.stderr)
+            cache[s.name] = r
         return cache[s.name]
 
     report = sys.stderr if args.json else sys.stdout
@@ -1863,6 +1873,8 @@ def cli_run(args):
                      sm["reference"]["continuous"]["outcome"]
                      if sm["reference"]["continuous"] else "skipped (%s)"
                      % sm["reference"]["note"]), file=report)
+            print("wall time: %s" % ", ".join(
+                "%s %.2f s" % kv for kv in r.wall_time.items()), file=report)
             print("results written to %s/ (%s)" % (
                 out, ", ".join(p.name for p in paths.values())), file=report)
     if args.all:

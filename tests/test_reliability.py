@@ -228,18 +228,18 @@ def test_unknown_parameter_or_wrong_type_is_refused_by_the_master(fmus, name, va
     assert "\n" not in str(err.value)
 
 
+# (tests/test_cli.py covers v < 0, u_max < 0, alpha0, lambda1, substeps, model, K9)
 @pytest.mark.parametrize(
     "item,words",
     [
         ("plant.p=-1", ["plant", "'p'", "> 0"]),
-        ("plant.v=0", ["plant", "'v'", "> 0"]),
+        ("plant.c=0", ["plant", "'c'", "> 0"]),
         ("plant.b=0", ["plant", "'b'", "> 0"]),
+        ("plant.v=0", ["plant", "'v'", "> 0"]),
         ("plant.p=nan", ["plant.p", "finite"]),
         ("plant.c=inf", ["plant.c", "finite"]),
         ("plant.q=1", ["plant", "'q'", "unknown parameter"]),
         ("plant.p=heavy", ["plant.p", "not a number"]),
-        ("plant.substeps=2.5", ["plant", "'substeps'", "Integer"]),
-        ("controller.u_max=-1", ["controller", "'u_max'", ">= 0"]),
     ],
 )
 def test_cli_refuses_a_bad_parameter_in_one_line_and_writes_nothing(fmus, tmp_path, capsys,
