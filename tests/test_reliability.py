@@ -600,8 +600,8 @@ def test_200_runs_free_every_instance_and_temporary_folder(fmus, private_tmp):
     assert live_fmu_instances() == instances
     assert open_fds() == fds  # no file or library handle left open
     assert our_temp_dirs(private_tmp) == dirs  # no new extraction, nothing left behind
-    # stated bound: less than 20 MB between run 50 and run 200. Measured: 10.5 MB, about
-    # 24 kB per FMU instantiation: pythonfmu 0.7.0's wrapper executes the FMU's module
+    # stated bound: less than 20 MB between run 50 and run 200. Measured: 10.5-11.6 MB, about
+    # 25 kB per FMU instantiation: pythonfmu 0.7.0's wrapper executes the FMU's module
     # again at every instantiation and never releases the class that creates
     assert rss_200 - rss_50 < 20 * 2**20
     master.clear_cache()
