@@ -532,7 +532,19 @@ def test_master_csv_is_replaced_atomically(short_runs, tmp_path, monkeypatch):
 
 
 # ------------------------------------------------------------------ Ctrl-C
-def test_ctrl_c_stops_the_master_with_the_rows_so_far(fmus, probe_fmu):
+@pytest.fixture
+def default_sigint():
+    """Python's own SIGINT handler during the test.
+
+    A shell that starts the tests in the background ignores SIGINT; Python then
+    installs no handler and the master, rightly, leaves the signal alone.
+    """
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
+def test_ctrl_c_stops_the_master_with_the_rows_so_far(fmus, probe_fmu, default_sigint):
     handler = signal.getsignal(signal.SIGINT)
     plant = {"alpha0": 0.05}
     clean = master.simulate(loop_system(fmus, plant, probe={"mode": "ok"}, probe_fmu=probe_fmu),
@@ -551,7 +563,8 @@ def test_ctrl_c_stops_the_master_with_the_rows_so_far(fmus, probe_fmu):
 
 
 def test_ctrl_c_in_the_cli_writes_the_rows_so_far_and_says_interrupted(fmus, tmp_path, capsys,
-                                                                        monkeypatch):
+                                                                        monkeypatch,
+                                                                        default_sigint):
     propagate = master._Run.propagate
     sent = []
 
