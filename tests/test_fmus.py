@@ -48,6 +48,12 @@ def unzipped(fmus, tmp_path_factory):
     }
 
 
+#: Instances not freed (a test that ends after an fmi2Fatal must not free
+#: them) keep their callbacks here: FMI 2.0 requires the callback functions to
+#: stay valid until fmi2FreeInstance, and for these that is the process's end.
+_LIVE = []
+
+
 class Slave:
     """One FMU instance driven through fmpy's FMI 2.0 API, with its log."""
 
@@ -65,6 +71,7 @@ class Slave:
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder,
                              modelIdentifier=name, instanceName=instance)
         self.fmu.instantiate(callbacks=cb, loggingOn=True)
+        _LIVE.append(self)
 
     def _logger(self, env, instance, status, category, message):
         self.log.append((status, message.decode()))
@@ -112,6 +119,7 @@ class Slave:
     def free(self):
         self.fmu.terminate()
         self.fmu.freeInstance()
+        _LIVE.remove(self)
 
 
 def start(md, name):
