@@ -19,6 +19,7 @@ Nothing in the report is typed by hand except the thesis's printed numbers
 import json
 import math
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -615,7 +616,25 @@ def render_report(summaries, results_dir, link_base=None):
     lines.append("")
     lines += _corrections_section(summaries, alt)
     lines.append("")
+    lines += _sweep_section(results_dir, results_dir if link_base is None else link_base)
     return "\n".join(lines)
+
+
+def _sweep_section(results_dir, link_base):
+    """The domain-of-attraction discussion written next to the sweep results.
+
+    ``moto-cosim sweep`` runs take minutes to hours, so the report does not
+    rerun them: it includes ``sweeps/DISCUSSION.md`` (written with the
+    committed sweep figures and summaries), with its figure links made
+    relative to the report.
+    """
+    path = Path(results_dir) / "sweeps" / "DISCUSSION.md"
+    if not path.is_file():
+        return []
+    rel = os.path.relpath(path.parent, link_base).replace(os.sep, "/")
+    text = re.sub(r"\]\((?!https?:|/)([^)]+)\)", lambda m: "](%s/%s)" % (rel, m.group(1)),
+                  path.read_text())
+    return text.rstrip("\n").split("\n") + [""]
 
 
 def write_report(results_dir="results", out=None):

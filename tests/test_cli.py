@@ -111,6 +111,22 @@ def test_report_runs_on_the_committed_results(tmp_path, capsys):
     assert table(committed) == table(text)
 
 
+def test_report_includes_the_sweep_discussion_with_its_figures(tmp_path, capsys):
+    import shutil
+
+    name = "ch3-state-feedback-set2"
+    shutil.copytree(REPO / "results" / name, tmp_path / name)
+    (tmp_path / "sweeps").mkdir()
+    (tmp_path / "sweeps" / "DISCUSSION.md").write_text(
+        "## Domains of attraction\n\n![map](default.png), [web](https://example.org/x.png)\n")
+    out = tmp_path / "doc" / "REPORT.md"
+    assert cli.main(["report", "--results", str(tmp_path), "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "## Domains of attraction" in text
+    assert "![map](../sweeps/default.png)" in text  # relative to the report
+    assert "[web](https://example.org/x.png)" in text
+
+
 def test_report_without_results_is_a_usage_error(tmp_path, capsys):
     assert cli.main(["report", "--results", str(tmp_path)]) == 2
     assert "no scenario summaries under" in capsys.readouterr().err
