@@ -88,25 +88,51 @@ def make_parser():
     p.add_argument("--out", default=None, help="output folder")
 
     p = sub.add_parser("sweep", help="domain-of-attraction sweep on Dask")
-    p.add_argument("--name", default="default", help="sweep name")
+    p.add_argument("--name", default="default", help="sweep name (output file stem)")
     p.add_argument(
         "--controllers",
         default="state-feedback,observer,hinf,forwarding",
         help="comma-separated controllers",
     )
-    p.add_argument("--alpha0", default="-85:85:35", help="deg, START:STOP:COUNT")
-    p.add_argument("--psi-alpha0", default="-10:10:21", help="rad/s, START:STOP:COUNT")
-    p.add_argument("--beta0", type=float, default=0.0, help="rad")
-    p.add_argument("--psi-beta0", type=float, default=0.0, help="1/m")
-    p.add_argument("--random", type=int, default=None, help="N seeded random points")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--stop", type=_positive_float, default=10.0)
-    p.add_argument("--step", type=_positive_float, default=0.01)
-    p.add_argument("--engine", choices=("cosim", "monolithic"), default="cosim")
-    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--alpha0", default="-85:85:35", help="deg, START:STOP:COUNT or a value")
+    p.add_argument(
+        "--psi-alpha0", default="-10:10:21", help="rad/s, START:STOP:COUNT or a value"
+    )
+    p.add_argument("--beta0", default="0", help="rad, START:STOP:COUNT or a value")
+    p.add_argument("--psi-beta0", default="0", help="1/m, START:STOP:COUNT or a value")
+    p.add_argument(
+        "--random",
+        type=int,
+        default=None,
+        metavar="N",
+        help="N seeded random points in the box of the ranges instead of the grid",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of --random")
+    p.add_argument("--stop", type=_positive_float, default=10.0, help="stop time, s")
+    p.add_argument("--step", type=_positive_float, default=0.01, help="macro step h, s")
+    p.add_argument(
+        "--substeps", type=int, default=4, help="plant RK4 substeps per step"
+    )
+    p.add_argument(
+        "--tol",
+        type=_positive_float,
+        default=1e-2,
+        help="converged if max|x_i(stop)| < TOL",
+    )
+    p.add_argument(
+        "--engine",
+        choices=("cosim", "monolithic", "continuous"),
+        default="cosim",
+        help="FMU co-simulation (default), the sampled monolithic reference, "
+        "or the continuous-time reference",
+    )
+    p.add_argument("--workers", type=int, default=None, help="default: one per core")
     p.add_argument("--scheduler", default=None, help="address of a Dask scheduler")
     p.add_argument("--serial", action="store_true", help="run without Dask")
-    p.add_argument("--resume", action="store_true")
+    p.add_argument(
+        "--resume", action="store_true", help="complete an interrupted sweep"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--out", default=None, help="output folder (default results/sweeps)")
     return parser
 

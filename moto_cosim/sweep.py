@@ -1,0 +1,1257 @@
+"""Domain-of-attraction sweeps: many closed-loop runs from a set of initial states.
+
+A sweep runs one full closed-loop simulation per (controller, initial state)
+pair and classifies how it ends. The points are a grid or a seeded random
+sample of ``x0 = (beta0, psi_beta0, alpha0, psi_alpha0)``; the controllers
+are those of :data:`CONTROLLERS`, all on the nonlinear reduced plant (2.2)
+without disturbance:
+
+``state-feedback``
+    ``u = -K x`` with the pole set 2 (3.5) gain.
+``observer``
+    ``u = -K xhat``, a Luenberger observer (observer pole set 2) measuring
+    (beta, alpha); ``xhat(0) = x0`` (zero initial estimation error).
+``hinf``
+    ``u = +K x`` with the H-infinity gain of chapter 4.
+``forwarding``
+    the nested-saturation law (5.43) of chapter 5.
+
+Engines (``engine``):
+
+``cosim``
+    the FMU co-simulation (plant FMU + controller FMU [+ observer FMU]) run by
+    :mod:`moto_cosim.master` with the ``sampled`` coupling, macro step
+    ``step``; the plant integrates each step with ``substeps`` RK4 substeps.
+    Each worker loads and instantiates the FMUs once and resets them
+    (fmi2Reset and new start values) between points.
+``monolithic``
+    the sampled reference :func:`moto_cosim.reference.simulate_sampled`: the
+    same discretization as ``cosim`` in one process without FMUs (equal to
+    round-off).
+``continuous``
+    :func:`moto_cosim.reference.simulate_continuous`: the controller acts
+    continuously (solve_ivp), the setting of the thesis's theorems.
+
+Classification of a run (:data:`OUTCOMES`), in this order:
+
+``error``
+    the run failed for another reason (an FMU or solver error); the row keeps
+    the message.
+``fell``
+    ``|alpha|`` reached pi/2 (:data:`moto_cosim.model.FALL_ANGLE`): the plant
+    discarded the step (co-simulation) or the terminal event fired
+    (references); the row's time is that of the last accepted step.
+``diverged``
+    a state left the divergence box ``max|x_i| <= DIVERGENCE_BOUND`` or became
+    non-finite before the stop time.
+``converged``
+    the run reached the stop time with ``max_i |x_i(t_stop)| < tol``
+    (the infinity norm of (beta, psi_beta, alpha, psi_alpha) in their units
+    rad, 1/m, rad, rad/s; ``tol = 1e-2`` by default).
+``moving``
+    the run reached the stop time upright and bounded but not converged.
+
+Execution: on Dask (by default a ``LocalCluster`` with one single-threaded
+worker process per core, started and stopped by :func:`run_sweep`; or any
+running cluster by its scheduler address) or serially in-process. The
+points are sent in batches; finished rows are appended to
+``NAME.csv.partial`` (flushed and fsync'ed per batch) so that an interrupted
+sweep resumes with ``resume=True`` without recomputing finished points. At
+the end the rows are written sorted by ``id`` to ``NAME.csv``, with a summary
+``NAME.json`` and the maps ``NAME.png``.
+
+The columns of ``NAME.csv`` and their units are :data:`COLUMNS`.
+"""
+
+import csv
+import io
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import model
+
+__all__ = [
+    "CONTROLLERS",
+    "ENGINES",
+    "OUTCOMES",
+    "COLUMNS",
+    "SweepError",
+    "SweepSpec",
+    "SweepResult",
+    "parse_range",
+    "make_points",
+    "controller_setup",
+    "classify",
+    "run_point",
+    "run_sweep",
+    "read_rows",
+    "summarize",
+    "plot_sweep",
+    "cli_sweep",
+]
+
+CONTROLLERS = ("state-feedback", "observer", "hinf", "forwarding")
+ENGINES = ("cosim", "monolithic", "continuous")
+OUTCOMES = ("converged", "moving", "fell", "diverged", "error")
+
+#: (column, unit, meaning) of the rows of ``NAME.csv``.
+COLUMNS = (
+    ("id", "", "row number: controller index * number of points + point"),
+    ("controller", "", "one of CONTROLLERS"),
+    ("point", "", "index of the initial state in the point set"),
+    ("beta0", "rad", "initial yaw angle"),
+    ("psi_beta0", "1/m", "initial path curvature"),
+    ("alpha0", "rad", "initial roll angle"),
+    ("psi_alpha0", "rad/s", "initial roll rate"),
+    ("outcome", "", "one of OUTCOMES"),
+    ("t_end", "s", "time of the last accepted state"),
+    ("beta", "rad", "yaw angle at t_end"),
+    ("psi_beta", "1/m", "path curvature at t_end"),
+    ("alpha", "rad", "roll angle at t_end"),
+    ("psi_alpha", "rad/s", "roll rate at t_end"),
+    ("max_abs_alpha", "rad", "largest |alpha| on the run"),
+    ("max_abs_u", "1/(m s)", "largest |u| applied on the run"),
+    ("wall_s", "s", "wall time of the run on its worker"),
+    ("message", "", "why the run ended early (empty if it reached t_stop)"),
+)
+_FIELDS = tuple(c[0] for c in COLUMNS)
+_INT_FIELDS = ("id", "point")
+_STR_FIELDS = ("controller", "outcome", "message")
+_FORMAT = 1  # version of the partial-file header
+
+
+class SweepError(ValueError):
+    """A sweep argument is invalid, or a partial file does not match."""
+
+
+# --------------------------------------------------------------------------
+# points
+
+
+def parse_range(text, name):
+    """Parse ``START:STOP:COUNT`` or a single number into a tuple of floats.
+
+    Parameters
+    ----------
+    text : str or float
+        ``"START:STOP:COUNT"`` (``COUNT >= 1`` evenly spaced values from
+        START to STOP inclusive; ``COUNT = 1`` gives START) or one number.
+    name : str
+        Name of the argument, for the error message.
+
+    Returns
+    -------
+    tuple of float
+        The values, in the unit of the argument.
+
+    Raises
+    ------
+    SweepError
+        Naming ``name``, for a malformed text, a non-finite number or a
+        count below 1.
+    """
+    parts = [repr(float(text))] if isinstance(text, (int, float)) else str(text).split(":")
+    bad = SweepError("%s must be a number or START:STOP:COUNT, got %r" % (name, text))
+    if len(parts) not in (1, 3):
+        raise bad
+    try:
+        start = float(parts[0])
+        stop = float(parts[1]) if len(parts) == 3 else start
+        count = int(parts[2]) if len(parts) == 3 else 1
+    except ValueError:
+        raise bad from None
+    if not (math.isfinite(start) and math.isfinite(stop)):
+        raise SweepError("%s must be finite, got %r" % (name, text))
+    if count < 1:
+        raise SweepError("%s: COUNT must be >= 1, got %r" % (name, text))
+    if count == 1:
+        return (start,)
+    return tuple(start + (stop - start) * i / (count - 1) for i in range(count))
+
+
+def make_points(alpha0, psi_alpha0, beta0=(0.0,), psi_beta0=(0.0,), random=None, seed=0):
+    """The initial states of a sweep.
+
+    Parameters
+    ----------
+    alpha0, psi_alpha0, beta0, psi_beta0 : sequence of float
+        Values of each initial state entry, in rad, rad/s, rad, 1/m. For a
+        grid the points are their Cartesian product (alpha0 varying slowest,
+        then psi_alpha0, beta0, psi_beta0). For a random sample only the
+        smallest and largest value of each sequence are used, as the bounds
+        of a box.
+    random : int or None
+        If given (>= 1), draw that many points uniformly in the box with
+        ``numpy.random.default_rng(seed)``.
+    seed : int
+        Seed of the random sample.
+
+    Returns
+    -------
+    list of tuple
+        ``(beta0, psi_beta0, alpha0, psi_alpha0)`` per point, in state order.
+
+    Raises
+    ------
+    SweepError
+        For an empty or non-finite sequence, ``|alpha0| >= pi/2`` (the
+        motorcycle already lies on the ground) or ``random < 1``.
+    """
+    axes = {
+        "alpha0": tuple(float(a) for a in alpha0),
+        "psi_alpha0": tuple(float(a) for a in psi_alpha0),
+        "beta0": tuple(float(a) for a in beta0),
+        "psi_beta0": tuple(float(a) for a in psi_beta0),
+    }
+    for name, values in axes.items():
+        if not values:
+            raise SweepError("%s has no values" % name)
+        if not all(math.isfinite(v) for v in values):
+            raise SweepError("%s must be finite, got %r" % (name, values))
+    if max(abs(a) for a in axes["alpha0"]) >= model.FALL_ANGLE:
+        raise SweepError(
+            "alpha0 must lie in (-90, 90) deg, got %s deg"
+            % ", ".join("%g" % math.degrees(a) for a in axes["alpha0"])
+        )
+    if random is None:
+        return [
+            (b, pb, a, pa)
+            for a in axes["alpha0"]
+            for pa in axes["psi_alpha0"]
+            for b in axes["beta0"]
+            for pb in axes["psi_beta0"]
+        ]
+    if isinstance(random, bool) or int(random) != random or random < 1:
+        raise SweepError("random must be a whole number >= 1, got %r" % (random,))
+    import numpy as np
+
+    rng = np.random.default_rng(int(seed))
+    order = ("beta0", "psi_beta0", "alpha0", "psi_alpha0")
+    lo = np.array([min(axes[k]) for k in order])
+    hi = np.array([max(axes[k]) for k in order])
+    sample = lo + (hi - lo) * rng.random((int(random), 4))
+    return [tuple(float(v) for v in row) for row in sample]
+
+
+# --------------------------------------------------------------------------
+# the sweep's definition
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """What a sweep computes (everything that determines its rows).
+
+    Parameters
+    ----------
+    name : str
+        Name of the output files ``NAME.csv``, ``NAME.json``, ``NAME.png``
+        (letters, digits, ``-``, ``_``, ``.``).
+    points : sequence of 4-tuples
+        Initial states ``(beta0, psi_beta0, alpha0, psi_alpha0)`` in
+        (rad, 1/m, rad, rad/s), e.g. from :func:`make_points`.
+    controllers : sequence of str
+        Subset of :data:`CONTROLLERS`.
+    engine : str
+        One of :data:`ENGINES`.
+    stop : float
+        Stop time of each run, s (> 0, a whole multiple of ``step``).
+    step : float
+        Communication (macro) step of ``cosim`` and ``monolithic``, s; the
+        sample period of the output of ``continuous``.
+    substeps : int
+        RK4 substeps of the plant per step (>= 1).
+    tol : float
+        Convergence threshold on ``max_i |x_i(t_stop)|`` (> 0).
+    params : moto_cosim.model.Params
+        Motorcycle constants (plant and designs).
+    grid : bool
+        True if ``points`` is a Cartesian grid (draws cells instead of dots).
+    """
+
+    name: str
+    points: tuple
+    controllers: tuple = CONTROLLERS
+    engine: str = "cosim"
+    stop: float = 10.0
+    step: float = 0.01
+    substeps: int = 4
+    tol: float = 1e-2
+    params: model.Params = field(default_factory=model.Params)
+    grid: bool = True
+
+    def __post_init__(self):
+        name = str(self.name)
+        if not name or not all(ch.isalnum() or ch in "-_." for ch in name) or name[0] == ".":
+            raise SweepError(
+                "sweep name must be letters, digits, '-', '_' or '.', got %r" % (self.name,)
+            )
+        controllers = tuple(self.controllers)
+        if not controllers:
+            raise SweepError("no controllers given: use some of %s" % ", ".join(CONTROLLERS))
+        for c in controllers:
+            if c not in CONTROLLERS:
+                raise SweepError(
+                    "unknown controller %r: use some of %s" % (c, ", ".join(CONTROLLERS))
+                )
+        if len(set(controllers)) != len(controllers):
+            raise SweepError("controller listed twice in %r" % (controllers,))
+        if self.engine not in ENGINES:
+            raise SweepError(
+                "unknown engine %r: use one of %s" % (self.engine, ", ".join(ENGINES))
+            )
+        for key in ("stop", "step", "tol"):
+            value = getattr(self, key)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise SweepError("%s must be a positive finite number, got %r" % (key, value))
+        steps = round(self.stop / self.step)
+        if steps < 1 or abs(steps * self.step - self.stop) > 1e-9 * self.stop:
+            raise SweepError(
+                "stop (%r s) must be a whole multiple of step (%r s)" % (self.stop, self.step)
+            )
+        if isinstance(self.substeps, bool) or int(self.substeps) != self.substeps or self.substeps < 1:
+            raise SweepError("substeps must be a whole number >= 1, got %r" % (self.substeps,))
+        if not isinstance(self.params, model.Params):
+            raise SweepError("params must be a moto_cosim.model.Params, got %r" % (self.params,))
+        points = tuple(tuple(float(v) for v in p) for p in self.points)
+        if not points:
+            raise SweepError("the sweep has no points")
+        for p in points:
+            if len(p) != 4 or not all(math.isfinite(v) for v in p):
+                raise SweepError(
+                    "a point must be 4 finite numbers (beta0, psi_beta0, alpha0, "
+                    "psi_alpha0), got %r" % (p,)
+                )
+            if abs(p[2]) >= model.FALL_ANGLE:
+                raise SweepError("point %r has |alpha0| >= pi/2" % (p,))
+        object.__setattr__(self, "name", name)
+        object.__setattr__(self, "controllers", controllers)
+        object.__setattr__(self, "points", points)
+        object.__setattr__(self, "substeps", int(self.substeps))
+        object.__setattr__(self, "stop", float(self.stop))
+        object.__setattr__(self, "step", float(self.step))
+        object.__setattr__(self, "tol", float(self.tol))
+
+    @property
+    def n_rows(self):
+        """Number of runs: controllers x points."""
+        return len(self.controllers) * len(self.points)
+
+    def tasks(self):
+        """All runs as ``(id, controller, point index, x0)``, ordered by id."""
+        n = len(self.points)
+        return [
+            (ci * n + pi, c, pi, p)
+            for ci, c in enumerate(self.controllers)
+            for pi, p in enumerate(self.points)
+        ]
+
+    def identity(self):
+        """JSON-able dict of everything that determines the rows."""
+        return {
+            "format": _FORMAT,
+            "controllers": list(self.controllers),
+            "engine": self.engine,
+            "stop_s": self.stop,
+            "step_s": self.step,
+            "substeps": self.substeps,
+            "tol": self.tol,
+            "params": self.params.as_dict(),
+            "grid": self.grid,
+            "points": [list(p) for p in self.points],
+        }
+
+
+# --------------------------------------------------------------------------
+# controllers and engines (the worker side)
+
+
+def controller_setup(name, params=None):
+    """The gains of a sweep controller as a JSON-able dict.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`CONTROLLERS`.
+    params : moto_cosim.model.Params or None
+        Motorcycle constants of the design (default ``Params()``).
+
+    Returns
+    -------
+    dict
+        ``{"controller": law, "K": [4 floats] or None, "Ke": [[2 floats] x 4]
+        or None, "forwarding": {L1, L2, lambda1, lambda2, k2, k3} or None}``
+        where ``law`` is ``state-feedback`` (u = -K x), ``hinf`` (u = +K x)
+        or ``forwarding``.
+    """
+    from . import design
+
+    if name not in CONTROLLERS:
+        raise SweepError("unknown controller %r: use one of %s" % (name, ", ".join(CONTROLLERS)))
+    params = params or model.Params()
+    setup = {"controller": name, "K": None, "Ke": None, "forwarding": None}
+    if name in ("state-feedback", "observer"):
+        setup["controller"] = "state-feedback"
+        setup["K"] = [float(k) for k in design.place_state_feedback(params, design.POLES_SET2)]
+        if name == "observer":
+            Ke = design.place_observer(params, design.OBSERVER_POLES_SET2)
+            setup["Ke"] = [[float(v) for v in row] for row in Ke]
+    elif name == "hinf":
+        setup["K"] = [float(k) for k in design.design_hinf(params).K]
+    else:
+        d = design.design_forwarding(params)
+        setup["forwarding"] = {
+            "L1": float(d.L1),
+            "L2": float(d.L2),
+            "lambda1": float(d.lambda1),
+            "lambda2": float(d.lambda2),
+            "k2": [float(v) for v in d.k2],
+            "k3": [float(v) for v in d.k3],
+        }
+    return setup
+
+
+def classify(status, final_state, tol):
+    """Classify a closed-loop run (the rules are in the module docstring).
+
+    Parameters
+    ----------
+    status : str
+        How the engine ended the run: ``'completed'`` (reached the stop
+        time), ``'fell'``, ``'diverged'``; anything else counts as an error.
+    final_state : sequence of 4 floats
+        (beta, psi_beta, alpha, psi_alpha) at the last accepted time, in
+        (rad, 1/m, rad, rad/s).
+    tol : float
+        Convergence threshold on ``max_i |x_i|`` at the stop time.
+
+    Returns
+    -------
+    str
+        One of :data:`OUTCOMES`.
+    """
+    if status in ("fell", "diverged"):
+        return status
+    if status != "completed":
+        return "error"
+    if not all(math.isfinite(v) for v in final_state):
+        return "diverged"
+    return "converged" if max(abs(v) for v in final_state) < tol else "moving"
+
+
+def _trajectory_row(time, states, u, status, message, t_stop, tol):
+    """The result columns of one run from its trajectory (numpy arrays)."""
+    import numpy as np
+
+    time = np.asarray(time, dtype=float)
+    states = np.asarray(states, dtype=float).reshape(-1, 4)
+    u = np.asarray(u, dtype=float)
+    if time.size == 0:
+        return {
+            "outcome": "error", "t_end": float("nan"),
+            "beta": float("nan"), "psi_beta": float("nan"),
+            "alpha": float("nan"), "psi_alpha": float("nan"),
+            "max_abs_alpha": float("nan"), "max_abs_u": float("nan"),
+            "message": message or "no output",
+        }
+    final = [float(v) for v in states[-1]]
+    if status == "completed" and time[-1] < t_stop - 1e-9 * max(1.0, t_stop):
+        status, message = "error", "stopped at t = %r s before t_stop" % float(time[-1])
+    outcome = classify(status, final, tol)
+    finite_u = u[np.isfinite(u)]
+    return {
+        "outcome": outcome,
+        "t_end": float(time[-1]),
+        "beta": final[0],
+        "psi_beta": final[1],
+        "alpha": final[2],
+        "psi_alpha": final[3],
+        "max_abs_alpha": float(np.max(np.abs(states[:, 2]))),
+        "max_abs_u": float(np.max(np.abs(finite_u))) if finite_u.size else float("nan"),
+        "message": "" if status == "completed" else str(message),
+    }
+
+
+class _ReferenceRunner:
+    """Runs one controller with a monolithic reference (worker side)."""
+
+    def __init__(self, config, setup):
+        from . import reference
+
+        self._reference = reference
+        self._config = config
+        self._loop = reference.ClosedLoop(
+            plant="reduced",
+            params=model.Params(**config["params"]),
+            controller=setup["controller"],
+            K=setup["K"],
+            forwarding=setup["forwarding"],
+            Ke=setup["Ke"],
+            xhat0=None if setup["Ke"] is None else (0.0, 0.0, 0.0, 0.0),
+            disturbance={"profile": "none"},
+            use_dv=False,
+            use_w=False,
+            use_n=False,
+        )
+
+    def run(self, x0):
+        from dataclasses import replace
+
+        cfg = self._config
+        loop = self._loop
+        if loop.has_observer:
+            loop = replace(loop, xhat0=tuple(x0))  # zero initial estimation error
+        if cfg["engine"] == "monolithic":
+            res = self._reference.simulate_sampled(
+                loop, x0, cfg["stop"], cfg["step"], substeps=cfg["substeps"]
+            )
+        else:
+            steps = int(round(cfg["stop"] / cfg["step"]))
+            grid = [k * cfg["step"] for k in range(steps + 1)]
+            res = self._reference.simulate_continuous(
+                loop, x0, cfg["stop"], t_eval=grid, rtol=cfg["rtol"], atol=cfg["atol"]
+            )
+        d = res.data
+        states = [d["beta"], d["psi_beta"], d["alpha"], d["psi_alpha"]]
+        import numpy as np
+
+        return _trajectory_row(
+            d["time"], np.column_stack(states) if len(d) else [], d["u"],
+            res.status, res.message, cfg["stop"], cfg["tol"],
+        )
+
+
+#: worker-side cache: (engine, controller, config key) -> runner. Each Dask
+#: worker is its own process with one thread, so a module global is private
+#: to the worker and lives as long as it does.
+_RUNNERS = {}
+_RUNNER_LIMIT = 16
+
+
+def _runner(config, controller):
+    key = (config["key"], controller)
+    runner = _RUNNERS.get(key)
+    if runner is None:
+        if len(_RUNNERS) >= _RUNNER_LIMIT:
+            for old in list(_RUNNERS):
+                _close(_RUNNERS.pop(old))
+        setup = config["setups"][controller]
+        if config["engine"] == "cosim":
+            runner = _CosimRunner(config, setup)
+        else:
+            runner = _ReferenceRunner(config, setup)
+        _RUNNERS[key] = runner
+    return runner
+
+
+def _close(runner):
+    close = getattr(runner, "close", None)
+    if close is not None:
+        close()
+
+
+def run_point(config, controller, x0):
+    """Run and classify one closed loop (what a worker does per point).
+
+    Parameters
+    ----------
+    config : dict
+        The worker configuration made by :func:`run_sweep` (engine, stop,
+        step, substeps, tolerances, gains, FMU paths).
+    controller : str
+        One of ``config["setups"]``.
+    x0 : sequence of 4 floats
+        Initial state (beta0, psi_beta0, alpha0, psi_alpha0).
+
+    Returns
+    -------
+    dict
+        The columns ``outcome`` .. ``message`` of :data:`COLUMNS` (without
+        ``wall_s``). An exception of the engine becomes ``outcome='error'``
+        with the message.
+    """
+    try:
+        return _runner(config, controller).run(tuple(float(v) for v in x0))
+    except Exception as exc:  # a failing point must not stop the sweep
+        nan = float("nan")
+        return {
+            "outcome": "error", "t_end": nan, "beta": nan, "psi_beta": nan,
+            "alpha": nan, "psi_alpha": nan, "max_abs_alpha": nan, "max_abs_u": nan,
+            "message": "%s: %s" % (type(exc).__name__, exc),
+        }
+
+
+def _run_batch(config, tasks):
+    """Run a batch of ``(id, controller, point, x0)`` tasks; return the rows."""
+    rows = []
+    for rid, controller, point, x0 in tasks:
+        t = time.perf_counter()
+        row = run_point(config, controller, x0)
+        row["wall_s"] = time.perf_counter() - t
+        row.update(
+            id=rid, controller=controller, point=point,
+            beta0=x0[0], psi_beta0=x0[1], alpha0=x0[2], psi_alpha0=x0[3],
+        )
+        rows.append(row)
+    return rows
+
+
+def _worker_check(paths):
+    """On a worker: None if moto_cosim and every FMU file are reachable."""
+    missing = [p for p in paths if not os.path.isfile(p)]
+    return ("FMU files not found on the worker: %s" % ", ".join(missing)) if missing else None
+
+
+# --------------------------------------------------------------------------
+# rows on disk
+
+
+def _cell(value):
+    if isinstance(value, float):
+        return repr(value)  # round-trips exactly
+    return " ".join(str(value).split())  # one line per row, always
+
+
+def _typed(raw):
+    row = {}
+    for name in _FIELDS:
+        text = raw[name]
+        if name in _INT_FIELDS:
+            row[name] = int(text)
+        elif name in _STR_FIELDS:
+            row[name] = text
+        else:
+            row[name] = float(text)
+    if row["outcome"] not in OUTCOMES:
+        raise ValueError("unknown outcome %r" % row["outcome"])
+    return row
+
+
+def _header_line(identity):
+    return "# moto_cosim sweep " + json.dumps(identity, sort_keys=True) + "\n"
+
+
+def _csv_text(rows, header=False):
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    if header:
+        writer.writerow(_FIELDS)
+    for row in rows:
+        writer.writerow([_cell(row[name]) for name in _FIELDS])
+    return buf.getvalue()
+
+
+def read_rows(path, strict=True):
+    """Read the rows of a sweep CSV (``NAME.csv`` or ``NAME.csv.partial``).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    strict : bool
+        If False, skip rows that do not parse (a line cut by an interrupted
+        write) instead of raising.
+
+    Returns
+    -------
+    list of dict
+        One dict per row, keys :data:`COLUMNS` with ints, floats and strs.
+
+    Raises
+    ------
+    SweepError
+        For a file without the expected header, or (``strict``) a bad row.
+    """
+    path = Path(path)
+    with open(path, newline="") as f:
+        lines = f.read().split("\n")
+    if lines and lines[0].startswith("#"):
+        lines = lines[1:]
+    reader = csv.reader(lines)
+    header = next(reader, None)
+    if header is None or tuple(header) != _FIELDS:
+        raise SweepError("%s is not a sweep table: its header is %r" % (path, header))
+    rows = []
+    for number, cells in enumerate(reader, start=2):
+        if not cells:
+            continue
+        try:
+            if len(cells) != len(_FIELDS):
+                raise ValueError("%d cells instead of %d" % (len(cells), len(_FIELDS)))
+            rows.append(_typed(dict(zip(_FIELDS, cells))))
+        except ValueError as exc:
+            if strict:
+                raise SweepError("%s line %d: %s" % (path, number, exc)) from None
+    return rows
+
+
+def _read_identity(path):
+    with open(path) as f:
+        first = f.readline()
+    prefix = "# moto_cosim sweep "
+    if not first.startswith(prefix):
+        raise SweepError("%s has no sweep header line; delete it to start over" % path)
+    try:
+        return json.loads(first[len(prefix):])
+    except ValueError:
+        raise SweepError("%s has a damaged header line; delete it to start over" % path) from None
+
+
+def _differences(old, new):
+    keys = sorted(set(old) | set(new))
+    return [k for k in keys if old.get(k) != new.get(k)]
+
+
+class _PartialFile:
+    """Append-only row stream: header line, CSV header, rows; fsync per batch."""
+
+    def __init__(self, path, identity, rows=()):
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "w", newline="") as f:
+            f.write(_header_line(identity))
+            f.write(_csv_text(rows, header=True))
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+        self._file = open(path, "a", newline="")
+
+    def append(self, rows):
+        self._file.write(_csv_text(rows))
+        self._file.flush()
+        os.fsync(self._file.fileno())
+
+    def close(self):
+        self._file.close()
+
+
+def _write_atomic(path, text):
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+# --------------------------------------------------------------------------
+# running a sweep
+
+
+@dataclass
+class SweepResult:
+    """What :func:`run_sweep` did.
+
+    Attributes
+    ----------
+    rows : list of dict
+        Every row of the sweep, sorted by ``id`` (:data:`COLUMNS`).
+    summary : dict
+        The JSON summary written to ``NAME.json`` (:func:`summarize` plus
+        the run's bookkeeping).
+    csv_path, json_path, png_path : Path
+        The files written.
+    computed : int
+        Points computed in this call.
+    reused : int
+        Points read back from an interrupted run (``resume``).
+    wall_s : float
+        Wall time of the computation in this call, s (without the cluster's
+        start-up and the figure).
+    workers : int
+        Number of worker processes (1 for a serial run).
+    """
+
+    rows: list
+    summary: dict
+    csv_path: Path
+    json_path: Path
+    png_path: Path
+    computed: int
+    reused: int
+    wall_s: float
+    workers: int
+
+
+def _digest(identity):
+    import hashlib
+
+    return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()
+
+
+def _default_workers():
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def _worker_config(spec, rtol, atol):
+    """Everything a worker needs, JSON-able; computed once on the client."""
+    setups = {c: controller_setup(c, spec.params) for c in spec.controllers}
+    config = {
+        "engine": spec.engine,
+        "stop": spec.stop,
+        "step": spec.step,
+        "substeps": spec.substeps,
+        "tol": spec.tol,
+        "rtol": float(rtol),
+        "atol": float(atol),
+        "params": spec.params.as_dict(),
+        "setups": setups,
+        "fmus": {},
+    }
+    if spec.engine == "cosim":
+        config["fmus"] = _fmu_files(spec.controllers)
+    stamp = {k: v for k, v in config.items()}
+    stamp["fmu_mtimes"] = {n: os.stat(p).st_mtime_ns for n, p in config["fmus"].items()}
+    config["key"] = json.dumps(stamp, sort_keys=True)
+    return config
+
+
+def _batches(tasks, workers, batch_size):
+    if batch_size is None:  # about 8 batches per worker, at most 32 points each
+        batch_size = max(1, min(32, math.ceil(len(tasks) / (8 * max(1, workers)))))
+    # tasks are ordered by controller: a batch mostly uses one loaded system
+    out = []
+    for i in range(0, len(tasks), batch_size):
+        out.append(tasks[i:i + batch_size])
+    return out
+
+
+def _run_serial(config, batches, sink):
+    for batch in batches:
+        sink(_run_batch(config, batch))
+
+
+def _run_dask(config, batches, sink, workers, scheduler):
+    import logging
+
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
+        client = Client(cluster)
+    else:
+        try:
+            client = Client(scheduler, timeout=30)
+        except (OSError, ValueError, TypeError) as exc:
+            raise SweepError("cannot reach the Dask scheduler %r: %s" % (scheduler, exc)) from None
+    futures = []
+    try:
+        n_workers = len(client.scheduler_info()["workers"])
+        if n_workers == 0:
+            client.wait_for_workers(1, timeout=60)
+            n_workers = len(client.scheduler_info()["workers"])
+        problems = {w: m for w, m in client.run(_worker_check, list(config["fmus"].values())).items() if m}
+        if problems:
+            worker, message = next(iter(problems.items()))
+            raise SweepError("worker %s: %s" % (worker, message))
+        shared = client.scatter(config, broadcast=True)
+        futures = client.map(_run_batch, [shared] * len(batches), batches, pure=False)
+        for future, rows in as_completed(futures, with_results=True):
+            sink(rows)
+        return n_workers
+    finally:
+        if futures:
+            client.cancel(futures)
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def run_sweep(
+    spec,
+    out=None,
+    workers=None,
+    scheduler=None,
+    serial=False,
+    resume=False,
+    progress=True,
+    callback=None,
+    batch_size=None,
+    rtol=1e-8,
+    atol=1e-10,
+):
+    """Run a sweep, stream its rows to disk and write table, summary and maps.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        What to compute.
+    out : str or Path or None
+        Output folder (default ``results/sweeps`` below the current folder).
+    workers : int or None
+        Worker processes of the ``LocalCluster`` (default: one per core).
+    scheduler : str or None
+        Address of a running Dask scheduler (``tcp://host:port``) to use
+        instead of starting a local cluster. Its workers must import
+        moto_cosim and read the FMU files at the paths of this machine.
+    serial : bool
+        Run in this process without Dask.
+    resume : bool
+        Complete an interrupted sweep of the same spec from its
+        ``NAME.csv.partial`` (or re-use a complete ``NAME.csv``) without
+        recomputing finished points.
+    progress : bool
+        Show a tqdm progress bar on stderr.
+    callback : callable or None
+        ``callback(row)`` after each row is safely on disk; an exception it
+        raises stops the sweep (the rows so far stay on disk).
+    batch_size : int or None
+        Points per Dask task (default: about 8 tasks per worker, <= 32).
+    rtol, atol : float
+        Tolerances of the ``continuous`` engine.
+
+    Returns
+    -------
+    SweepResult
+
+    Raises
+    ------
+    SweepError
+        For invalid arguments, a partial file of another sweep, or a partial
+        file without ``resume`` -- before any point is computed.
+    """
+    if not isinstance(spec, SweepSpec):
+        raise SweepError("spec must be a SweepSpec, got %r" % (spec,))
+    if serial and scheduler is not None:
+        raise SweepError("serial and scheduler exclude each other")
+    if workers is not None and (isinstance(workers, bool) or int(workers) != workers or workers < 1):
+        raise SweepError("workers must be a whole number >= 1, got %r" % (workers,))
+    if batch_size is not None and (int(batch_size) != batch_size or batch_size < 1):
+        raise SweepError("batch_size must be a whole number >= 1, got %r" % (batch_size,))
+    for name, value in (("rtol", rtol), ("atol", atol)):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise SweepError("%s must be a positive finite number, got %r" % (name, value))
+    out = Path("results/sweeps" if out is None else out)
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path = out / (spec.name + ".csv")
+    partial_path = out / (spec.name + ".csv.partial")
+    json_path = out / (spec.name + ".json")
+    png_path = out / (spec.name + ".png")
+    identity = spec.identity()
+
+    done = {}
+    if partial_path.exists():
+        if not resume:
+            raise SweepError(
+                "%s holds an interrupted sweep: pass --resume to complete it, "
+                "or delete the file to start over" % partial_path
+            )
+        old = _read_identity(partial_path)
+        if old != identity:
+            raise SweepError(
+                "%s was started with other arguments (%s differ): run it with "
+                "those, or delete the file to start over"
+                % (partial_path, ", ".join(_differences(old, identity)))
+            )
+        done = {r["id"]: r for r in read_rows(partial_path, strict=False)}
+    elif resume and csv_path.exists() and json_path.exists():
+        try:
+            old = json.loads(json_path.read_text()).get("identity_sha256")
+        except ValueError:
+            old = None
+        if old == _digest(identity):
+            done = {r["id"]: r for r in read_rows(csv_path)}
+    tasks = spec.tasks()
+    done = {i: r for i, r in done.items() if i < len(tasks) and r["controller"] == tasks[i][1]}
+    todo = [t for t in tasks if t[0] not in done]
+
+    n_workers = 1 if serial else (workers or _default_workers())
+    config = _worker_config(spec, rtol, atol)  # designs once, on the client
+    stream = _PartialFile(partial_path, identity, [done[i] for i in sorted(done)])
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(tasks), initial=len(done), desc=spec.name, unit="pt", file=sys.stderr)
+    computed = [0]
+
+    def sink(rows):
+        stream.append(rows)
+        for row in rows:
+            done[row["id"]] = row
+        computed[0] += len(rows)
+        if bar is not None:
+            bar.update(len(rows))
+        if callback is not None:
+            for row in rows:
+                callback(row)
+
+    t_start = time.perf_counter()
+    try:
+        if todo:
+            batches = _batches(todo, n_workers, batch_size)
+            if serial:
+                _run_serial(config, batches, sink)
+            else:
+                n_workers = _run_dask(config, batches, sink, n_workers, scheduler)
+    finally:
+        wall = time.perf_counter() - t_start
+        stream.close()
+        if bar is not None:
+            bar.close()
+
+    rows = [done[i] for i in sorted(done)]
+    summary = summarize(rows, spec)
+    summary["identity_sha256"] = _digest(identity)
+    summary["run"] = {
+        "engine": spec.engine,
+        "executor": "serial" if serial else ("dask " + (scheduler or "LocalCluster")),
+        "workers": n_workers,
+        "computed": computed[0],
+        "reused": len(rows) - computed[0],
+        "wall_s": wall,
+        "points_per_second": computed[0] / wall if computed[0] and wall > 0 else None,
+    }
+    _write_atomic(csv_path, _csv_text(rows, header=True))
+    _write_atomic(json_path, json.dumps(summary, indent=1, sort_keys=False) + "\n")
+    plot_sweep(rows, png_path, spec)
+    partial_path.unlink()
+    return SweepResult(
+        rows=rows, summary=summary, csv_path=csv_path, json_path=json_path,
+        png_path=png_path, computed=computed[0], reused=len(rows) - computed[0],
+        wall_s=wall, workers=n_workers,
+    )
+
+
+# --------------------------------------------------------------------------
+# summary and maps
+
+_RULES = {
+    "converged": "reached t_stop with max(|beta|, |psi_beta|, |alpha|, |psi_alpha|) < tol",
+    "moving": "reached t_stop upright and bounded, but not within tol",
+    "fell": "|alpha| reached pi/2 (the plant discarded the step / the fall event fired)",
+    "diverged": "crossed the divergence bound (|psi_beta| or |psi_alpha| > 1e3, |x_i| > 1e6, "
+    "non-finite) before t_stop",
+    "error": "an FMU or solver error ended the run (see message)",
+}
+
+_COLOURS = {
+    "converged": "#2ca02c",
+    "moving": "#ffbf00",
+    "fell": "#d62728",
+    "diverged": "#7b3294",
+    "error": "#000000",
+    "mixed": "#b0b0b0",
+}
+
+
+def summarize(rows, spec):
+    """The JSON summary of a sweep: counts and converged fraction per controller.
+
+    Parameters
+    ----------
+    rows : list of dict
+        Rows of the sweep (:data:`COLUMNS`).
+    spec : SweepSpec
+        The sweep they belong to.
+
+    Returns
+    -------
+    dict
+        ``name``, ``engine``, ``stop_s``, ``step_s``, ``substeps``, ``tol``,
+        ``points``, ``rows``, ``complete``, ``axes`` (range of each initial
+        state entry), ``classification`` (the rules), ``controllers``
+        ({controller: {points, counts {outcome: n}, converged_fraction}}),
+        ``converged_fraction`` ({controller: fraction in [0, 1]}) and
+        ``columns`` ({column: unit}).
+    """
+    per = {}
+    for c in spec.controllers:
+        mine = [r for r in rows if r["controller"] == c]
+        counts = {o: sum(1 for r in mine if r["outcome"] == o) for o in OUTCOMES}
+        per[c] = {
+            "points": len(mine),
+            "counts": counts,
+            "converged_fraction": counts["converged"] / len(mine) if mine else None,
+        }
+    axes = {}
+    for i, (key, scale) in enumerate(
+        (("beta0_rad", 1.0), ("psi_beta0_1/m", 1.0), ("alpha0_deg", 180.0 / math.pi),
+         ("psi_alpha0_rad/s", 1.0))
+    ):
+        values = sorted({p[i] for p in spec.points})
+        axes[key] = {
+            "min": values[0] * scale,
+            "max": values[-1] * scale,
+            "distinct": len(values),
+        }
+    return {
+        "name": spec.name,
+        "engine": spec.engine,
+        "plant": "reduced (2.2), no disturbance",
+        "stop_s": spec.stop,
+        "step_s": spec.step,
+        "substeps": spec.substeps,
+        "tol": spec.tol,
+        "sampling": "grid" if spec.grid else "random",
+        "points": len(spec.points),
+        "rows": len(rows),
+        "complete": len(rows) == spec.n_rows,
+        "axes": axes,
+        "classification": dict(_RULES),
+        "controllers": per,
+        "converged_fraction": {c: per[c]["converged_fraction"] for c in spec.controllers},
+        "columns": {name: unit for name, unit, _ in COLUMNS},
+    }
+
+
+def _edges(values):
+    if len(values) == 1:
+        return [values[0] - 0.5, values[0] + 0.5]
+    mids = [(a + b) / 2 for a, b in zip(values[:-1], values[1:])]
+    return [2 * values[0] - mids[0]] + mids + [2 * values[-1] - mids[-1]]
+
+
+def plot_sweep(rows, path, spec):
+    """Draw one map per controller in the alpha0 x psi_alpha0 plane.
+
+    Each point (grid cell, or dot for a random sample) is coloured by its
+    outcome; where several points share (alpha0, psi_alpha0) (beta0 or
+    psi_beta0 varied) with different outcomes, the cell is grey ("mixed").
+
+    Parameters
+    ----------
+    rows : list of dict
+        Rows of the sweep.
+    path : str or Path
+        The PNG file to write.
+    spec : SweepSpec
+        The sweep (controllers, name, engine, times).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    import numpy as np
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.colors import ListedColormap
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Patch
+
+    cats = OUTCOMES + ("mixed",)
+    cmap = ListedColormap([_COLOURS[c] for c in cats])
+    n = len(spec.controllers)
+    ncols = 2 if n in (2, 4) else min(n, 3)
+    nrows = math.ceil(n / ncols)
+    fig = Figure(figsize=(5.2 * ncols, 4.3 * nrows + 0.8))
+    FigureCanvasAgg(fig)
+    seen = set()
+    for k, controller in enumerate(spec.controllers):
+        ax = fig.add_subplot(nrows, ncols, k + 1)
+        cells = {}
+        for r in rows:
+            if r["controller"] == controller:
+                key = (r["alpha0"], r["psi_alpha0"])
+                cells.setdefault(key, set()).add(r["outcome"])
+        cat = {key: (next(iter(o)) if len(o) == 1 else "mixed") for key, o in cells.items()}
+        seen.update(cat.values())
+        alphas = sorted({a for a, _ in cat})
+        rates = sorted({pa for _, pa in cat})
+        if spec.grid and len(cat) == len(alphas) * len(rates) and cat:
+            z = np.full((len(rates), len(alphas)), np.nan)
+            ia = {a: i for i, a in enumerate(alphas)}
+            ir = {pa: i for i, pa in enumerate(rates)}
+            for (a, pa), c in cat.items():
+                z[ir[pa], ia[a]] = cats.index(c)
+            ax.pcolormesh(
+                np.degrees(_edges(alphas)), _edges(rates), z,
+                cmap=cmap, vmin=-0.5, vmax=len(cats) - 0.5, shading="flat",
+            )
+        elif cat:
+            keys = list(cat)
+            ax.scatter(
+                [math.degrees(a) for a, _ in keys], [pa for _, pa in keys],
+                c=[cats.index(cat[key]) for key in keys], cmap=cmap,
+                vmin=-0.5, vmax=len(cats) - 0.5, s=12,
+            )
+        mine = [r for r in rows if r["controller"] == controller]
+        frac = sum(r["outcome"] == "converged" for r in mine) / len(mine) if mine else float("nan")
+        ax.set_title("%s: %.0f %% converged (%d points)" % (controller, 100 * frac, len(mine)))
+        ax.set_xlabel("alpha0 (deg)")
+        ax.set_ylabel("psi_alpha0 (rad/s)")
+    handles = [Patch(color=_COLOURS[c], label=c) for c in cats if c in seen]
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), frameon=False)
+    fig.suptitle(
+        "%s: %s engine, reduced plant, t_stop = %g s, h = %g s, tol = %g"
+        % (spec.name, spec.engine, spec.stop, spec.step, spec.tol)
+    )
+    fig.tight_layout(rect=(0, 0.05, 1, 0.97))
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+# --------------------------------------------------------------------------
+# command line
+
+
+def cli_sweep(args):
+    """``moto-cosim sweep``: run a domain-of-attraction sweep (see the module doc).
+
+    Prints the converged fraction per controller and the files written;
+    returns the exit status 0. Bad arguments raise
+    :class:`moto_cosim.cli.UsageError` before any work.
+    """
+    from .cli import UsageError
+
+    try:
+        controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+        alpha0 = tuple(math.radians(a) for a in parse_range(args.alpha0, "--alpha0"))
+        points = make_points(
+            alpha0,
+            parse_range(args.psi_alpha0, "--psi-alpha0"),
+            parse_range(args.beta0, "--beta0"),
+            parse_range(args.psi_beta0, "--psi-beta0"),
+            random=args.random,
+            seed=args.seed,
+        )
+        spec = SweepSpec(
+            name=args.name,
+            points=points,
+            controllers=controllers,
+            engine=args.engine,
+            stop=args.stop,
+            step=args.step,
+            substeps=args.substeps,
+            tol=args.tol,
+            grid=args.random is None,
+        )
+        result = run_sweep(
+            spec,
+            out=args.out,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            serial=args.serial,
+            resume=args.resume,
+            progress=not args.quiet,
+        )
+    except SweepError as exc:
+        raise UsageError(str(exc)) from None
+    for c, s in result.summary["controllers"].items():
+        counts = ", ".join("%s %d" % (o, n) for o, n in s["counts"].items() if n)
+        print("%-15s %5.1f %% converged of %d (%s)" % (c, 100 * s["converged_fraction"], s["points"], counts))
+    run = result.summary["run"]
+    rate = run["points_per_second"]
+    print(
+        "%d points computed, %d reused, %.1f s on %d worker(s)%s"
+        % (result.computed, result.reused, result.wall_s, result.workers,
+           ", %.1f points/s" % rate if rate else "")
+    )
+    for p in (result.csv_path, result.json_path, result.png_path):
+        print("wrote %s" % p)
+    return 0

@@ -1,0 +1,287 @@
+"""Tests of moto_cosim.sweep: points, classification, Dask vs serial, resume."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from moto_cosim import cli, model, reference, sweep
+
+DEG = math.pi / 180.0
+
+#: The 3 x 3 grid of the agreement tests: falls, convergence and runs still
+#: moving at the 2 s stop time, for every controller.
+GRID_ALPHA0 = (-80.0 * DEG, 0.0, 40.0 * DEG)
+GRID_PSI_ALPHA0 = (-5.0, 0.0, 10.0)
+STOP = 2.0
+TOL = 0.1
+
+
+def _spec(name, engine="monolithic", controllers=sweep.CONTROLLERS, **kw):
+    points = sweep.make_points(GRID_ALPHA0, GRID_PSI_ALPHA0)
+    return sweep.SweepSpec(
+        name=name, points=points, controllers=controllers, engine=engine,
+        stop=STOP, step=0.01, tol=TOL, **kw
+    )
+
+
+def _strip(rows):
+    """Rows without the wall time (the only column that may differ)."""
+    return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
+
+
+# ----------------------------------------------------------------- points
+
+
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        ("1:3:3", (1.0, 2.0, 3.0)),
+        ("-85:85:35", tuple(-85.0 + 5.0 * i for i in range(35))),
+        ("2.5", (2.5,)),
+        ("4:9:1", (4.0,)),
+        (0.25, (0.25,)),
+    ],
+)
+def test_parse_range(text, expected):
+    assert sweep.parse_range(text, "--x") == pytest.approx(expected, abs=1e-12)
+
+
+@pytest.mark.parametrize("text", ["1:2", "a:b:3", "1:2:0", "nan", "1:inf:3", "1:2:x"])
+def test_parse_range_rejects(text):
+    with pytest.raises(sweep.SweepError, match="--x"):
+        sweep.parse_range(text, "--x")
+
+
+def test_make_points_grid_order():
+    pts = sweep.make_points((0.1, 0.2), (1.0, 2.0, 3.0), beta0=(0.5,), psi_beta0=(0.0, 0.3))
+    assert len(pts) == 2 * 3 * 2
+    # state order (beta0, psi_beta0, alpha0, psi_alpha0), alpha0 slowest
+    assert pts[0] == (0.5, 0.0, 0.1, 1.0)
+    assert pts[1] == (0.5, 0.3, 0.1, 1.0)
+    assert pts[2] == (0.5, 0.0, 0.1, 2.0)
+    assert pts[-1] == (0.5, 0.3, 0.2, 3.0)
+
+
+def test_make_points_random_is_seeded_and_in_the_box():
+    a = sweep.make_points((-1.0, 1.0), (-10.0, 10.0), random=200, seed=3)
+    b = sweep.make_points((-1.0, 1.0), (-10.0, 10.0), random=200, seed=3)
+    c = sweep.make_points((-1.0, 1.0), (-10.0, 10.0), random=200, seed=4)
+    assert a == b and a != c
+    arr = np.array(a)
+    assert np.all(arr[:, :2] == 0.0)
+    assert arr[:, 2].min() >= -1.0 and arr[:, 2].max() <= 1.0
+    assert arr[:, 3].min() >= -10.0 and arr[:, 3].max() <= 10.0
+    # uniform: the sample mean of alpha0 is within 4 standard errors of 0
+    assert abs(arr[:, 2].mean()) < 4 * (2 / math.sqrt(12)) / math.sqrt(200)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(alpha0=(math.pi / 2,)), "alpha0"),
+        (dict(alpha0=()), "alpha0 has no values"),
+        (dict(random=0), "random"),
+        (dict(psi_alpha0=(float("nan"),)), "psi_alpha0"),
+    ],
+)
+def test_make_points_rejects(kwargs, match):
+    args = dict(alpha0=(0.1,), psi_alpha0=(0.0,))
+    args.update(kwargs)
+    with pytest.raises(sweep.SweepError, match=match):
+        sweep.make_points(**args)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(name="a/b"), "sweep name"),
+        (dict(controllers=("lqr",)), "unknown controller 'lqr'"),
+        (dict(controllers=()), "no controllers"),
+        (dict(engine="euler"), "unknown engine"),
+        (dict(stop=1.005, step=0.01), "whole multiple"),
+        (dict(substeps=0), "substeps"),
+        (dict(tol=-1.0), "tol"),
+        (dict(points=()), "no points"),
+        (dict(points=((0.0, 0.0, 2.0, 0.0),)), "pi/2"),
+    ],
+)
+def test_spec_rejects(kwargs, match):
+    args = dict(name="x", points=((0.0, 0.0, 0.1, 0.0),))
+    args.update(kwargs)
+    with pytest.raises(sweep.SweepError, match=match):
+        sweep.SweepSpec(**args)
+
+
+# --------------------------------------------------------- classification
+
+
+@pytest.mark.parametrize(
+    "status, final, outcome",
+    [
+        ("completed", (0.0, 0.0, 0.0, 0.0), "converged"),
+        ("completed", (0.009, -0.009, 0.009, -0.009), "converged"),
+        ("completed", (0.0, 0.0, 0.0, 0.011), "moving"),
+        ("completed", (0.0, float("nan"), 0.0, 0.0), "diverged"),
+        ("fell", (0.0, 0.0, 1.5698, 0.0), "fell"),
+        ("diverged", (0.0, 1e3, 0.3, 0.0), "diverged"),
+        ("failed", (0.0, 0.0, 0.0, 0.0), "error"),
+    ],
+)
+def test_classify(status, final, outcome):
+    assert sweep.classify(status, final, 1e-2) == outcome
+
+
+def test_run_point_matches_the_reference_directly():
+    """A worker's row is the sampled reference's run, classified by the rules."""
+    config = sweep._worker_config(_spec("direct"), 1e-8, 1e-10)
+    setup = config["setups"]["state-feedback"]
+    loop = reference.ClosedLoop(
+        controller="state-feedback", K=setup["K"], use_w=False, use_n=False
+    )
+    for x0 in ((0.0, 0.0, 40 * DEG, 10.0), (0.0, 0.0, 0.0, -5.0)):
+        res = reference.simulate_sampled(loop, x0, STOP, 0.01, substeps=4)
+        row = sweep.run_point(config, "state-feedback", x0)
+        assert row["t_end"] == res.data["time"][-1]
+        assert row["alpha"] == res.data["alpha"][-1]
+        assert row["max_abs_u"] == np.max(np.abs(res.data["u"]))
+        final = [res.data[k][-1] for k in model.STATE_NAMES]
+        expected = {"fell": "fell", "completed": "converged" if max(map(abs, final)) < TOL else "moving"}
+        assert row["outcome"] == expected[res.status]
+
+
+def test_linear_region_converges_at_the_slowest_pole():
+    """Near the origin the state-feedback loop decays like exp(-t) (pole -1)."""
+    x0 = (0.0, 0.0, 1e-3, 0.0)
+    spec = sweep.SweepSpec("lin", (x0,), controllers=("state-feedback",), engine="monolithic",
+                           stop=10.0, step=0.01, tol=1e-5)
+    config = sweep._worker_config(spec, 1e-8, 1e-10)
+    row = sweep.run_point(config, "state-feedback", x0)
+    assert row["outcome"] == "converged"
+    # |x(10)| is about c exp(-10) |x0| with c of order one (the slow mode)
+    norm = max(abs(row[k]) for k in model.STATE_NAMES)
+    assert 1e-3 * math.exp(-10.0) * 1e-2 < norm < 1e-3 * math.exp(-10.0) * 1e2
+
+
+def test_default_substeps_resolve_the_plant():
+    """4 RK4 substeps per 10 ms step: trajectories within 1e-5 of 64 substeps."""
+    setup = sweep.controller_setup("forwarding")
+    loop = reference.ClosedLoop(
+        controller="forwarding", forwarding=setup["forwarding"], use_w=False, use_n=False
+    )
+    x0 = (0.0, 0.0, 60 * DEG, -5.0)
+    a = reference.simulate_sampled(loop, x0, 5.0, 0.01, substeps=4)
+    b = reference.simulate_sampled(loop, x0, 5.0, 0.01, substeps=64)
+    assert a.status == b.status == "completed"
+    for k in model.STATE_NAMES:
+        assert np.max(np.abs(a.data[k] - b.data[k])) < 1e-5
+
+
+# ------------------------------------------------ Dask against serial runs
+
+
+@pytest.fixture(scope="module")
+def serial_mono(tmp_path_factory):
+    out = tmp_path_factory.mktemp("serial")
+    return sweep.run_sweep(_spec("g3"), out=out, serial=True, progress=False)
+
+
+def test_serial_sweep_has_several_outcomes(serial_mono):
+    outcomes = {r["outcome"] for r in serial_mono.rows}
+    assert {"converged", "moving", "fell"} <= outcomes
+    # x0 = 0 is the equilibrium: every controller keeps it exactly
+    origin = [r for r in serial_mono.rows if r["alpha0"] == 0.0 and r["psi_alpha0"] == 0.0]
+    assert len(origin) == 4
+    assert all(r["outcome"] == "converged" and r["alpha"] == 0.0 for r in origin)
+    assert serial_mono.computed == 36 and serial_mono.reused == 0
+
+
+def test_files_written(serial_mono):
+    rows = sweep.read_rows(serial_mono.csv_path)
+    assert _strip(rows) == _strip(serial_mono.rows)
+    assert [r["id"] for r in rows] == list(range(36))
+    summary = json.loads(serial_mono.json_path.read_text())
+    for c in sweep.CONTROLLERS:
+        mine = [r for r in rows if r["controller"] == c]
+        frac = sum(r["outcome"] == "converged" for r in mine) / 9
+        assert summary["converged_fraction"][c] == frac
+        assert sum(summary["controllers"][c]["counts"].values()) == 9
+    assert serial_mono.png_path.stat().st_size > 10_000
+    assert not (serial_mono.csv_path.parent / "g3.csv.partial").exists()
+
+
+@pytest.mark.parametrize("engine", ["monolithic"])
+def test_local_cluster_agrees_with_serial(tmp_path, serial_mono, engine):
+    dask = sweep.run_sweep(_spec("g3"), out=tmp_path, workers=2, progress=False, batch_size=5)
+    assert dask.workers == 2
+    assert _strip(dask.rows) == _strip(serial_mono.rows)
+
+
+# ------------------------------------------------------------------ resume
+
+
+class _Stop(Exception):
+    pass
+
+
+def test_resume_completes_without_recomputing(tmp_path, serial_mono):
+    spec = _spec("g3")
+    seen = []
+
+    def interrupt(row):
+        seen.append(row["id"])
+        if len(seen) == 10:
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        sweep.run_sweep(spec, out=tmp_path, serial=True, progress=False,
+                        callback=interrupt, batch_size=5)
+    partial = tmp_path / "g3.csv.partial"
+    first = {r["id"]: r for r in sweep.read_rows(partial)}
+    assert len(first) == 10  # two whole batches reached the disk
+    assert not (tmp_path / "g3.csv").exists()
+
+    # without --resume the partial file is not overwritten
+    argv = [
+        "sweep", "--name", "g3", "--out", str(tmp_path), "--engine", "monolithic",
+        "--alpha0=-80:40:2", "--psi-alpha0=-5:10:3", "--stop", "2", "--tol", "0.1",
+        "--serial", "--quiet",
+    ]
+    assert cli.main(argv) == 2
+    assert {r["id"] for r in sweep.read_rows(partial)} == set(first)
+
+    done = sweep.run_sweep(spec, out=tmp_path, serial=True, progress=False, resume=True)
+    assert done.computed == 26 and done.reused == 10
+    for i, row in first.items():
+        assert done.rows[i] == row  # same wall_s: read back, not recomputed
+    assert _strip(done.rows) == _strip(serial_mono.rows)
+    assert not partial.exists()
+
+
+def test_resume_rejects_another_sweep(tmp_path):
+    spec = _spec("g3", controllers=("state-feedback",))
+
+    def interrupt(row):
+        raise _Stop
+
+    with pytest.raises(_Stop):
+        sweep.run_sweep(spec, out=tmp_path, serial=True, progress=False, callback=interrupt)
+    other = _spec("g3", controllers=("state-feedback",), substeps=8)
+    with pytest.raises(sweep.SweepError, match="substeps"):
+        sweep.run_sweep(other, out=tmp_path, serial=True, progress=False, resume=True)
+
+
+def test_resume_of_a_finished_sweep_computes_nothing(tmp_path):
+    spec = _spec("g3", controllers=("hinf",))
+    first = sweep.run_sweep(spec, out=tmp_path, serial=True, progress=False)
+    again = sweep.run_sweep(spec, out=tmp_path, serial=True, progress=False, resume=True)
+    assert again.computed == 0 and again.reused == 9
+    assert again.rows == first.rows
+
+
+def test_cli_rejects_bad_arguments(capsys, tmp_path):
+    assert cli.main(["sweep", "--controllers", "pid", "--out", str(tmp_path)]) == 2
+    assert "unknown controller 'pid'" in capsys.readouterr().err
+    assert cli.main(["sweep", "--alpha0=-95:95:3", "--out", str(tmp_path)]) == 2
+    assert "alpha0" in capsys.readouterr().err
