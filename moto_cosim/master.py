@@ -70,7 +70,8 @@ time and the FMU's last log lines. An fmi2Error or fmi2Fatal raises that
 :class:`MasterError` with the partial result (status ``'error'``) attached
 as ``exc.result`` -- or, with ``on_error='return'``, returns the partial
 result. A KeyboardInterrupt or an exceeded ``timeout`` gives status
-``'interrupted'``. Instances are always freed and nothing is left on disk
+``'interrupted'``. Instances are always freed (or, with an
+:class:`InstanceCache`, reset and kept for the next run) and nothing is left on disk
 (extractions are cached per FMU file version and removed at exit); after
 fmi2Fatal an instance is not touched again, as FMI 2.0 requires.
 
@@ -106,6 +107,7 @@ __all__ = [
     "ALGORITHMS",
     "STATUSES",
     "clear_cache",
+    "InstanceCache",
 ]
 
 #: Coupling schemes of :func:`simulate`.
@@ -528,6 +530,24 @@ class _Instance:
         except FMICallException as exc:
             raise _Stop(self.error(exc.function, exc.status, t)) from None
 
+    def reuse(self, index, rc):
+        """Serve component ``rc`` of a new run (an instance from an InstanceCache)."""
+        self.index = index
+        self.rc = rc
+        self.log.clear()
+        self.initialized = False
+        self.errored = False
+
+    def release(self):
+        """Terminate and fmi2Reset the instance; True if it can serve another run."""
+        if self.fmu is None or self.fatal or self.errored or not self.instantiated:
+            return False
+        functions = self.fmu._functions
+        if self.initialized and functions["fmi2Terminate"](self.c) > 1:
+            return False
+        self.initialized = False
+        return functions["fmi2Reset"](self.c) <= 1
+
     def close(self):
         """Terminate and free the instance (not after fmi2Fatal)."""
         if self.fmu is None:
@@ -548,6 +568,57 @@ class _Instance:
                 self.fmu.freeLibrary()
             finally:
                 self.fmu = None
+
+
+class InstanceCache:
+    """FMU instances kept between calls of :func:`simulate`, reset instead of freed.
+
+    fmi2Instantiate loads the FMU's binary and, for a pythonfmu FMU, imports
+    its Python module; a caller that runs many short simulations of the same
+    FMUs (a sweep worker) passes one cache to every call. At the end of a run
+    each instance is terminated, reset with fmi2Reset and kept; the next run
+    of a component with the same FMU file (path, modification time, size),
+    the same component name and the same logging flag takes it instead of
+    instantiating. The run then sets its parameters as usual, so a reused
+    instance behaves as a new one. An instance that returned fmi2Error or
+    fmi2Fatal, or whose reset failed, is never kept.
+
+    Not thread-safe: one cache per thread. :meth:`close` (or leaving a
+    ``with`` block) frees the idle instances.
+    """
+
+    def __init__(self):
+        self._idle = {}
+
+    def __len__(self):
+        """Number of idle instances."""
+        return sum(len(v) for v in self._idle.values())
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    @staticmethod
+    def _key(rc, log_on):
+        path = Path(rc.source).resolve()
+        st = path.stat()
+        return (str(path), st.st_mtime_ns, st.st_size, rc.name, bool(log_on))
+
+    def _take(self, rc, log_on):
+        idle = self._idle.get(self._key(rc, log_on))
+        return idle.pop() if idle else None
+
+    def _put(self, inst):
+        self._idle.setdefault(inst.cache_key, []).append(inst)
+
+    def close(self):
+        """Free every idle instance."""
+        idle, self._idle = self._idle, {}
+        for instances in idle.values():
+            for inst in instances:
+                inst.close()
 
 
 def _buffer(ctype, n):
@@ -704,10 +775,18 @@ class _Run:
 
     # -- set-up ------------------------------------------------------------
 
-    def instantiate(self, log_on):
+    def instantiate(self, log_on, cache=None):
+        self.cache = cache
         for i, name in enumerate(self.names):
+            rc = self.resolved.components[name]
             self.instances.append(None)
-            self.instances[i] = _Instance(i, self.resolved.components[name], log_on)
+            inst = None if cache is None else cache._take(rc, log_on)
+            if inst is None:
+                inst = _Instance(i, rc, log_on)
+                inst.cache_key = None if cache is None else cache._key(rc, log_on)
+            else:
+                inst.reuse(i, rc)
+            self.instances[i] = inst
 
     def set_parameters(self, t0, stop):
         for inst in self.instances:
@@ -869,11 +948,15 @@ class _Run:
 
     def close(self):
         errors = []
+        cache = getattr(self, "cache", None)
         for inst in self.instances:
             if inst is None:
                 continue
             try:
-                inst.close()
+                if cache is not None and inst.release():
+                    cache._put(inst)
+                else:
+                    inst.close()
             except Exception as exc:  # pragma: no cover - freeing must not hide the result
                 errors.append(exc)
         self.instances = []
@@ -1028,7 +1111,8 @@ def _number(name, value, positive=True):
 def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, start_time=None,
              parameters=None, adaptive=False, rtol=1e-6, atol=1e-8, min_step=None,
              max_step=None, initial_step=None, error_outputs=None, loop_tolerance=None,
-             loop_max_iterations=100, on_error="raise", timeout=None, fmu_logging=True):
+             loop_max_iterations=100, on_error="raise", timeout=None, fmu_logging=True,
+             cache=None):
     """Co-simulate a system of FMI 2.0 co-simulation FMUs.
 
     Parameters
@@ -1079,6 +1163,9 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
     fmu_logging : bool
         Instantiate the FMUs with logging on (their messages are kept in
         ``Result.logs`` and in errors).
+    cache : InstanceCache or None
+        Take the instances from this cache and return them to it, reset,
+        at the end (default: instantiate and free them).
 
     Returns
     -------
@@ -1138,6 +1225,8 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
         if n_steps < 1 or abs(n_steps * h - span) > 1e-9 * max(1.0, abs(stop), abs(t0)):
             raise ValueError("stop_time - start_time = %r s is not a whole number of steps "
                              "h = %r s" % (span, h))
+    if cache is not None and not isinstance(cache, InstanceCache):
+        raise ValueError("cache must be an InstanceCache or None, got %r" % (cache,))
     if loop_tolerance is not None:
         loop_tolerance = _number("loop_tolerance", loop_tolerance)
     if timeout is not None:
@@ -1165,7 +1254,7 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
     deadline = None if timeout is None else _time.monotonic() + timeout
     try:
         try:
-            run.instantiate(bool(fmu_logging))
+            run.instantiate(bool(fmu_logging), cache)
             run.set_parameters(t0, stop)
             run.prepare()
             run.allocate(n_steps + 1 if n_steps is not None else 1024)

@@ -525,6 +525,114 @@ class _ReferenceRunner:
         )
 
 
+#: FMU of each control law of :func:`controller_setup`.
+_CONTROLLER_FMUS = {
+    "state-feedback": "StateFeedbackController",
+    "hinf": "HinfController",
+    "forwarding": "ForwardingController",
+}
+
+
+def _fmu_files(controllers):
+    """Paths of the FMUs the cosim engine needs (built if missing)."""
+    from . import build
+
+    names = {"MotorcyclePlant"}
+    for c in controllers:
+        names.add(_CONTROLLER_FMUS["state-feedback" if c == "observer" else c])
+        if c == "observer":
+            names.add("LuenbergerObserver")
+    try:
+        return {n: str(build.fmu_path(n)) for n in sorted(names)}
+    except Exception as exc:  # a failed build names the FMU and its log
+        raise SweepError("cannot build the FMUs of the cosim engine: %s" % exc) from None
+
+
+class _CosimRunner:
+    """Runs one controller as an FMU co-simulation (worker side).
+
+    The system -- plant, controller, and for ``observer`` a Luenberger
+    observer between them -- is built once; every point sets only the
+    initial states as parameters of :func:`moto_cosim.master.simulate`. The
+    instances come from the worker's :class:`moto_cosim.master.InstanceCache`
+    (:data:`_INSTANCES`): each FMU is instantiated once per worker process
+    (per component name) and reset with fmi2Reset between points, also across
+    controllers (the plant serves them all).
+    """
+
+    def __init__(self, config, setup):
+        from . import master, ssp
+
+        self._master = master
+        self._config = config
+        fmus = config["fmus"]
+        params = config["params"]
+        plant = dict(params)
+        plant.update(model="reduced", substeps=config["substeps"])
+        system = ssp.System("sweep_%s" % setup["controller"])
+        system.add_component("plant", fmus["MotorcyclePlant"], plant)
+        law = setup["controller"]
+        if law == "forwarding":
+            gains = setup["forwarding"]
+            cparams = {k: params[k] for k in ("p", "c", "v", "g")}
+            cparams.update(L1=gains["L1"], L2=gains["L2"], lambda1=gains["lambda1"],
+                           lambda2=gains["lambda2"])
+            cparams.update({"k2_%d" % (i + 1): v for i, v in enumerate(gains["k2"])})
+            cparams.update({"k3_%d" % (i + 1): v for i, v in enumerate(gains["k3"])})
+        else:
+            cparams = {"K%d" % (i + 1): k for i, k in enumerate(setup["K"])}
+            cparams["u_max"] = 0.0
+        system.add_component("controller", fmus[_CONTROLLER_FMUS[law]], cparams)
+        system.connect("controller.u", "plant.u")
+        self._observer = setup["Ke"] is not None
+        if self._observer:
+            oparams = {k: params[k] for k in ("p", "c", "v", "g")}
+            oparams.update({"Ke%d%d" % (i + 1, j + 1): setup["Ke"][i][j]
+                            for i in range(4) for j in range(2)})
+            oparams["substeps"] = config["substeps"]
+            system.add_component("observer", fmus["LuenbergerObserver"], oparams)
+            system.connect("plant.beta", "observer.y1")
+            system.connect("plant.alpha", "observer.y2")
+            system.connect("controller.u", "observer.u")
+            for name in model.STATE_NAMES:
+                system.connect("observer.%s_hat" % name, "controller.%s" % name)
+        else:
+            for name in model.STATE_NAMES:
+                system.connect("plant.%s" % name, "controller.%s" % name)
+        system.resolve()  # a wrong name fails here, once, not at every point
+        self._system = system
+        self._outputs = ["plant.%s" % n for n in model.STATE_NAMES] + ["controller.u"]
+
+    def run(self, x0):
+        import numpy as np
+
+        cfg = self._config
+        start = {"plant.%s0" % n: v for n, v in zip(model.STATE_NAMES, x0)}
+        if self._observer:  # zero initial estimation error
+            start.update({"observer.%s_hat0" % n: v for n, v in zip(model.STATE_NAMES, x0)})
+        if _INSTANCES[0] is None:
+            _INSTANCES[0] = self._master.InstanceCache()
+        res = self._master.simulate(
+            self._system, stop_time=cfg["stop"], step=cfg["step"], algorithm="sampled",
+            outputs=self._outputs, parameters=start, on_error="return",
+            cache=_INSTANCES[0],
+        )
+        status = res.status
+        if status == "discarded":  # the plant discards a step when it diverges
+            plant = res.failure is not None and res.failure.component == "plant"
+            status = "diverged" if plant else "failed"
+        elif status not in ("completed", "fell"):
+            status = "failed"
+        d = res.data
+        states = np.column_stack([d[c] for c in self._outputs[:4]]) if len(d) else []
+        return _trajectory_row(
+            d["time"], states, d["controller.u"], status, res.message, cfg["stop"], cfg["tol"],
+        )
+
+
+#: the worker's FMU instances (a moto_cosim.master.InstanceCache, made on first use)
+_INSTANCES = [None]
+
 #: worker-side cache: (engine, controller, config key) -> runner. Each Dask
 #: worker is its own process with one thread, so a module global is private
 #: to the worker and lives as long as it does.
@@ -834,14 +942,23 @@ def _run_dask(config, batches, sink, workers, scheduler):
 
     cluster = None
     if scheduler is None:
-        cluster = LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=None,
-            silence_logs=logging.ERROR,
-        )
+        # The workers are spawned with a copy of this process's sys.path. A
+        # pythonfmu FMU instantiated here put its resources/ (with a minimal
+        # embedded moto_cosim: model, signals) in front of it; put the folder
+        # of this package in front of those while the workers start.
+        root = str(Path(__file__).resolve().parent.parent)
+        sys.path.insert(0, root)
+        try:
+            cluster = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
+        finally:
+            sys.path.remove(root)
         client = Client(cluster)
     else:
         try:

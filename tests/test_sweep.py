@@ -187,6 +187,12 @@ def serial_mono(tmp_path_factory):
     return sweep.run_sweep(_spec("g3"), out=out, serial=True, progress=False)
 
 
+@pytest.fixture(scope="module")
+def serial_cosim(tmp_path_factory, fmus):
+    out = tmp_path_factory.mktemp("serial_cosim")
+    return sweep.run_sweep(_spec("g3", engine="cosim"), out=out, serial=True, progress=False)
+
+
 def test_serial_sweep_has_several_outcomes(serial_mono):
     outcomes = {r["outcome"] for r in serial_mono.rows}
     assert {"converged", "moving", "fell"} <= outcomes
@@ -211,11 +217,83 @@ def test_files_written(serial_mono):
     assert not (serial_mono.csv_path.parent / "g3.csv.partial").exists()
 
 
-@pytest.mark.parametrize("engine", ["monolithic"])
-def test_local_cluster_agrees_with_serial(tmp_path, serial_mono, engine):
-    dask = sweep.run_sweep(_spec("g3"), out=tmp_path, workers=2, progress=False, batch_size=5)
+def test_local_cluster_agrees_with_serial_and_monolithic(tmp_path, serial_cosim, serial_mono):
+    """The issue's test: 3 x 3 cosim sweep on a 2-worker LocalCluster."""
+    dask = sweep.run_sweep(
+        _spec("g3", engine="cosim"), out=tmp_path, workers=2, progress=False, batch_size=4
+    )
     assert dask.workers == 2
-    assert _strip(dask.rows) == _strip(serial_mono.rows)
+    # point by point equal to the serial run (every column but the wall time)
+    assert _strip(dask.rows) == _strip(serial_cosim.rows)
+    # and to the monolithic engine on the outcome
+    assert [r["outcome"] for r in dask.rows] == [r["outcome"] for r in serial_mono.rows]
+
+
+def test_cosim_equals_the_sampled_reference(serial_cosim, serial_mono):
+    """Runs that reach the stop time end in the same state to round-off."""
+    for c, m in zip(serial_cosim.rows, serial_mono.rows):
+        assert (c["controller"], c["point"]) == (m["controller"], m["point"])
+        if m["outcome"] in ("converged", "moving"):
+            for k in model.STATE_NAMES:
+                assert c[k] == pytest.approx(m[k], rel=1e-12, abs=1e-12)
+        else:
+            # the plant FMU discards the step in which |alpha| reaches pi/2 at a
+            # substep; the reference sees pi/2 - 1e-3 at the end of a step and keeps it
+            assert c["outcome"] == m["outcome"]
+            assert c["t_end"] <= m["t_end"] - 0.01 + 1e-12
+
+
+def test_a_worker_instantiates_each_fmu_once(tmp_path, fmus, monkeypatch):
+    """36 runs of 4 controllers: 5 instantiations (plant, 3 controller FMUs, observer)."""
+    from moto_cosim import master
+
+    made = []
+    original = master._Instance.__init__
+
+    def counting(self, index, rc, log_on):
+        made.append((rc.name, rc.source.name))
+        original(self, index, rc, log_on)
+
+    monkeypatch.setattr(master._Instance, "__init__", counting)
+    monkeypatch.setattr(sweep, "_INSTANCES", [None])
+    monkeypatch.setattr(sweep, "_RUNNERS", {})
+    result = sweep.run_sweep(_spec("once", engine="cosim"), out=tmp_path, serial=True,
+                             progress=False)
+    assert result.computed == 36
+    assert sorted(made) == sorted([
+        ("plant", "MotorcyclePlant.fmu"),
+        ("controller", "StateFeedbackController.fmu"),
+        ("observer", "LuenbergerObserver.fmu"),
+        ("controller", "HinfController.fmu"),
+        ("controller", "ForwardingController.fmu"),
+    ])
+    sweep._INSTANCES[0].close()
+
+
+def test_reused_instances_repeat_a_run_bit_for_bit(fmus):
+    """master.InstanceCache: a reset instance behaves as a new one."""
+    from moto_cosim import master, ssp
+
+    system = ssp.System("repeat")
+    system.add_component("plant", fmus["MotorcyclePlant"], {"alpha0": 0.3, "psi_alpha0": -1.0})
+    system.add_component("controller", fmus["StateFeedbackController"])
+    system.connect("controller.u", "plant.u")
+    for name in model.STATE_NAMES:
+        system.connect("plant.%s" % name, "controller.%s" % name)
+    fresh = master.simulate(system, stop_time=1.0, step=0.01)
+    with master.InstanceCache() as cache:
+        first = master.simulate(system, stop_time=1.0, step=0.01, cache=cache)
+        assert len(cache) == 2
+        other = master.simulate(system, stop_time=1.0, step=0.01, cache=cache,
+                                parameters={"plant.alpha0": -0.2})
+        again = master.simulate(system, stop_time=1.0, step=0.01, cache=cache)
+        assert len(cache) == 2
+    assert len(cache) == 0
+    for res in (first, other, again):
+        assert res.status == "completed"
+    assert np.array_equal(first.data, fresh.data)
+    assert np.array_equal(again.data, fresh.data)
+    assert other.data["plant.alpha"][0] == -0.2
 
 
 # ------------------------------------------------------------------ resume
