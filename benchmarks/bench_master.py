@@ -48,6 +48,7 @@ import ctypes
 import json
 import math
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -406,6 +407,7 @@ def main(argv=None):
             print("  %d FMUs: master %10s (%6.1f us/step)   libcosim %10s (%6.1f us/step)"
                   % (n, fmt_s(tm), tm / steps * 1e6, fmt_s(tl), tl / steps * 1e6))
 
+    shutil.rmtree(tmp, ignore_errors=True)
     if args.json:
         out = {
             "system": "plant + state-feedback (set 2) + disturbance (%s)" % PROFILE,

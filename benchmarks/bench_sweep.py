@@ -30,6 +30,7 @@ import json
 import logging
 import math
 import os
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -50,11 +51,9 @@ def make_spec(name, grid, engine):
 
 def warm_cluster(workers, spec, out):
     """A started LocalCluster whose workers have run a few points of ``spec``."""
-    from dask.distributed import Client, LocalCluster
+    from dask.distributed import Client
 
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address=None,
-                           silence_logs=logging.ERROR)
+    cluster = sweep.start_local_cluster(workers)
     client = Client(cluster)
     warm = sweep.SweepSpec("warm", spec.points[: 4 * workers], engine=spec.engine,
                            stop=spec.step * 10, step=spec.step)
@@ -97,6 +96,7 @@ def main(argv=None):
         for cluster, client in clusters.values():
             client.close()
             cluster.close()
+        shutil.rmtree(out, ignore_errors=True)
     load_after = os.getloadavg()
     med = {k: median(v) for k, v in rates.items()}
     eff_steady = med["steady_2"] / (2 * med["steady_1"])

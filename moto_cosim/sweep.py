@@ -20,36 +20,47 @@ Engines (``engine``):
 
 ``cosim``
     the FMU co-simulation (plant FMU + controller FMU [+ observer FMU]) run by
-    :mod:`moto_cosim.master` with the ``sampled`` coupling, macro step
-    ``step``; the plant integrates each step with ``substeps`` RK4 substeps.
-    Each worker loads and instantiates the FMUs once and resets them
-    (fmi2Reset and new start values) between points.
+    :func:`moto_cosim.master.simulate` with the ``sampled`` coupling, macro
+    step ``step``; the plant integrates each step with ``substeps`` RK4
+    substeps (the observer too). Each worker process instantiates every FMU
+    once (a :class:`moto_cosim.master.InstanceCache`) and reuses it for all
+    its points, with fmi2Reset and new start values in between.
 ``monolithic``
     the sampled reference :func:`moto_cosim.reference.simulate_sampled`: the
-    same discretization as ``cosim`` in one process without FMUs (equal to
-    round-off).
+    same discretization as ``cosim`` in one process without FMUs (the same
+    numbers to round-off).
 ``continuous``
     :func:`moto_cosim.reference.simulate_continuous`: the controller acts
-    continuously (solve_ivp), the setting of the thesis's theorems.
+    continuously (solve_ivp, ``rtol``/``atol`` of :func:`run_sweep`), the
+    setting of the thesis's theorems. Its rows are sampled every ``step``.
 
-Classification of a run (:data:`OUTCOMES`), in this order:
+Classification of a run (:data:`OUTCOMES`), from how the engine ended it:
 
-``error``
-    the run failed for another reason (an FMU or solver error); the row keeps
-    the message.
 ``fell``
-    ``|alpha|`` reached pi/2 (:data:`moto_cosim.model.FALL_ANGLE`): the plant
-    discarded the step (co-simulation) or the terminal event fired
-    (references); the row's time is that of the last accepted step.
+    ``|alpha|`` reached pi/2. ``cosim``: the plant FMU discarded the step in
+    which ``|alpha|`` reached its ``fall_angle`` (pi/2) at an RK4 substep;
+    references: ``|alpha|`` reached ``reference.FALL_THRESHOLD`` (pi/2 -
+    1e-3) at the end of a step (sampled) or at the event (continuous).
 ``diverged``
-    a state left the divergence box ``max|x_i| <= DIVERGENCE_BOUND`` or became
-    non-finite before the stop time.
+    the divergence bound: ``|psi_beta| > 1e3`` 1/m or ``|psi_alpha| > 1e3``
+    rad/s (the plant FMU's ``psi_beta_max``/``psi_alpha_max``, the
+    references' ``RATE_BOUND``), a state beyond 1e6 (references), a
+    non-finite state, or a control law that cannot be evaluated (references).
+``error``
+    the run failed for another reason (an FMU error, a solver failure, a
+    run that stopped early); the row keeps the message.
 ``converged``
-    the run reached the stop time with ``max_i |x_i(t_stop)| < tol``
-    (the infinity norm of (beta, psi_beta, alpha, psi_alpha) in their units
-    rad, 1/m, rad, rad/s; ``tol = 1e-2`` by default).
+    the run reached the stop time with ``max_i |x_i(t_stop)| < tol``, the
+    infinity norm of (beta, psi_beta, alpha, psi_alpha) in their units
+    (rad, 1/m, rad, rad/s); ``tol = 1e-2`` by default.
 ``moving``
-    the run reached the stop time upright and bounded but not converged.
+    the run reached the stop time upright and bounded, but not within
+    ``tol``.
+
+A fall and a divergence are both a failure of the controller; which of the
+two is seen first in a violent blow-up (the forwarding law near
+``|alpha| = pi/2`` asks for |u| ~ 1e6) depends on the substep at which it is
+checked.
 
 Execution: on Dask (by default a ``LocalCluster`` with one single-threaded
 worker process per core, started and stopped by :func:`run_sweep`; or any
@@ -86,9 +97,11 @@ __all__ = [
     "parse_range",
     "make_points",
     "controller_setup",
+    "make_worker_config",
     "classify",
     "run_point",
     "run_sweep",
+    "start_local_cluster",
     "read_rows",
     "summarize",
     "plot_sweep",
@@ -109,7 +122,9 @@ COLUMNS = (
     ("alpha0", "rad", "initial roll angle"),
     ("psi_alpha0", "rad/s", "initial roll rate"),
     ("outcome", "", "one of OUTCOMES"),
-    ("t_end", "s", "time of the last accepted state"),
+    ("t_end", "s", "time of the last state: the stop time, or (cosim) the last accepted "
+     "communication point before the discarded step, (references) the time at which the "
+     "fall or divergence was seen"),
     ("beta", "rad", "yaw angle at t_end"),
     ("psi_beta", "1/m", "path curvature at t_end"),
     ("alpha", "rad", "roll angle at t_end"),
@@ -267,6 +282,8 @@ class SweepSpec:
         RK4 substeps of the plant per step (>= 1).
     tol : float
         Convergence threshold on ``max_i |x_i(t_stop)|`` (> 0).
+    rtol, atol : float
+        Tolerances of solve_ivp in the ``continuous`` engine (> 0).
     params : moto_cosim.model.Params
         Motorcycle constants (plant and designs).
     grid : bool
@@ -281,6 +298,8 @@ class SweepSpec:
     step: float = 0.01
     substeps: int = 4
     tol: float = 1e-2
+    rtol: float = 1e-8
+    atol: float = 1e-10
     params: model.Params = field(default_factory=model.Params)
     grid: bool = True
 
@@ -304,7 +323,7 @@ class SweepSpec:
             raise SweepError(
                 "unknown engine %r: use one of %s" % (self.engine, ", ".join(ENGINES))
             )
-        for key in ("stop", "step", "tol"):
+        for key in ("stop", "step", "tol", "rtol", "atol"):
             value = getattr(self, key)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise SweepError("%s must be a positive finite number, got %r" % (key, value))
@@ -332,9 +351,8 @@ class SweepSpec:
         object.__setattr__(self, "controllers", controllers)
         object.__setattr__(self, "points", points)
         object.__setattr__(self, "substeps", int(self.substeps))
-        object.__setattr__(self, "stop", float(self.stop))
-        object.__setattr__(self, "step", float(self.step))
-        object.__setattr__(self, "tol", float(self.tol))
+        for key in ("stop", "step", "tol", "rtol", "atol"):
+            object.__setattr__(self, key, float(getattr(self, key)))
 
     @property
     def n_rows(self):
@@ -360,6 +378,8 @@ class SweepSpec:
             "step_s": self.step,
             "substeps": self.substeps,
             "tol": self.tol,
+            "rtol": self.rtol,
+            "atol": self.atol,
             "params": self.params.as_dict(),
             "grid": self.grid,
             "points": [list(p) for p in self.points],
@@ -668,8 +688,8 @@ def run_point(config, controller, x0):
     Parameters
     ----------
     config : dict
-        The worker configuration made by :func:`run_sweep` (engine, stop,
-        step, substeps, tolerances, gains, FMU paths).
+        The worker configuration of :func:`make_worker_config` (engine,
+        stop, step, substeps, tolerances, gains, FMU paths).
     controller : str
         One of ``config["setups"]``.
     x0 : sequence of 4 floats
@@ -867,8 +887,9 @@ class SweepResult:
     reused : int
         Points read back from an interrupted run (``resume``).
     wall_s : float
-        Wall time of the computation in this call, s (without the cluster's
-        start-up and the figure).
+        Wall time of the computation in this call, s: from the first task to
+        the last row on disk, including the start and stop of a
+        ``LocalCluster`` (not the designs, the summary or the figure).
     workers : int
         Number of worker processes (1 for a serial run).
     """
@@ -897,8 +918,23 @@ def _default_workers():
         return os.cpu_count() or 1
 
 
-def _worker_config(spec, rtol, atol):
-    """Everything a worker needs, JSON-able; computed once on the client."""
+def make_worker_config(spec):
+    """Everything a worker needs to run the points of ``spec``, JSON-able.
+
+    Computed once on the client: the gains of every controller
+    (:func:`controller_setup`), the FMU paths (built if missing) for the
+    ``cosim`` engine, times and tolerances. ``config["key"]`` identifies it
+    in the workers' caches (FMU modification times included).
+
+    Parameters
+    ----------
+    spec : SweepSpec
+
+    Returns
+    -------
+    dict
+        The argument ``config`` of :func:`run_point`.
+    """
     setups = {c: controller_setup(c, spec.params) for c in spec.controllers}
     config = {
         "engine": spec.engine,
@@ -906,8 +942,8 @@ def _worker_config(spec, rtol, atol):
         "step": spec.step,
         "substeps": spec.substeps,
         "tol": spec.tol,
-        "rtol": float(rtol),
-        "atol": float(atol),
+        "rtol": spec.rtol,
+        "atol": spec.atol,
         "params": spec.params.as_dict(),
         "setups": setups,
         "fmus": {},
@@ -921,8 +957,8 @@ def _worker_config(spec, rtol, atol):
 
 
 def _batches(tasks, workers, batch_size):
-    if batch_size is None:  # about 8 batches per worker, at most 32 points each
-        batch_size = max(1, min(32, math.ceil(len(tasks) / (8 * max(1, workers)))))
+    if batch_size is None:  # about 16 batches per worker, at most 16 points each
+        batch_size = max(1, min(16, math.ceil(len(tasks) / (16 * max(1, workers)))))
     # tasks are ordered by controller: a batch mostly uses one loaded system
     out = []
     for i in range(0, len(tasks), batch_size):
@@ -935,30 +971,58 @@ def _run_serial(config, batches, sink):
         sink(_run_batch(config, batch))
 
 
-def _run_dask(config, batches, sink, workers, scheduler):
+def start_local_cluster(workers=None):
+    """Start the Dask cluster of a sweep on this machine.
+
+    A ``LocalCluster`` of ``workers`` worker processes (default: one per
+    core) with one thread each, on the loopback interface, the dashboard on
+    a free loopback port, logs below ERROR silenced.
+
+    The worker processes start with a copy of this process's ``sys.path``.
+    A pythonfmu FMU instantiated in this process has put its ``resources/``
+    folder -- with a minimal embedded ``moto_cosim`` (model, signals) -- in
+    front of it, where the workers would find that package instead of this
+    one; the folder of this package is put first while they start.
+
+    Parameters
+    ----------
+    workers : int or None
+        Number of worker processes (>= 1).
+
+    Returns
+    -------
+    distributed.LocalCluster
+        Close it (or use it in a ``with`` block) when done.
+    """
     import logging
 
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import LocalCluster
+
+    if workers is None:
+        workers = _default_workers()
+    if isinstance(workers, bool) or int(workers) != workers or workers < 1:
+        raise SweepError("workers must be a whole number >= 1, got %r" % (workers,))
+    root = str(Path(__file__).resolve().parent.parent)
+    sys.path.insert(0, root)
+    try:
+        return LocalCluster(
+            n_workers=int(workers),
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address="127.0.0.1:0",
+            silence_logs=logging.ERROR,
+        )
+    finally:
+        sys.path.remove(root)
+
+
+def _run_dask(config, batches, sink, workers, scheduler):
+    from dask.distributed import Client, as_completed
 
     cluster = None
     if scheduler is None:
-        # The workers are spawned with a copy of this process's sys.path. A
-        # pythonfmu FMU instantiated here put its resources/ (with a minimal
-        # embedded moto_cosim: model, signals) in front of it; put the folder
-        # of this package in front of those while the workers start.
-        root = str(Path(__file__).resolve().parent.parent)
-        sys.path.insert(0, root)
-        try:
-            cluster = LocalCluster(
-                n_workers=workers,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=None,
-                silence_logs=logging.ERROR,
-            )
-        finally:
-            sys.path.remove(root)
+        cluster = start_local_cluster(workers)
         client = Client(cluster)
     else:
         try:
@@ -971,7 +1035,14 @@ def _run_dask(config, batches, sink, workers, scheduler):
         if n_workers == 0:
             client.wait_for_workers(1, timeout=60)
             n_workers = len(client.scheduler_info()["workers"])
-        problems = {w: m for w, m in client.run(_worker_check, list(config["fmus"].values())).items() if m}
+        try:
+            checks = client.run(_worker_check, list(config["fmus"].values()))
+        except Exception as exc:  # the worker cannot unpickle moto_cosim.sweep
+            raise SweepError(
+                "the Dask workers cannot run moto_cosim.sweep (is moto_cosim installed "
+                "where they run?): %s" % exc
+            ) from None
+        problems = {w: m for w, m in checks.items() if m}
         if problems:
             worker, message = next(iter(problems.items()))
             raise SweepError("worker %s: %s" % (worker, message))
@@ -998,8 +1069,6 @@ def run_sweep(
     progress=True,
     callback=None,
     batch_size=None,
-    rtol=1e-8,
-    atol=1e-10,
 ):
     """Run a sweep, stream its rows to disk and write table, summary and maps.
 
@@ -1027,9 +1096,8 @@ def run_sweep(
         ``callback(row)`` after each row is safely on disk; an exception it
         raises stops the sweep (the rows so far stay on disk).
     batch_size : int or None
-        Points per Dask task (default: about 8 tasks per worker, <= 32).
-    rtol, atol : float
-        Tolerances of the ``continuous`` engine.
+        Points per Dask task (default: about 16 tasks per worker, <= 16
+        points each; rows reach the disk batch by batch).
 
     Returns
     -------
@@ -1049,9 +1117,6 @@ def run_sweep(
         raise SweepError("workers must be a whole number >= 1, got %r" % (workers,))
     if batch_size is not None and (int(batch_size) != batch_size or batch_size < 1):
         raise SweepError("batch_size must be a whole number >= 1, got %r" % (batch_size,))
-    for name, value in (("rtol", rtol), ("atol", atol)):
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise SweepError("%s must be a positive finite number, got %r" % (name, value))
     out = Path("results/sweeps" if out is None else out)
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / (spec.name + ".csv")
@@ -1087,7 +1152,7 @@ def run_sweep(
     todo = [t for t in tasks if t[0] not in done]
 
     n_workers = 1 if serial else (workers or _default_workers())
-    config = _worker_config(spec, rtol, atol)  # designs once, on the client
+    config = make_worker_config(spec)  # designs once, on the client
     stream = _PartialFile(partial_path, identity, [done[i] for i in sorted(done)])
     bar = None
     if progress:
@@ -1124,6 +1189,7 @@ def run_sweep(
     rows = [done[i] for i in sorted(done)]
     summary = summarize(rows, spec)
     summary["identity_sha256"] = _digest(identity)
+    summary["gains"] = config["setups"]
     summary["run"] = {
         "engine": spec.engine,
         "executor": "serial" if serial else ("dask " + (scheduler or "LocalCluster")),
@@ -1148,12 +1214,14 @@ def run_sweep(
 # summary and maps
 
 _RULES = {
-    "converged": "reached t_stop with max(|beta|, |psi_beta|, |alpha|, |psi_alpha|) < tol",
+    "converged": "reached t_stop with max(|beta|, |psi_beta|, |alpha|, |psi_alpha|) < tol "
+    "(rad, 1/m, rad, rad/s)",
     "moving": "reached t_stop upright and bounded, but not within tol",
-    "fell": "|alpha| reached pi/2 (the plant discarded the step / the fall event fired)",
-    "diverged": "crossed the divergence bound (|psi_beta| or |psi_alpha| > 1e3, |x_i| > 1e6, "
-    "non-finite) before t_stop",
-    "error": "an FMU or solver error ended the run (see message)",
+    "fell": "|alpha| reached pi/2 (cosim: the plant FMU discarded the step at an RK4 "
+    "substep; references: pi/2 - 1e-3 at a step end or at the event)",
+    "diverged": "|psi_beta| > 1e3 1/m or |psi_alpha| > 1e3 rad/s, a state beyond 1e6, a "
+    "non-finite state or a control law that cannot be evaluated, before t_stop",
+    "error": "an FMU error or solver failure ended the run (see message)",
 }
 
 _COLOURS = {
@@ -1359,6 +1427,13 @@ def cli_sweep(args):
         )
     except SweepError as exc:
         raise UsageError(str(exc)) from None
+    except KeyboardInterrupt:
+        sys.stderr.write(
+            "the finished points are in %s: run the same command with --resume to "
+            "complete the sweep\n"
+            % (Path("results/sweeps" if args.out is None else args.out) / (args.name + ".csv.partial"))
+        )
+        raise
     for c, s in result.summary["controllers"].items():
         counts = ", ".join("%s %d" % (o, n) for o, n in s["counts"].items() if n)
         print("%-15s %5.1f %% converged of %d (%s)" % (c, 100 * s["converged_fraction"], s["points"], counts))

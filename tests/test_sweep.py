@@ -135,7 +135,7 @@ def test_classify(status, final, outcome):
 
 def test_run_point_matches_the_reference_directly():
     """A worker's row is the sampled reference's run, classified by the rules."""
-    config = sweep._worker_config(_spec("direct"), 1e-8, 1e-10)
+    config = sweep.make_worker_config(_spec("direct"))
     setup = config["setups"]["state-feedback"]
     loop = reference.ClosedLoop(
         controller="state-feedback", K=setup["K"], use_w=False, use_n=False
@@ -156,7 +156,7 @@ def test_linear_region_converges_at_the_slowest_pole():
     x0 = (0.0, 0.0, 1e-3, 0.0)
     spec = sweep.SweepSpec("lin", (x0,), controllers=("state-feedback",), engine="monolithic",
                            stop=10.0, step=0.01, tol=1e-5)
-    config = sweep._worker_config(spec, 1e-8, 1e-10)
+    config = sweep.make_worker_config(spec)
     row = sweep.run_point(config, "state-feedback", x0)
     assert row["outcome"] == "converged"
     # |x(10)| is about c exp(-10) |x0| with c of order one (the slow mode)
@@ -227,6 +227,16 @@ def test_local_cluster_agrees_with_serial_and_monolithic(tmp_path, serial_cosim,
     assert _strip(dask.rows) == _strip(serial_cosim.rows)
     # and to the monolithic engine on the outcome
     assert [r["outcome"] for r in dask.rows] == [r["outcome"] for r in serial_mono.rows]
+
+
+def test_scheduler_address_sends_the_sweep_to_a_running_cluster(tmp_path, serial_mono):
+    with sweep.start_local_cluster(1) as cluster:
+        result = sweep.run_sweep(_spec("g3"), out=tmp_path, scheduler=cluster.scheduler_address,
+                                 progress=False)
+        assert len(cluster.workers) == 1  # the cluster outlives the sweep
+    assert result.workers == 1
+    assert result.summary["run"]["executor"] == "dask " + cluster.scheduler_address
+    assert _strip(result.rows) == _strip(serial_mono.rows)
 
 
 def test_cosim_equals_the_sampled_reference(serial_cosim, serial_mono):
@@ -363,3 +373,31 @@ def test_cli_rejects_bad_arguments(capsys, tmp_path):
     assert "unknown controller 'pid'" in capsys.readouterr().err
     assert cli.main(["sweep", "--alpha0=-95:95:3", "--out", str(tmp_path)]) == 2
     assert "alpha0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("h, stable", [(0.005, False), (0.002, True)])
+def test_hinf_loop_needs_a_step_below_3ms(h, stable):
+    """The sampled H-infinity loop (fast pole near -640 1/s) is unstable for h > 3.05 ms.
+
+    Independent check: the spectral radius of the zero-order-hold loop
+    Phi + Gamma K (scipy expm) against the growth of the sampled reference.
+    """
+    from scipy.linalg import expm
+
+    from moto_cosim import design
+
+    K = np.array(sweep.controller_setup("hinf")["K"])
+    A, B = design.linear_matrices()
+    M = expm(np.block([[A, B], [np.zeros((1, 5))]]) * h)
+    rho = max(abs(np.linalg.eigvals(M[:4, :4] + M[:4, 4:] @ K[None, :])))
+    assert (rho < 1.0) == stable
+    loop = reference.ClosedLoop(plant="linear", controller="hinf", K=K, use_w=False, use_n=False)
+    x0 = (0.0, 0.0, 1e-9, 0.0)
+    stop = 4.0 if stable else 0.06
+    res = reference.simulate_sampled(loop, x0, stop, h, substeps=8)
+    assert res.status == "completed"
+    x = np.column_stack([res.data[k] for k in model.STATE_NAMES])
+    norms = np.max(np.abs(x), axis=1)
+    # the dominant mode: |x| changes by the factor rho per step
+    assert norms[-1] / norms[-2] == pytest.approx(rho, rel=1e-3)
+    assert (norms[-1] < norms[0]) == stable
