@@ -26,23 +26,25 @@ Coupling schemes (``algorithm``)
     At each t_k: (1) every input is set from its source in dependency order;
     (2) row k of the result is recorded; (3) every FMU steps from t_k over h
     with its inputs held. A plant with a static controller is then exactly
-    the sampled-data loop u_k = k(x_k) held over [t_k, t_k+1].
+    the sampled-data loop u_k = law(x_k) held over [t_k, t_k+1].
 ``'gauss-seidel'``
     At each t_k the FMUs step one after another in the step order; just
     before an FMU steps, each of its inputs is set from its source's current
     output: the value at t_k+1 for sources that already stepped in this
     macro step, at t_k for the others. Row k+1 is recorded when all have
-    stepped. The step order sorts the components by the rank, in the
-    feedthrough graph's topological order, of their first output (outputs
-    without direct feedthrough come first), ties in the order the
-    components were added; so a plant steps before a controller that reads
-    it, and the controller steps seeing x_k+1.
+    stepped. Step order: first the components with an output that depends
+    on no connected input (plants, observers, signal sources), in the order
+    they were added; then the others by the rank of their first output in
+    the feedthrough graph's topological order. So a plant steps before a
+    static controller that reads it, and the controller steps seeing
+    x_k+1 (for a plant with a static controller this equals 'sampled').
 ``'jacobi'``
     Every FMU steps from t_k with the inputs set after the previous step;
     then every connected output is read, row k+1 is recorded from these
     values, and only then are all inputs set (libcosim's fixed-step
     algorithm). A static controller's output therefore reaches the plant one
-    step late: u applied over [t_k, t_k+1] is k(x_k-1) for k >= 1.
+    step late: u applied over [t_k, t_k+1] is law(x_k-1) for k >= 1 (and
+    law(x_0) in the first step).
 
 In all three, the system is initialized with one propagation in dependency
 order, so row 0 (at t0) is consistent, and every scheme records one row at
@@ -50,14 +52,20 @@ t0 and one at every communication point.
 
 Adaptive macro step (``adaptive=True``, ``'sampled'`` only): from an accepted
 point t the states of all FMUs are saved (fmi2GetFMUstate); the system takes
-one step H and, after a rollback (fmi2SetFMUstate), two steps H/2. The
-difference of the error outputs (default: the Real outputs without direct
-feedthrough, i.e. the states of plants and observers) scaled by
-``atol + rtol |y|`` is the error estimate of the two-half-step solution,
-which is kept when the estimate is <= 1; H then changes by
-``min(5, max(0.2, 0.9 / sqrt(err)))`` within ``[min_step, max_step]``. The
-tolerances are local (per macro step). A step of ``min_step`` is accepted
-whatever its error (counted in ``Result.forced_steps``).
+one step H and, after a rollback (fmi2SetFMUstate), two steps H/2. For a
+coupling of order one the difference d of the error outputs (default: the
+Real outputs without direct feedthrough, i.e. the states of plants and
+observers) estimates the local error of the two-half-step solution, which is
+kept when ``|d| <= (atol + rtol |y|) H / (stop - t0)`` for every output.
+This is error per unit step: the local errors of all accepted steps add up
+to at most ``atol + rtol |y|``, which bounds the global error as long as the
+system does not amplify earlier errors (a first-order scheme controlled per
+step only would let the global error grow like the number of steps). H then
+changes by ``min(5, max(0.2, 0.9 / err))`` within ``[min_step, max_step]``,
+err being the largest ratio of the two sides; the rows are the accepted
+points.
+A step of ``min_step`` is accepted whatever its error (counted in
+``Result.forced_steps``).
 
 Failures
 --------
@@ -488,15 +496,18 @@ class _Instance:
                                  modelIdentifier=md.coSimulation.modelIdentifier,
                                  instanceName=rc.name)
         except Exception as exc:  # fmpy raises plain Exception for a missing binary
+            _LOG_SINKS.pop(self.env, None)
             raise _Stop(MasterError(self.name, "fmi2Instantiate", 3, None, self.log,
                                     "cannot load the FMU: %s" % exc)) from None
         try:
             self.fmu.instantiate(callbacks=cb, loggingOn=log_on)
         except Exception:
+            _LOG_SINKS.pop(self.env, None)
             self.fmu.freeLibrary()
             self.fmu = None
             raise _Stop(MasterError(self.name, "fmi2Instantiate", 3, None, self.log,
                                     "the FMU returned no instance")) from None
+        _dedupe_sys_path(folder)
         self.instantiated = True
         self.initialized = False
         self.errored = False
@@ -568,6 +579,16 @@ class _Instance:
                 self.fmu.freeLibrary()
             finally:
                 self.fmu = None
+
+
+def _dedupe_sys_path(folder):
+    """pythonfmu puts the FMU's resources folder first on sys.path at every
+    instantiation; keep one entry per folder so repeated runs do not grow it."""
+    import sys
+
+    resources = str(Path(folder, "resources"))
+    while sys.path and sys.path[0] == resources and sys.path.count(resources) > 1:
+        del sys.path[0]
 
 
 class InstanceCache:
@@ -875,7 +896,7 @@ class _Run:
         for get, c, vrs, n, base, stride, inst in self.record_ops:
             st = get(c, vrs, n, base + k * stride)
             if st > 1:
-                raise _Stop(inst.error(get_name(get, inst), st, t))
+                raise _Stop(inst.error(_getter_name(get, inst), st, t))
         self.nrows = k + 1
 
     def propagate(self, t, transfers=None):
@@ -978,7 +999,7 @@ class _Run:
         return out
 
 
-def get_name(getter, inst):
+def _getter_name(getter, inst):
     """FMI name of one of ``inst``'s raw getters (for error messages)."""
     for vtype, fn in inst.get.items():
         if fn is getter:
@@ -1472,6 +1493,7 @@ def _run_adaptive(run, t0, stop, H, hmin, hmax, rtol, atol, error_vars, deadline
                 raise _Stop(error, _fallen(run) if st == 2 else None)
 
     accepted = rejected = forced = 0
+    span = stop - t0
     t = t0
     run.propagate(t)
     run.record(0, t)
@@ -1509,7 +1531,9 @@ def _run_adaptive(run, t0, stop, H, hmin, hmax, rtol, atol, error_vars, deadline
             if discard is not None:
                 err = math.inf
             else:
-                scale = atol + rtol * np.maximum(np.abs(big), np.abs(small))
+                # error per unit step: the local errors of the accepted steps add up to at
+                # most atol + rtol |y| over the whole run
+                scale = (atol + rtol * np.maximum(np.abs(big), np.abs(small))) * (H / span)
                 err = float(np.max(np.abs(small - big) / scale))
                 if not math.isfinite(err):
                     err = math.inf
@@ -1524,14 +1548,14 @@ def _run_adaptive(run, t0, stop, H, hmin, hmax, rtol, atol, error_vars, deadline
                 run.free(states)
                 states = []
                 states = run.save(t)
-                factor = 5.0 if err == 0.0 else min(5.0, max(0.2, 0.9 / math.sqrt(err)))
+                factor = 5.0 if err == 0.0 else min(5.0, max(0.2, 0.9 / err))
             else:
                 if discard is not None and at_min:
                     raise discard
                 rejected += 1
                 run.restore(states, t)
                 run.propagate(t)
-                factor = 0.25 if discard is not None else max(0.2, 0.9 / math.sqrt(err))
+                factor = 0.25 if discard is not None else max(0.2, 0.9 / err)
             H = min(max(H * factor, hmin), hmax)
     finally:
         run.free(states)

@@ -13,8 +13,10 @@ overlays both, as the thesis's figures do.
 
 Outcome and settling time (the rules of :func:`summarize_trajectory`):
 
-* ``fell`` -- the plant reported a fall (``|alpha|`` reached pi/2) or the
-  trajectory reaches ``|alpha| >= FALL_ANGLE - 1e-3``;
+* ``fell`` -- the plant reported a fall (``|alpha|`` reached its
+  ``fall_angle``, set to :data:`FALL_THRESHOLD` = pi/2 - 1e-3 in every
+  scenario, the fall event of the monolithic reference) or the trajectory
+  reaches ``|alpha| >= FALL_THRESHOLD``;
 * ``diverged`` -- a state became non-finite or exceeded
   :data:`DIVERGENCE_BOUND` in magnitude, or the simulator reported a
   divergence;
@@ -31,12 +33,23 @@ motorcycle fell).
 """
 
 import copy
+import csv
 import functools
+import json
 import math
 import os
+import re
+import sys
+import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
-from . import model
+import numpy as np
+
+from . import model, signals
+
+# design (cvxpy), build, ssp, master (fmpy) and reference (scipy) are
+# imported where they are needed, so that ``moto-cosim list`` stays fast.
 
 __all__ = [
     "Scenario",
@@ -50,8 +63,33 @@ __all__ = [
     "SETTLING_FRACTION",
     "SETTLING_FLOOR",
     "DIVERGENCE_BOUND",
+    "FALL_THRESHOLD",
     "get_scenario",
     "scenario_names",
+    "Trajectory",
+    "settling_time",
+    "summarize_trajectory",
+    "compare_trajectories",
+    "fmu_names",
+    "scenario_gains",
+    "component_parameters",
+    "connections",
+    "parse_overrides",
+    "validate_overrides",
+    "effective_parameters",
+    "ReferenceSetup",
+    "reference_setup",
+    "check_grid",
+    "fmu_files",
+    "to_system",
+    "ScenarioRun",
+    "run_scenario",
+    "summarize_run",
+    "write_csv",
+    "write_figure",
+    "write_run",
+    "cli_list",
+    "cli_run",
 ]
 
 #: Component names, the same in every scenario.
@@ -70,6 +108,10 @@ SETTLING_FRACTION = 0.02
 SETTLING_FLOOR = 1e-3
 #: |state| above which a trajectory counts as diverged (state units).
 DIVERGENCE_BOUND = 1e3
+#: |alpha| at which the motorcycle counts as fallen, rad: the plant FMU's
+#: ``fall_angle`` in every scenario and the fall event of the monolithic
+#: reference (``moto_cosim.reference.FALL_THRESHOLD``).
+FALL_THRESHOLD = model.FALL_ANGLE - 1e-3
 
 _PLANT_MODELS = ("linear", "reduced")
 _CONTROLLERS = ("state-feedback", "hinf", "forwarding")
@@ -207,11 +249,6 @@ class Scenario:
             return None
         return tuple(a - b for a, b in zip(self.x0, self.observer_error))
 
-    @property
-    def measured(self):
-        """True when the controller reads the plant's noisy measurements."""
-        return self.use_n
-
     def line(self):
         """One line for ``moto-cosim list``."""
         figs = self.figures[0] if len(self.figures) == 1 else (
@@ -302,7 +339,8 @@ def _ch3():
         out.append(
             Scenario(
                 name=name,
-                case="output feedback, gains (3.7) and %s, initial errors (%s)" % (gain, err),
+                case="output feedback, gains (3.7) and (%s), initial errors (%s)"
+                % (gain, err),
                 title="observer pole %s (%s), e0 (%s), %s plant"
                 % (pset.replace("set", "set "), poles, err,
                    "nonlinear" if nonlinear else "linearized"),
@@ -612,8 +650,6 @@ class Trajectory:
     signals: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        import numpy as np
-
         time = np.asarray(self.time, dtype=float).reshape(-1)
         states = np.asarray(self.states, dtype=float).reshape(len(time), 4)
         u = np.asarray(self.u, dtype=float).reshape(len(time))
@@ -622,21 +658,20 @@ class Trajectory:
         object.__setattr__(self, "u", u)
 
 
-def _outcome(traj, stop):
+def _outcome(traj, stop, step=None):
     """(outcome, fall_time) of a trajectory under the rules of the module."""
-    import numpy as np
-
     x = traj.states
     t = traj.time
     finite = np.all(np.isfinite(x), axis=1)
     alpha = np.where(finite, np.abs(x[:, 2]), np.inf)
-    fallen = np.nonzero(alpha >= model.FALL_ANGLE - 1e-3)[0]
+    fallen = np.nonzero(alpha >= FALL_THRESHOLD)[0]
     big = np.nonzero(~finite | np.any(np.abs(np.where(np.isfinite(x), x, np.inf))
                                       > DIVERGENCE_BOUND, axis=1))[0]
     if traj.status == "fell" or (len(fallen) and (not len(big) or fallen[0] <= big[0])):
         if len(fallen):
             return "fell", float(t[fallen[0]])
-        return "fell", float(t[-1])
+        # the plant discarded the step in which it fell: the end of that step
+        return "fell", float(t[-1] + (step or 0.0))
     if traj.status == "diverged" or len(big):
         return "diverged", None
     if traj.status != "completed" or len(t) == 0:
@@ -661,8 +696,6 @@ def settling_time(time, states):
     states : array_like, shape (n, m)
         The states (any units; each column has its own band).
     """
-    import numpy as np
-
     t = np.asarray(time, dtype=float)
     x = np.abs(np.asarray(states, dtype=float))
     if len(t) == 0 or not np.all(np.isfinite(x)):
@@ -677,7 +710,7 @@ def settling_time(time, states):
     return float(t[last + 1])
 
 
-def summarize_trajectory(traj, stop):
+def summarize_trajectory(traj, stop, step=None):
     """Outcome metrics of one run.
 
     Parameters
@@ -686,6 +719,11 @@ def summarize_trajectory(traj, stop):
         The run.
     stop : float
         The stop time it was asked to reach, s.
+    step : float or None
+        The macro step, s: when the simulator stopped because the plant
+        fell inside a step it discarded (status ``'fell'``, no recorded
+        sample with ``|alpha| >= FALL_THRESHOLD``), ``fall_time`` is the
+        end of that step, ``t[-1] + step``.
 
     Returns
     -------
@@ -696,9 +734,7 @@ def summarize_trajectory(traj, stop):
         {state: max |x_i|}, ``final_time`` (s),
         ``final_state`` {state: value}, ``status`` and ``message``.
     """
-    import numpy as np
-
-    outcome, fall_time = _outcome(traj, stop)
+    outcome, fall_time = _outcome(traj, stop, step)
     settle = None
     if outcome in ("converged", "bounded"):
         settle = settling_time(traj.time, traj.states)
@@ -734,8 +770,6 @@ def compare_trajectories(traj, ref, step):
         ``"common_end"`` (s, the last compared time); None values when the
         runs share no sample.
     """
-    import numpy as np
-
     idx = np.searchsorted(ref.time, traj.time)
     idx = np.clip(idx, 0, max(len(ref.time) - 1, 0))
     if len(ref.time) == 0:
@@ -844,6 +878,7 @@ def component_parameters(scenario):
     plant = {k: nominal[k] for k in _PHYSICAL}
     plant["model"] = s.plant
     plant["substeps"] = 4
+    plant["fall_angle"] = FALL_THRESHOLD
     for name, value in zip(model.STATE_NAMES, s.x0):
         plant[name + "0"] = float(value)
     out = {"plant": plant}
@@ -1063,7 +1098,7 @@ def _mapped_parameters():
     return {
         # x0, y0 (the contact point's position) do not act on the four states
         "MotorcyclePlant": _PHYSICAL + states
-        + ("substeps", "x0", "y0", "psi_beta_max", "psi_alpha_max"),
+        + ("substeps", "x0", "y0", "psi_beta_max", "psi_alpha_max", "fall_angle"),
         "StateFeedbackController": linear,
         "HinfController": linear,
         "ForwardingController": ("p", "c", "v", "g", "L1", "L2", "lambda1", "lambda2")
@@ -1095,7 +1130,10 @@ def reference_setup(scenario, overrides=None):
     eff = effective_parameters(s, overrides)
     plant = eff["plant"]
     x0 = tuple(float(plant[n + "0"]) for n in model.STATE_NAMES)
-    params = model.Params(**{k: plant[k] for k in _PHYSICAL})
+    try:
+        params = model.Params(**{k: plant[k] for k in _PHYSICAL})
+    except ValueError as exc:
+        raise ScenarioError("plant: %s" % exc) from None
     notes = []
     classes = fmu_names(s)
     for comp, values in (overrides or {}).items():
@@ -1112,6 +1150,11 @@ def reference_setup(scenario, overrides=None):
                     "%s.%s = %r differs from plant.%s = %r (the monolithic reference "
                     "uses one set of constants)" % (comp, k, values[k], k, plant[k])
                 )
+    if plant["fall_angle"] != reference.FALL_THRESHOLD:
+        notes.append(
+            "plant.fall_angle = %r differs from the fall threshold of the monolithic "
+            "reference (%r rad)" % (plant["fall_angle"], reference.FALL_THRESHOLD)
+        )
     if plant.get("psi_beta_max", 1e3) != plant.get("psi_alpha_max", 1e3):
         notes.append(
             "plant.psi_beta_max and plant.psi_alpha_max differ (the monolithic "
@@ -1146,7 +1189,10 @@ def reference_setup(scenario, overrides=None):
     kwargs.update(use_dv=s.use_dv, use_w=s.use_w, use_n=s.use_n)
     if notes:
         return ReferenceSetup(None, x0, note="; ".join(notes))
-    loop = reference.ClosedLoop(**kwargs)
+    try:
+        loop = reference.ClosedLoop(**kwargs)
+    except ValueError as exc:
+        raise ScenarioError("scenario %r: %s" % (s.name, exc)) from None
     return ReferenceSetup(
         loop,
         x0,
@@ -1246,40 +1292,29 @@ def _plot_outputs(scenario):
     if s.observer is not None:
         out += ["observer.%s_hat" % n for n in model.STATE_NAMES]
     if s.profile != "none":
-        from . import signals
-
         out += ["disturbance.%s" % c for c in signals.CHANNELS]
     return out
 
 
-_COSIM_STATUS = {
-    "completed": "completed",
-    "fell": "fell",
-    "diverged": "diverged",
-    "error": "error",
-    "interrupted": "interrupted",
-}
 
 
 def _cosim_trajectory(result):
-    import numpy as np
-
     data = result.data
     names = data.dtype.names
     states = np.column_stack([data["plant." + n] for n in model.STATE_NAMES])
     signals_ = {n: np.asarray(data[n]) for n in names if n.split(".")[0] in
                 ("observer", "disturbance") or n.endswith("_meas")}
-    status = _COSIM_STATUS.get(result.status, "error")
-    message = str(getattr(result, "message", "") or "")
-    if status == "fell" and "diverged" in message:
-        status = "diverged"
+    message = str(result.message or "")
+    status = result.status
+    if status == "discarded":
+        # the plant discards a step when it diverges (its flag 'diverged')
+        diverged = "plant.diverged" in names and bool(data["plant.diverged"][-1])
+        status = "diverged" if diverged or "diverged" in message else "error"
     return Trajectory("co-simulation", data["time"], states, data["controller.u"],
                       status=status, message=message, signals=signals_)
 
 
 def _reference_trajectory(label, res):
-    import numpy as np
-
     data = res.data
     states = np.column_stack([data[n] for n in model.STATE_NAMES])
     signals_ = {n: np.asarray(data[n]) for n in data.dtype.names
@@ -1366,12 +1401,12 @@ def run_scenario(scenario, step=None, stop=None, algorithm="sampled", overrides=
     ScenarioError
         For an unknown scenario, component or parameter, a bad value, or a
         stop time that is not a whole number of steps -- before any
-        simulation.
+        simulation; or for a parameter value an FMU refuses when it is
+        initialized (before the first step).
+    moto_cosim.master.MasterError
+        When the co-simulation fails before its first step for another
+        reason.
     """
-    import time as _time
-
-    import numpy as np
-
     from . import master, reference
 
     s = get_scenario(scenario)
@@ -1396,29 +1431,35 @@ def run_scenario(scenario, step=None, stop=None, algorithm="sampled", overrides=
                        files=files)
 
     wall = {}
-    t = _time.perf_counter()
+    t = time.perf_counter()
     result = master.simulate(system, stop_time=stop, step=step, algorithm=algorithm,
-                             outputs=_plot_outputs(s))
-    wall["cosim"] = _time.perf_counter() - t
+                             outputs=_plot_outputs(s), on_error="return")
+    wall["cosim"] = time.perf_counter() - t
+    if len(result.data) == 0:
+        # an FMU refused its parameters at initialization: a user error
+        found = re.search(r'FmuParameterError\("(.+?)"\)', result.message or "")
+        if found:
+            raise ScenarioError(found.group(1))
+        raise result.failure
     cosim = _cosim_trajectory(result)
 
     continuous = sampled = None
     if setup.loop is not None:
         grid = np.arange(n + 1) * step
         if "continuous" in references:
-            t = _time.perf_counter()
+            t = time.perf_counter()
             res = reference.simulate_continuous(
                 setup.loop, setup.x0, stop, t_eval=grid, rate_bound=setup.rate_bound
             )
-            wall["continuous"] = _time.perf_counter() - t
+            wall["continuous"] = time.perf_counter() - t
             continuous = _reference_trajectory("continuous", res)
         if "sampled" in references:
-            t = _time.perf_counter()
+            t = time.perf_counter()
             res = reference.simulate_sampled(
                 setup.loop, setup.x0, stop, step, substeps=setup.substeps,
                 observer_substeps=setup.observer_substeps, rate_bound=setup.rate_bound,
             )
-            wall["sampled"] = _time.perf_counter() - t
+            wall["sampled"] = time.perf_counter() - t
             sampled = _reference_trajectory("sampled", res)
     run = ScenarioRun(s, stop, step, algorithm, overrides, system, result, cosim,
                       continuous, sampled, setup.note, wall)
@@ -1439,11 +1480,12 @@ def summarize_run(run):
     ``max_abs_error_vs_continuous`` and ``max_abs_error_vs_sampled`` (per
     state, see :func:`compare_trajectories`; None when the reference was
     skipped), ``reference`` (the metrics of each reference and the note why
-    it was skipped), ``gains``, ``partner``, ``wall_time_s``, ``rules`` and
-    ``units``.
+    it was skipped), ``gains``, ``partner``, ``rules`` and ``units``. Wall
+    times are left out (in :attr:`ScenarioRun.wall_time`), so that a rerun
+    writes the same file.
     """
     s = run.scenario
-    metrics = summarize_trajectory(run.cosim, run.stop)
+    metrics = summarize_trajectory(run.cosim, run.stop, run.step)
     connected = (["dv"] if s.use_dv else []) + (
         ["w1", "w2", "w3", "w4"] if s.use_w else []) + (
         ["n1", "n2", "n3", "n4"] if s.use_n else [])
@@ -1491,7 +1533,7 @@ def summarize_run(run):
             continue
         cmp = compare_trajectories(run.cosim, traj, run.step)
         out[key] = {n: cmp[n] for n in model.STATE_NAMES}
-        m = summarize_trajectory(traj, run.stop)
+        m = summarize_trajectory(traj, run.stop, run.step)
         m["max_abs_error_u"] = cmp["u"]
         m["common_end"] = cmp["common_end"]
         refs[label] = m
@@ -1503,11 +1545,12 @@ def summarize_run(run):
         for k, v in gains.items()
     }
     out["partner"] = s.partner
-    out["wall_time_s"] = {k: round(v, 3) for k, v in run.wall_time.items()}
     out["rules"] = {
         "converged": "every |state| < %g over the last %g%% of the run"
         % (CONVERGED_TOL, 100 * CONVERGED_FRACTION),
-        "fell": "|alpha| reached pi/2 (plant step discarded) or >= pi/2 - 1e-3",
+        "fell": "|alpha| reached pi/2 - 1e-3 (the plant's fall_angle; its step is "
+        "discarded); fall_time = the first sample beyond it, or the end of the "
+        "discarded step",
         "diverged": "a state not finite, |psi_beta| or |psi_alpha| beyond the plant's "
         "bound, or |state| > %g" % DIVERGENCE_BOUND,
         "bounded": "completed, finite, not converged",
@@ -1528,10 +1571,6 @@ def summarize_run(run):
 
 def _csv_columns(run):
     """(name, values (n,) or None per row, unit) of result.csv."""
-    import numpy as np
-
-    from . import signals
-
     units = dict(zip(model.STATE_NAMES, model.STATE_UNITS))
     units.update(u="1/(m.s)", time="s")
     units.update(zip(signals.CHANNELS, signals.CHANNEL_UNITS))
@@ -1569,22 +1608,17 @@ def write_csv(run, path):
     dict
         {column: unit}.
     """
-    import csv
-    import math as _m
-
     cols = _csv_columns(run)
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow([c[0] for c in cols])
         for i in range(len(run.cosim.time)):
-            w.writerow(["" if not _m.isfinite(c[1][i]) else repr(float(c[1][i]))
+            w.writerow(["" if not math.isfinite(c[1][i]) else repr(float(c[1][i]))
                         for c in cols])
     return {c[0]: c[2] for c in cols}
 
 
 def _extra_panel(run):
-    import numpy as np
-
     s = run.scenario
     c = run.cosim
     if s.observer is not None:
@@ -1614,9 +1648,12 @@ def write_figure(run, path, partner=None):
     pair = [run] if partner is None else sorted(
         [run, partner], key=lambda r: r.scenario.controller != "forwarding")
     for r in pair:
-        label = {"forwarding": "forwarding", "hinf": "H-infinity",
-                 "state-feedback": "linear" if r.scenario.chapter == 5 else "state feedback"}[
-            r.scenario.controller]
+        if r.scenario.observer is not None:
+            label = "output feedback"
+        else:
+            label = {"forwarding": "forwarding", "hinf": "H-infinity",
+                     "state-feedback": "linear" if r.scenario.chapter == 5
+                     else "state feedback"}[r.scenario.controller]
         runs.append({
             "label": label,
             "cosim": r.cosim,
@@ -1629,7 +1666,29 @@ def write_figure(run, path, partner=None):
         s.name if partner is None else s.name.rsplit("-", 1)[0],
         ", ".join(s.figures), s.title if partner is None else
         s.title.split(", ", 1)[1], run.algorithm, run.step, outcome)
-    return plots.plot_scenario(path, title, runs, extra=_extra_panel(run))
+    extra = _extra_panel(run)
+    if extra is None:
+        text = []
+        for r, item in zip(pair, runs):
+            sm = r.summary
+            ref = sm["reference"]["continuous"]
+            text += ["%s" % item["label"],
+                     "  outcome        %s" % sm["outcome"],
+                     "  settling time  %s" % _fmt_time(sm["settling_time"]),
+                     "  fall time      %s" % _fmt_time(sm["fall_time"]),
+                     "  peak |u|       %.4g 1/(m s)" % (sm["peak_abs_u"] or 0.0),
+                     "  reference      %s" % (ref["outcome"] if ref else "skipped"),
+                     "  max |x - x_ref| %s" % _max_error(sm["max_abs_error_vs_continuous"]),
+                     ""]
+        extra = {"text": text}
+    return plots.plot_scenario(path, title, runs, extra=extra)
+
+
+def _max_error(errors):
+    if not errors:
+        return "-"
+    values = [v for v in errors.values() if v is not None]
+    return "%.3g" % max(values) if values else "-"
 
 
 def write_run(run, out_dir, partner=None):
@@ -1649,9 +1708,6 @@ def write_run(run, out_dir, partner=None):
     dict
         {"csv", "ssd", "figure", "summary": Path}.
     """
-    import json
-    from pathlib import Path
-
     from . import ssp
 
     out = Path(out_dir)
@@ -1711,10 +1767,6 @@ def _usage(exc):
 
 def cli_run(args):
     """``moto-cosim run NAME | --all``: co-simulate, compare, write the files."""
-    import json
-    import sys
-    from pathlib import Path
-
     if args.all and args.name:
         raise _usage("give a scenario name or --all, not both")
     if not args.all and not args.name:
@@ -1742,8 +1794,15 @@ def cli_run(args):
 
     def run(s, step, stop, ov):
         if s.name not in cache:
-            cache[s.name] = run_scenario(s, step=step, stop=stop,
-                                         algorithm=args.algorithm, overrides=ov)
+            try:
+                r = run_scenario(s, step=step, stop=stop, algorithm=args.algorithm,
+                                 overrides=ov)
+            except ScenarioError as exc:
+                raise _usage(exc) from None
+            if r.cosim.status == "error":
+                print("moto-cosim run: warning: %s: the co-simulation stopped with an "
+                      "error: %s" % (s.name, r.cosim.message), file=sys.stderr)
+            cache[s.name] = r
         return cache[s.name]
 
     report = sys.stderr if args.json else sys.stdout
@@ -1773,6 +1832,8 @@ def cli_run(args):
                      sm["reference"]["continuous"]["outcome"]
                      if sm["reference"]["continuous"] else "skipped (%s)"
                      % sm["reference"]["note"]), file=report)
+            print("wall time: %s" % ", ".join(
+                "%s %.2f s" % kv for kv in r.wall_time.items()), file=report)
             print("results written to %s/ (%s)" % (
                 out, ", ".join(p.name for p in paths.values())), file=report)
     if args.all:
