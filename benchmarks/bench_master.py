@@ -218,7 +218,9 @@ def run_floor(unpacked, K, stop, split=None):
     ``setup_s`` and ``loop_s``. Returns the final plant state.
     """
     t_setup = time.perf_counter()
-    P, C, D = unpacked["MotorcyclePlant"], unpacked["StateFeedbackController"], unpacked["Disturbance"]
+    P = unpacked["MotorcyclePlant"]
+    C = unpacked["StateFeedbackController"]
+    D = unpacked["Disturbance"]
     plant, ctrl, dist = P.instance("plant"), C.instance("controller"), D.instance("disturbance")
     for fmu in (plant, ctrl, dist):
         fmu.setupExperiment(startTime=0.0)
@@ -341,6 +343,7 @@ def main(argv=None):
         "monolithic_sampled": lambda: run_sampled(loop, stop),
         "monolithic_continuous": lambda: run_continuous(loop, stop),
     }
+    load = os.getloadavg()
     for fn in legs.values():  # warm-up: imports, unpacking, first instantiation
         fn()
     times, finals = _interleaved(legs, args.repeats)
@@ -357,7 +360,8 @@ def main(argv=None):
 
     print("system: plant + state feedback (set 2) + disturbance (%s), %g s, h = %g s, %d steps"
           % (PROFILE, stop, STEP, steps))
-    print("median of %d interleaved runs each\n" % args.repeats)
+    print("median of %d interleaved runs each; load average %.2f before, %.2f after (1 min)\n"
+          % (args.repeats, load[0], os.getloadavg()[0]))
     print("%-24s %12s %12s %14s" % ("leg", "wall", "per step", "max|dx_end| vs sampled ref"))
     for name, t in med.items():
         print("%-24s %12s %10.1f us %14.2e" % (
@@ -371,6 +375,8 @@ def main(argv=None):
     print("ratio master (sampled) / floor    = %.3f  (target <= 1.15)" % ratio_floor)
     print("ratio master (sampled) / libcosim = %.3f  (target <= 0.25)" % ratio_lc)
     print("ratio master (sampled, every output recorded) / floor = %.3f" % ratio_all)
+    print("ratio master (jacobi, libcosim's scheme) / libcosim = %.3f"
+          % (med["master_jacobi"] / med["libcosim"]))
     print("ratio floor / libcosim (the best any Python host of these FMUs can do) = %.3f"
           % (med["floor"] / med["libcosim"]))
     print("beyond the floor, per step: master %.1f us (every output: %.1f us), "
@@ -389,8 +395,12 @@ def main(argv=None):
         for span in spans:
             reps = 3 if span <= 20.0 else 1
             t = median([timed(run_master, system3, span, "sampled")[0] for _ in range(reps)])
-            growth.append({"simulated_s": span, "wall_s": t, "per_step_us": t / (span / STEP) * 1e6})
-            print("  %6g s simulated: %10s  (%.1f us/step)" % (span, fmt_s(t), growth[-1]["per_step_us"]))
+            growth.append({"simulated_s": span, "wall_s": t,
+                           "per_step_us": t / (span / STEP) * 1e6})
+            print("  %6g s simulated: %10s  (%.1f us/step)"
+                  % (span, fmt_s(t), growth[-1]["per_step_us"]))
+        print("  wall(%g s) / wall(%g s) = %.2f for 10 times the simulated time"
+              % (spans[2], spans[1], growth[2]["wall_s"] / growth[1]["wall_s"]))
         print("\nwall time against the number of FMUs (sampled master and libcosim, %g s):"
               % stop)
         for n in (2, 3, 4):
@@ -426,6 +436,7 @@ def main(argv=None):
             "ratio_master_vs_floor": ratio_floor,
             "ratio_master_vs_libcosim": ratio_lc,
             "ratio_master_all_outputs_vs_floor": ratio_all,
+            "ratio_master_jacobi_vs_libcosim": med["master_jacobi"] / med["libcosim"],
             "ratio_floor_vs_libcosim": med["floor"] / med["libcosim"],
             "overhead_vs_floor_us_per_step": over,
             "recorded": RECORDED,
@@ -434,6 +445,7 @@ def main(argv=None):
             "dostep_us": {k: v * 1e6 for k, v in costs.items()},
             "growth_simulated_time": growth,
             "growth_fmu_count": count,
+            "load_average_before": load,
             "machine": machine(),
             "cpu": machine()["cpu"],
         }

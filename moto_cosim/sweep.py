@@ -332,7 +332,8 @@ class SweepSpec:
             raise SweepError(
                 "stop (%r s) must be a whole multiple of step (%r s)" % (self.stop, self.step)
             )
-        if isinstance(self.substeps, bool) or int(self.substeps) != self.substeps or self.substeps < 1:
+        n = self.substeps
+        if isinstance(n, bool) or not isinstance(n, (int, float)) or int(n) != n or n < 1:
             raise SweepError("substeps must be a whole number >= 1, got %r" % (self.substeps,))
         if not isinstance(self.params, model.Params):
             raise SweepError("params must be a moto_cosim.model.Params, got %r" % (self.params,))
@@ -1113,7 +1114,9 @@ def run_sweep(
         raise SweepError("spec must be a SweepSpec, got %r" % (spec,))
     if serial and scheduler is not None:
         raise SweepError("serial and scheduler exclude each other")
-    if workers is not None and (isinstance(workers, bool) or int(workers) != workers or workers < 1):
+    if workers is not None and (
+        isinstance(workers, bool) or int(workers) != workers or workers < 1
+    ):
         raise SweepError("workers must be a whole number >= 1, got %r" % (workers,))
     if batch_size is not None and (int(batch_size) != batch_size or batch_size < 1):
         raise SweepError("batch_size must be a whole number >= 1, got %r" % (batch_size,))
@@ -1431,12 +1434,14 @@ def cli_sweep(args):
         sys.stderr.write(
             "the finished points are in %s: run the same command with --resume to "
             "complete the sweep\n"
-            % (Path("results/sweeps" if args.out is None else args.out) / (args.name + ".csv.partial"))
+            % (Path("results/sweeps" if args.out is None else args.out)
+               / (args.name + ".csv.partial"))
         )
         raise
     for c, s in result.summary["controllers"].items():
         counts = ", ".join("%s %d" % (o, n) for o, n in s["counts"].items() if n)
-        print("%-15s %5.1f %% converged of %d (%s)" % (c, 100 * s["converged_fraction"], s["points"], counts))
+        print("%-15s %5.1f %% converged of %d (%s)"
+              % (c, 100 * s["converged_fraction"], s["points"], counts))
     run = result.summary["run"]
     rate = run["points_per_second"]
     print(

@@ -147,7 +147,8 @@ def test_run_point_matches_the_reference_directly():
         assert row["alpha"] == res.data["alpha"][-1]
         assert row["max_abs_u"] == np.max(np.abs(res.data["u"]))
         final = [res.data[k][-1] for k in model.STATE_NAMES]
-        expected = {"fell": "fell", "completed": "converged" if max(map(abs, final)) < TOL else "moving"}
+        settled = max(map(abs, final)) < TOL
+        expected = {"fell": "fell", "completed": "converged" if settled else "moving"}
         assert row["outcome"] == expected[res.status]
 
 
