@@ -12,8 +12,8 @@ DEG = math.pi / 180.0
 
 #: The 3 x 3 grid of the agreement tests: falls, convergence and runs still
 #: moving at the 2 s stop time, for every controller.
-GRID_ALPHA0 = (-80.0 * DEG, 0.0, 40.0 * DEG)
-GRID_PSI_ALPHA0 = (-5.0, 0.0, 10.0)
+GRID_ALPHA0 = tuple(math.radians(a) for a in (-80.0, 0.0, 80.0))  # --alpha0=-80:80:3
+GRID_PSI_ALPHA0 = (-10.0, 0.0, 10.0)  # --psi-alpha0=-10:10:3
 STOP = 2.0
 TOL = 0.1
 
@@ -140,7 +140,7 @@ def test_run_point_matches_the_reference_directly():
     loop = reference.ClosedLoop(
         controller="state-feedback", K=setup["K"], use_w=False, use_n=False
     )
-    for x0 in ((0.0, 0.0, 40 * DEG, 10.0), (0.0, 0.0, 0.0, -5.0)):
+    for x0 in ((0.0, 0.0, 80 * DEG, 10.0), (0.0, 0.0, 0.0, -10.0)):
         res = reference.simulate_sampled(loop, x0, STOP, 0.01, substeps=4)
         row = sweep.run_point(config, "state-feedback", x0)
         assert row["t_end"] == res.data["time"][-1]
@@ -314,7 +314,7 @@ class _Stop(Exception):
     pass
 
 
-def test_resume_completes_without_recomputing(tmp_path, serial_mono):
+def test_resume_completes_without_recomputing(tmp_path, serial_mono, capsys):
     spec = _spec("g3")
     seen = []
 
@@ -334,17 +334,19 @@ def test_resume_completes_without_recomputing(tmp_path, serial_mono):
     # without --resume the partial file is not overwritten
     argv = [
         "sweep", "--name", "g3", "--out", str(tmp_path), "--engine", "monolithic",
-        "--alpha0=-80:40:2", "--psi-alpha0=-5:10:3", "--stop", "2", "--tol", "0.1",
+        "--alpha0=-80:80:3", "--psi-alpha0=-10:10:3", "--stop", "2", "--tol", "0.1",
         "--serial", "--quiet",
     ]
     assert cli.main(argv) == 2
     assert {r["id"] for r in sweep.read_rows(partial)} == set(first)
 
-    done = sweep.run_sweep(spec, out=tmp_path, serial=True, progress=False, resume=True)
-    assert done.computed == 26 and done.reused == 10
+    capsys.readouterr()
+    assert cli.main(argv + ["--resume"]) == 0
+    assert "26 points computed, 10 reused" in capsys.readouterr().out
+    done = sweep.read_rows(tmp_path / "g3.csv")
     for i, row in first.items():
-        assert done.rows[i] == row  # same wall_s: read back, not recomputed
-    assert _strip(done.rows) == _strip(serial_mono.rows)
+        assert done[i] == row  # the same wall_s: read back, not recomputed
+    assert _strip(done) == _strip(serial_mono.rows)
     assert not partial.exists()
 
 
