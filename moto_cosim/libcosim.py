@@ -227,7 +227,8 @@ def simulate(system_path, stop_time=None, step=None, outputs=None, log_level="wa
         if CosimVariableType(variables[key][1].type) != CosimVariableType.REAL:
             raise LibcosimError("%s: variable %r is not a Real" % (path, key))
 
-    observer = CosimObserver.create_time_series()
+    # the default buffer holds 10000 samples: keep every step of longer runs
+    observer = CosimObserver.create_time_series(buffer_size=n + 1)
     execution.add_observer(observer)
     for key in outputs:
         index, v = variables[key]
