@@ -25,6 +25,10 @@ Outcome and settling time (the rules of :func:`summarize_trajectory`):
 * ``bounded`` -- anything else (the run completed, the states stayed
   finite, but they do not settle below the tolerance -- for example under a
   persistent disturbance).
+* ``interrupted`` -- Ctrl-C stopped the run (the files hold every row up
+  to that moment);
+* ``error`` -- an FMU failed during the run (the message names the
+  component, the time and the FMU's own message).
 
 The settling time is the time after which every state ``x_i`` stays within
 its band ``max(SETTLING_FRACTION * max|x_i|, SETTLING_FLOOR)`` up to the
@@ -38,7 +42,6 @@ import functools
 import json
 import math
 import os
-import re
 import sys
 import time
 from dataclasses import dataclass, field
@@ -47,6 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from . import model, signals
+from .files import atomic_file
 
 # design (cvxpy), build, ssp, master (fmpy) and reference (scipy) are
 # imported where they are needed, so that ``moto-cosim list`` stays fast.
@@ -95,8 +99,8 @@ __all__ = [
 #: Component names, the same in every scenario.
 COMPONENTS = ("plant", "controller", "observer", "disturbance")
 
-#: The four outcomes of a run.
-OUTCOMES = ("converged", "fell", "diverged", "bounded")
+#: The outcomes of a run (see the module documentation).
+OUTCOMES = ("converged", "fell", "diverged", "bounded", "interrupted", "error")
 
 #: |state| below which a state counts as converged (state units).
 CONVERGED_TOL = 1e-3
@@ -674,6 +678,8 @@ def _outcome(traj, stop, step=None):
         return "fell", float(t[-1] + (step or 0.0))
     if traj.status == "diverged" or len(big):
         return "diverged", None
+    if traj.status in ("interrupted", "error"):
+        return traj.status, None
     if traj.status != "completed" or len(t) == 0:
         return "bounded", None
     window = t >= t[0] + (1.0 - CONVERGED_FRACTION) * (stop - t[0]) - 1e-12
@@ -1352,6 +1358,9 @@ class ScenarioRun:
         Seconds spent in the co-simulation and each reference.
     summary : dict
         See :func:`summarize_run`.
+    interrupted : bool
+        Ctrl-C stopped the co-simulation or the references; the summary's
+        outcome is then ``'interrupted'``.
     """
 
     scenario: Scenario
@@ -1367,6 +1376,7 @@ class ScenarioRun:
     reference_note: str
     wall_time: dict
     summary: dict = field(default_factory=dict)
+    interrupted: bool = False
 
 
 def run_scenario(scenario, step=None, stop=None, algorithm="sampled", overrides=None,
@@ -1402,10 +1412,15 @@ def run_scenario(scenario, step=None, stop=None, algorithm="sampled", overrides=
         For an unknown scenario, component or parameter, a bad value, or a
         stop time that is not a whole number of steps -- before any
         simulation; or for a parameter value an FMU refuses when it is
-        initialized (before the first step).
-    moto_cosim.master.MasterError
-        When the co-simulation fails before its first step for another
-        reason.
+        initialized (before the first step, nothing computed), or an FMU
+        that cannot start: the message is the FMU's.
+
+    Notes
+    -----
+    Ctrl-C during the co-simulation (the master stops at a communication
+    point) or during the references gives a run with ``interrupted`` True:
+    everything computed so far is kept, the references that did not run
+    are None.
     """
     from . import master, reference
 
@@ -1436,33 +1451,44 @@ def run_scenario(scenario, step=None, stop=None, algorithm="sampled", overrides=
                              outputs=_plot_outputs(s), on_error="return")
     wall["cosim"] = time.perf_counter() - t
     if len(result.data) == 0:
-        # an FMU refused its parameters at initialization: a user error
-        found = re.search(r'FmuParameterError\("(.+?)"\)', result.message or "")
-        if found:
-            raise ScenarioError(found.group(1))
-        raise result.failure
+        # nothing was computed: an FMU refused its parameters at initialization
+        # (a user error, in the FMU's words) or could not start
+        reason = getattr(result.failure, "reason", None) or ""
+        if reason.startswith("FmuParameterError: "):
+            raise ScenarioError(reason[len("FmuParameterError: "):])
+        raise ScenarioError("%s: %s" % (s.name, result.message))
     cosim = _cosim_trajectory(result)
 
     continuous = sampled = None
-    if setup.loop is not None:
+    note = setup.note
+    interrupted = result.status == "interrupted"
+    if interrupted:
+        note = "not run: the co-simulation was interrupted"
+    elif setup.loop is not None:
         grid = np.arange(n + 1) * step
-        if "continuous" in references:
-            t = time.perf_counter()
-            res = reference.simulate_continuous(
-                setup.loop, setup.x0, stop, t_eval=grid, rate_bound=setup.rate_bound
-            )
-            wall["continuous"] = time.perf_counter() - t
-            continuous = _reference_trajectory("continuous", res)
-        if "sampled" in references:
-            t = time.perf_counter()
-            res = reference.simulate_sampled(
-                setup.loop, setup.x0, stop, step, substeps=setup.substeps,
-                observer_substeps=setup.observer_substeps, rate_bound=setup.rate_bound,
-            )
-            wall["sampled"] = time.perf_counter() - t
-            sampled = _reference_trajectory("sampled", res)
+        try:
+            if "continuous" in references:
+                t = time.perf_counter()
+                res = reference.simulate_continuous(
+                    setup.loop, setup.x0, stop, t_eval=grid, rate_bound=setup.rate_bound
+                )
+                wall["continuous"] = time.perf_counter() - t
+                continuous = _reference_trajectory("continuous", res)
+            if "sampled" in references:
+                t = time.perf_counter()
+                res = reference.simulate_sampled(
+                    setup.loop, setup.x0, stop, step, substeps=setup.substeps,
+                    observer_substeps=setup.observer_substeps, rate_bound=setup.rate_bound,
+                )
+                wall["sampled"] = time.perf_counter() - t
+                sampled = _reference_trajectory("sampled", res)
+        except reference.LoopError as exc:  # e.g. x0 beyond the reference's fall angle
+            note = "the reference cannot run: %s" % exc
+        except KeyboardInterrupt:  # Ctrl-C: keep the co-simulation and what ran
+            interrupted = True
+            note = "interrupted (Ctrl-C) while the references ran"
     run = ScenarioRun(s, stop, step, algorithm, overrides, system, result, cosim,
-                      continuous, sampled, setup.note, wall)
+                      continuous, sampled, note, wall, interrupted=interrupted)
     run.summary = summarize_run(run)
     return run
 
@@ -1523,7 +1549,11 @@ def summarize_run(run):
         },
     }
     out.update(metrics)
-    out["claim_holds"] = metrics["outcome"] in s.expected
+    if run.interrupted:
+        out["outcome"] = "interrupted"
+    # an interrupted or failed run says nothing about the thesis's claim
+    out["claim_holds"] = (None if out["outcome"] in ("interrupted", "error")
+                          else out["outcome"] in s.expected)
     refs = {"note": run.reference_note}
     for label, traj in (("continuous", run.continuous), ("sampled", run.sampled)):
         key = "max_abs_error_vs_%s" % label
@@ -1609,7 +1639,7 @@ def write_csv(run, path):
         {column: unit}.
     """
     cols = _csv_columns(run)
-    with open(path, "w", newline="") as fh:
+    with atomic_file(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow([c[0] for c in cols])
         for i in range(len(run.cosim.time)):
@@ -1694,6 +1724,10 @@ def _max_error(errors):
 def write_run(run, out_dir, partner=None):
     """Write ``result.csv``, ``system.ssd``, ``NAME.png`` and ``summary.json``.
 
+    Each file is written atomically (:func:`moto_cosim.files.atomic_file`):
+    a reader sees the previous complete file or the new one, and a failure
+    or Ctrl-C while writing leaves the previous file and no temporary one.
+
     Parameters
     ----------
     run : ScenarioRun
@@ -1732,7 +1766,7 @@ def write_run(run, out_dir, partner=None):
         }
         summary["partner_run"]["overrides"] = p["settings"]["overrides"]
     summary["files"] = {k: v.name for k, v in paths.items()}
-    with open(paths["summary"], "w") as fh:
+    with atomic_file(paths["summary"], "w") as fh:  # last: the run's files are complete
         json.dump(summary, fh, indent=2, sort_keys=False)
         fh.write("\n")
     return paths
@@ -1797,7 +1831,7 @@ def cli_run(args):
             try:
                 r = run_scenario(s, step=step, stop=stop, algorithm=args.algorithm,
                                  overrides=ov)
-            except ScenarioError as exc:
+            except ScenarioError as exc:  # also: an FMU refused a value before the first step
                 raise _usage(exc) from None
             if r.cosim.status == "error":
                 print("moto-cosim run: warning: %s: the co-simulation stopped with an "
@@ -1818,12 +1852,19 @@ def cli_run(args):
             bar.set_postfix_str(s.name)
         r = run(s, step, stop, ov)
         partner = None
-        if s.partner is not None:
+        if s.partner is not None and not r.interrupted:
             partner = run(get_scenario(s.partner), step, stop,
                           _partner_overrides(ov, s.partner))
         out = root / s.name if (args.all or not args.out) else root
         paths = write_run(r, out, partner)
         summaries[s.name] = json.loads(paths["summary"].read_text())
+        stopped = [x for x in (r, partner) if x is not None and x.interrupted]
+        if stopped:  # Ctrl-C: the rows so far are written; do not start anything else
+            print("moto-cosim run: interrupted: %s stopped at t = %s; the rows so far are "
+                  "in %s/" % (stopped[0].scenario.name,
+                              _fmt_time(stopped[0].summary["final_time"]), out),
+                  file=sys.stderr)
+            return 130
         if not args.all:
             sm = r.summary
             print("%s: %s (fall_time %s, settling_time %s, peak |u| %.4g); reference: %s"

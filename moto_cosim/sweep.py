@@ -639,11 +639,10 @@ class _CosimRunner:
             cache=_INSTANCES[0],
         )
         status = res.status
-        if status == "discarded":  # the plant discards a step when it diverges
-            plant = res.failure is not None and res.failure.component == "plant"
-            status = "diverged" if plant else "failed"
-        elif status not in ("completed", "fell"):
-            status = "failed"
+        if status == "interrupted":  # Ctrl-C: stop the sweep, do not record the point
+            raise KeyboardInterrupt(res.message)
+        if status not in ("completed", "fell", "diverged"):
+            status = "failed"  # an FMU error, or a step discarded for another reason
         d = res.data
         states = np.column_stack([d[c] for c in self._outputs[:4]]) if len(d) else []
         return _trajectory_row(
