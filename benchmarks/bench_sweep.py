@@ -15,7 +15,10 @@ processes. Two numbers per cluster size:
   instantiation included).
 
 Parallel efficiency = points/s with 2 workers / (2 x points/s with 1 worker).
-Also the serial in-process rate (no Dask) for comparison. The runs of all
+Also the serial in-process rate (no Dask) for comparison, and what the machine
+itself gives two CPU-bound processes at the time (a pure-Python loop alone and
+twice at once, before and after every repeat): on a shared or virtual machine
+that bounds any parallel efficiency. The runs of all
 configurations are repeated ``--repeats`` times, interleaved, and the median
 is reported. The load average of the machine is printed: other processes on
 the cores lower the 2-worker number.
@@ -33,6 +36,7 @@ import os
 import shutil
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -41,6 +45,33 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from common import machine, median  # noqa: E402
 
 from moto_cosim import sweep  # noqa: E402
+
+
+def _spin(n):
+    """A pure-Python CPU load: ``n`` loop iterations; returns its wall time, s."""
+    t = time.perf_counter()
+    acc = 0.0
+    for i in range(n):
+        acc += (i % 7) * 0.5
+    return time.perf_counter() - t
+
+
+def machine_efficiency(n=5_000_000):
+    """Parallel efficiency the machine gives two CPU-bound processes right now.
+
+    The same pure-Python loop alone in one process, then in two processes at
+    once: ``t_alone / t_two_at_once`` (1.0 for two free cores; lower when
+    other processes share them or the virtual CPUs are not independent).
+    """
+    import multiprocessing
+
+    alone = _spin(n)
+    with multiprocessing.get_context("spawn").Pool(2) as pool:
+        pool.map(_spin, [1000, 1000])  # start both processes first
+        t = time.perf_counter()
+        pool.map(_spin, [n, n], chunksize=1)
+        both = time.perf_counter() - t
+    return alone / both
 
 
 def make_spec(name, grid, engine):
@@ -78,9 +109,11 @@ def main(argv=None):
 
     clusters = {w: warm_cluster(w, spec, out) for w in (1, 2)}
     rates = {"serial": [], "steady_1": [], "steady_2": [], "end_to_end_1": [], "end_to_end_2": []}
+    machine_eff = []
     try:
         sweep.run_sweep(spec, out=out, serial=True, progress=False)  # warm this process
         for _ in range(args.repeats):
+            machine_eff.append(machine_efficiency())
             r = sweep.run_sweep(spec, out=out, serial=True, progress=False)
             rates["serial"].append(n / r.wall_s)
             for w in (1, 2):
@@ -92,6 +125,7 @@ def main(argv=None):
             for w in (1, 2):
                 r = sweep.run_sweep(spec, out=out, workers=w, progress=False)
                 rates["end_to_end_%d" % w].append(n / r.wall_s)
+            machine_eff.append(machine_efficiency())
     finally:
         for cluster, client in clusters.values():
             client.close()
@@ -111,6 +145,9 @@ def main(argv=None):
         print("%-28s %10.2f" % (k, v))
     print("parallel efficiency, steady:     %.3f  (target >= 0.85)" % eff_steady)
     print("parallel efficiency, end to end: %.3f" % eff_e2e)
+    print("the machine itself (a pure-Python loop in 1 and in 2 processes, before and after "
+          "each repeat): efficiency %s, median %.3f"
+          % (", ".join("%.2f" % e for e in machine_eff), median(machine_eff)))
     print("converged fraction: %s" % ", ".join(
         "%s %.2f" % kv for kv in summary["converged_fraction"].items()))
     if args.json:
@@ -125,6 +162,7 @@ def main(argv=None):
             "points_per_second_runs": rates,
             "parallel_efficiency_steady": eff_steady,
             "parallel_efficiency_end_to_end": eff_e2e,
+            "machine_parallel_efficiency": machine_eff,
             "load_average_before": load_before,
             "load_average_after": load_after,
             "machine": machine(),
