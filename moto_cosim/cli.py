@@ -98,12 +98,21 @@ def make_parser():
         default="state-feedback,observer,hinf,forwarding",
         help="comma-separated controllers",
     )
-    p.add_argument("--alpha0", default="-85:85:35", help="deg, START:STOP:COUNT or a value")
     p.add_argument(
-        "--psi-alpha0", default="-10:10:21", help="rad/s, START:STOP:COUNT or a value"
+        "--alpha0",
+        default="-85:85:35",
+        help="deg, START:STOP:COUNT or a value (default -85:85:35; write a negative "
+        "start as --alpha0=-60:60:25)",
     )
-    p.add_argument("--beta0", default="0", help="rad, START:STOP:COUNT or a value")
-    p.add_argument("--psi-beta0", default="0", help="1/m, START:STOP:COUNT or a value")
+    p.add_argument(
+        "--psi-alpha0",
+        default="-10:10:21",
+        help="rad/s, START:STOP:COUNT or a value (default -10:10:21)",
+    )
+    p.add_argument("--beta0", default="0", help="rad, START:STOP:COUNT or a value (default 0)")
+    p.add_argument(
+        "--psi-beta0", default="0", help="1/m, START:STOP:COUNT or a value (default 0)"
+    )
     p.add_argument(
         "--random",
         type=int,
@@ -112,16 +121,16 @@ def make_parser():
         help="N seeded random points in the box of the ranges instead of the grid",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of --random")
-    p.add_argument("--stop", type=_positive_float, default=10.0, help="stop time, s")
-    p.add_argument("--step", type=_positive_float, default=0.01, help="macro step h, s")
+    p.add_argument("--stop", type=_positive_float, default=10.0, help="stop time, s (10)")
+    p.add_argument("--step", type=_positive_float, default=0.01, help="macro step h, s (0.01)")
     p.add_argument(
-        "--substeps", type=int, default=4, help="plant RK4 substeps per step"
+        "--substeps", type=int, default=4, help="plant RK4 substeps per step (4)"
     )
     p.add_argument(
         "--tol",
         type=_positive_float,
         default=1e-2,
-        help="converged if max|x_i(stop)| < TOL",
+        help="converged if max|x_i(stop)| < TOL (0.01)",
     )
     p.add_argument(
         "--engine",
