@@ -297,6 +297,9 @@ def test_reused_instances_repeat_a_run_bit_for_bit(fmus):
         assert len(cache) == 2
         other = master.simulate(system, stop_time=1.0, step=0.01, cache=cache,
                                 parameters={"plant.alpha0": -0.2})
+        fallen = master.simulate(system, stop_time=1.0, step=0.01, cache=cache,
+                                 parameters={"plant.alpha0": 1.5, "plant.psi_alpha0": 5.0})
+        assert fallen.status == "fell" and len(cache) == 2
         again = master.simulate(system, stop_time=1.0, step=0.01, cache=cache)
         assert len(cache) == 2
     assert len(cache) == 0
