@@ -329,6 +329,13 @@ def main(argv=None):
     loop = make_loop(K)
     unpacked = {n: _Unpacked(p) for n, p in fmus.items()}
     tmp = tempfile.mkdtemp(prefix="bench_master_")
+    try:
+        return _measure(args, stop, steps, fmus, K, Ke, system3, loop, unpacked, tmp)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _measure(args, stop, steps, fmus, K, Ke, system3, loop, unpacked, tmp):
     from moto_cosim import ssp
 
     ssd = os.path.join(tmp, "SystemStructure.ssd")
@@ -417,7 +424,6 @@ def main(argv=None):
             print("  %d FMUs: master %10s (%6.1f us/step)   libcosim %10s (%6.1f us/step)"
                   % (n, fmt_s(tm), tm / steps * 1e6, fmt_s(tl), tl / steps * 1e6))
 
-    shutil.rmtree(tmp, ignore_errors=True)
     if args.json:
         out = {
             "system": "plant + state-feedback (set 2) + disturbance (%s)" % PROFILE,
