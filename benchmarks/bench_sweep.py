@@ -107,10 +107,12 @@ def main(argv=None):
     out = tempfile.mkdtemp(prefix="bench_sweep_")
     load_before = os.getloadavg()
 
-    clusters = {w: warm_cluster(w, spec, out) for w in (1, 2)}
+    clusters = {}
     rates = {"serial": [], "steady_1": [], "steady_2": [], "end_to_end_1": [], "end_to_end_2": []}
     machine_eff = []
     try:
+        for w in (1, 2):
+            clusters[w] = warm_cluster(w, spec, out)
         sweep.run_sweep(spec, out=out, serial=True, progress=False)  # warm this process
         for _ in range(args.repeats):
             machine_eff.append(machine_efficiency())
