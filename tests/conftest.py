@@ -1,6 +1,14 @@
 """Shared fixtures: the FMUs, built once per session (and only when stale)."""
 
 import pytest
+from hypothesis import HealthCheck, settings
+
+# Property tests assert properties, not speed: no per-example deadline and no
+# too-slow health check (both fail on a loaded 2-core machine).
+settings.register_profile(
+    "moto_cosim", deadline=None, suppress_health_check=[HealthCheck.too_slow]
+)
+settings.load_profile("moto_cosim")
 
 
 @pytest.fixture(scope="session")
