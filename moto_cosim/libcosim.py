@@ -202,55 +202,64 @@ def simulate(system_path, stop_time=None, step=None, outputs=None, log_level="wa
             "libcosim cannot load %s: %s" % (path, get_last_error_message())
         ) from None
 
-    t0 = execution.status().current_time * NANOSECOND  # the experiment's start time
-    n = _n_steps(t0, stop_time, step)
-    slaves = {info.name.decode(): info.index for info in execution.slave_infos()}
-    variables = {}
-    for name, index in slaves.items():
-        for v in execution.slave_variables(index):
-            variables["%s.%s" % (name, v.name.decode())] = (index, v)
-
-    if outputs is None:
-        outputs = sorted(
-            key
-            for key, (_, v) in variables.items()
-            if CosimVariableCausality(v.causality) == CosimVariableCausality.OUTPUT
-            and CosimVariableType(v.type) == CosimVariableType.REAL
-        )
-    outputs = list(outputs)
-    for key in outputs:
-        if key not in variables:
-            raise LibcosimError(
-                "%s: no variable %r in the system (components: %s)"
-                % (path, key, ", ".join(sorted(slaves)))
-            )
-        if CosimVariableType(variables[key][1].type) != CosimVariableType.REAL:
-            raise LibcosimError("%s: variable %r is not a Real" % (path, key))
-
-    # the default buffer holds 10000 samples: keep every step of longer runs
-    observer = CosimObserver.create_time_series(buffer_size=n + 1)
-    execution.add_observer(observer)
-    for key in outputs:
-        index, v = variables[key]
-        observer.start_time_series(index, v.reference, CosimVariableType.REAL)
-
-    status, message, done = "completed", "", 0
-    for _ in range(n):
-        if not execution.step(1):
-            status, message = "error", get_last_error_message()
-            break
-        done += 1
-
-    dtype = [("time", "f8")] + [(key, "f8") for key in outputs]
-    columns = {}
+    observer = None
     try:
+        t0 = execution.status().current_time * NANOSECOND  # the experiment's start time
+        n = _n_steps(t0, stop_time, step)
+        slaves = {info.name.decode(): info.index for info in execution.slave_infos()}
+        variables = {}
+        for name, index in slaves.items():
+            for v in execution.slave_variables(index):
+                variables["%s.%s" % (name, v.name.decode())] = (index, v)
+
+        if outputs is None:
+            outputs = sorted(
+                key
+                for key, (_, v) in variables.items()
+                if CosimVariableCausality(v.causality) == CosimVariableCausality.OUTPUT
+                and CosimVariableType(v.type) == CosimVariableType.REAL
+            )
+        outputs = list(outputs)
+        for key in outputs:
+            if key not in variables:
+                raise LibcosimError(
+                    "%s: no variable %r in the system (components: %s)"
+                    % (path, key, ", ".join(sorted(slaves)))
+                )
+            if CosimVariableType(variables[key][1].type) != CosimVariableType.REAL:
+                raise LibcosimError("%s: variable %r is not a Real" % (path, key))
+
+        # the default buffer holds 10000 samples: keep every step of longer runs
+        observer = CosimObserver.create_time_series(buffer_size=n + 1)
+        execution.add_observer(observer)
         for key in outputs:
             index, v = variables[key]
-            columns[key] = _samples(observer, index, v.reference, done)
-    except LibcosimError:
-        if status == "completed":
-            raise
-        columns = None  # the failure happened before the initial values existed
+            observer.start_time_series(index, v.reference, CosimVariableType.REAL)
+
+        status, message, done = "completed", "", 0
+        for _ in range(n):
+            if not execution.step(1):
+                status, message = "error", get_last_error_message()
+                break
+            done += 1
+
+        dtype = [("time", "f8")] + [(key, "f8") for key in outputs]
+        columns = {}
+        try:
+            for key in outputs:
+                index, v = variables[key]
+                columns[key] = _samples(observer, index, v.reference, done)
+        except LibcosimError:
+            if status == "completed":
+                raise
+            columns = None  # the failure happened before the initial values existed
+    finally:
+        # Destroy libcosim's objects now, in this order (execution, then its
+        # observer), never later from the garbage collector or at interpreter
+        # exit, where the FMUs' Python code can no longer run safely.
+        execution = None
+        observer = None
+
     data = np.zeros(0 if columns is None else done + 1, dtype=dtype)
     if len(data):
         data["time"] = t0 + np.arange(done + 1) * step
