@@ -507,6 +507,7 @@ def test_jacobi_equals_libcosim_on_the_written_ssd(fmus, tmp_path):
     for _ in range(n_steps):
         execution.step()
         theirs.append(observer.last_real_values(plant, vrs))
+    del execution, observer  # destroyed now, execution first (see moto_cosim.libcosim)
     theirs = np.array(theirs)
     for i, n in enumerate(STATES):
         np.testing.assert_allclose(ours["plant." + n][1:], theirs[:, i], rtol=0, atol=1e-12)
