@@ -954,13 +954,7 @@ class _Run:
         transfers = self.transfers if transfers is None else transfers
         if self.loops:
             return self._iterate(t, transfers)
-        for tr in transfers:
-            st = tr.get(tr.src_c, tr.svr_a, tr.n, tr.buf_a)
-            if st > 1:
-                raise _Stop(tr.src.error(_TYPES[tr.vtype][2], st, t))
-            st = tr.set(tr.dst_c, tr.dvr_a, tr.n, tr.buf_a)
-            if st > 1:
-                raise _Stop(tr.dst.error(_TYPES[tr.vtype][3], st, t))
+        _move(transfers, t)
 
     def _iterate(self, t, transfers):
         tol = self.loop_tolerance
@@ -1501,6 +1495,17 @@ def _loop_jacobi(run, t0, h, n_steps, watch):
             watch.check(t)
 
 
+def _move(transfers, t):
+    """Copy each transfer's source values to its destination (one get, one set)."""
+    for tr in transfers:
+        st = tr.get(tr.src_c, tr.svr_a, tr.n, tr.buf_a)
+        if st > 1:
+            raise _Stop(tr.src.error(_TYPES[tr.vtype][2], st, t))
+        st = tr.set(tr.dst_c, tr.dvr_a, tr.n, tr.buf_a)
+        if st > 1:
+            raise _Stop(tr.dst.error(_TYPES[tr.vtype][3], st, t))
+
+
 def _loop_gauss_seidel(run, t0, h, n_steps, watch):
     record = run.record
     by_name = {inst.name: inst for inst in run.instances}
@@ -1514,13 +1519,7 @@ def _loop_gauss_seidel(run, t0, h, n_steps, watch):
     for k in range(n_steps):
         t = t0 + k * h
         for do_step, c, inst, into in plan:
-            for tr in into:
-                st = tr.get(tr.src_c, tr.svr_a, tr.n, tr.buf_a)
-                if st > 1:
-                    raise _Stop(tr.src.error(_TYPES[tr.vtype][2], st, t))
-                st = tr.set(tr.dst_c, tr.dvr_a, tr.n, tr.buf_a)
-                if st > 1:
-                    raise _Stop(tr.dst.error(_TYPES[tr.vtype][3], st, t))
+            _move(into, t)
             st = do_step(c, t, h, 1)
             if st > 1:
                 raise _Stop(inst.error("fmi2DoStep", st, t))
