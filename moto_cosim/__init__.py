@@ -1,7 +1,93 @@
 """moto_cosim: the autonomous motorcycle of Yuan (2007) as FMI 2.0 co-simulation FMUs.
 
-This package's ``__init__`` imports nothing: ``model`` and ``signals`` are
-embedded in the FMUs and must import with the standard library alone.
+The public API, in a few names::
+
+    from moto_cosim import build_fmus, System, simulate, Result, run_scenario
+
+``build`` (the FMU build: :func:`build_fmus`, :func:`fmu_path`), ``System``
+(the in-memory co-simulation system), ``simulate`` and ``Result`` (the
+master), ``run_scenario`` (one thesis case, co-simulated and compared with its
+references) and the errors, all derived from :class:`MotoCosimError`.
+
+This ``__init__`` imports only :mod:`moto_cosim.errors` (standard library):
+``model``, ``signals`` and ``errors`` are embedded in the FMUs and must
+import with the standard library alone, so every other name is imported on
+first access (PEP 562 module ``__getattr__``).
 """
 
+from moto_cosim.errors import (
+    AlgebraicLoopError,
+    BuildError,
+    ContainerError,
+    CrosscheckError,
+    DesignError,
+    LibcosimError,
+    LoopError,
+    MasterError,
+    MotoCosimError,
+    ParameterError,
+    ScenarioError,
+    SignalError,
+    SweepError,
+    SystemDefinitionError,
+    UsageError,
+)
+
 __version__ = "0.1.0"
+
+#: public name -> module that defines it (imported on first access)
+_LAZY = {
+    "build_fmus": "moto_cosim.build",
+    "fmu_path": "moto_cosim.build",
+    "System": "moto_cosim.ssp",
+    "Experiment": "moto_cosim.ssp",
+    "simulate": "moto_cosim.master",
+    "Result": "moto_cosim.master",
+    "run_scenario": "moto_cosim.scenarios",
+    "get_scenario": "moto_cosim.scenarios",
+}
+
+__all__ = [
+    "__version__",
+    "build",
+    "build_fmus",
+    "fmu_path",
+    "System",
+    "Experiment",
+    "simulate",
+    "Result",
+    "run_scenario",
+    "get_scenario",
+    "MotoCosimError",
+    "UsageError",
+    "ParameterError",
+    "SignalError",
+    "DesignError",
+    "LoopError",
+    "SystemDefinitionError",
+    "AlgebraicLoopError",
+    "MasterError",
+    "ScenarioError",
+    "SweepError",
+    "BuildError",
+    "CrosscheckError",
+    "ContainerError",
+    "LibcosimError",
+]
+
+
+def __getattr__(name):
+    import importlib
+
+    if name == "build":  # the submodule (build_fmus, fmu_path, FMU_NAMES)
+        return importlib.import_module("moto_cosim.build")
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError("module 'moto_cosim' has no attribute %r" % name)
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

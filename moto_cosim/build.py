@@ -3,7 +3,7 @@
 Each FMU is one class in ``fmu_src/<Name>.py`` (module name = class name =
 FMI ``modelIdentifier``). :func:`build_fmus` stages, for every FMU, the
 script, the shared adapter ``fmu_src/moto_cosim_fmu.py``, a minimal
-``moto_cosim`` package (``__init__.py``, ``model.py``, ``signals.py``: the
+``moto_cosim`` package (``__init__.py``, ``errors.py``, ``model.py``, ``signals.py``: the
 standard-library-only modules, no numpy) and ``defaults.json`` with the gains
 of :mod:`moto_cosim.design` computed now, and runs ``pythonfmu build`` on it
 in an isolated interpreter (``python -I``, which cannot see this checkout's
@@ -27,6 +27,8 @@ import sys
 import tempfile
 from importlib import metadata
 from pathlib import Path
+
+from moto_cosim.errors import BuildError
 
 __all__ = [
     "FMU_NAMES",
@@ -57,14 +59,10 @@ FMU_NAMES = (
 )
 
 _BASE_MODULE = "moto_cosim_fmu.py"
-_EMBEDDED = ("__init__.py", "model.py", "signals.py")
+_EMBEDDED = ("__init__.py", "errors.py", "model.py", "signals.py")
 _HASHED = _EMBEDDED + ("design.py", "build.py")
 _VERSIONED = ("pythonfmu", "numpy", "scipy", "control", "cvxpy")
 _DEFAULTS_FILE = "defaults.json"
-
-
-class BuildError(RuntimeError):
-    """``pythonfmu build`` failed for an FMU (the message holds its output)."""
 
 
 def _check_names(names):

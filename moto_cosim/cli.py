@@ -9,11 +9,9 @@ import argparse
 import importlib
 import sys
 
+from moto_cosim.errors import UsageError
+
 __all__ = ["main", "UsageError"]
-
-
-class UsageError(ValueError):
-    """A command-line argument is wrong (exit status 2)."""
 
 
 class _Parser(argparse.ArgumentParser):

@@ -33,6 +33,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from .errors import ContainerError
+
 __all__ = [
     "ContainerError",
     "output_name",
@@ -40,10 +42,6 @@ __all__ = [
     "build_container",
     "fmucontainer_command",
 ]
-
-
-class ContainerError(ValueError):
-    """The system cannot become a container, or ``fmucontainer`` failed."""
 
 
 def fmucontainer_command():

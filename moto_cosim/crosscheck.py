@@ -54,6 +54,7 @@ import shutil
 from pathlib import Path
 
 from . import __version__, model, signals
+from .errors import CrosscheckError
 
 __all__ = [
     "START",
@@ -104,10 +105,6 @@ REFERENCE_OUTPUTS = {
     "LuenbergerObserver": _HAT,
     "Disturbance": signals.CHANNELS,
 }
-
-
-class CrosscheckError(ValueError):
-    """An FMU does not have the variables or defaults a cross-check case needs."""
 
 
 # --------------------------------------------------------------- model data

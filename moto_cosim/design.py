@@ -66,6 +66,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from . import model
+from .errors import DesignError
 
 __all__ = [
     "POLES_SET1",
@@ -109,10 +110,6 @@ C_MEASURED.setflags(write=False)
 HINF_U_MAX = 18.0
 
 _N = 4  # states
-
-
-class DesignError(ValueError):
-    """A design cannot be computed or fails its own certificate."""
 
 
 # ---------------------------------------------------------------- helpers

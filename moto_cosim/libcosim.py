@@ -31,6 +31,8 @@ import math
 import os
 from dataclasses import dataclass
 
+from .errors import LibcosimError
+
 import numpy as np
 
 __all__ = ["LibcosimError", "LibcosimResult", "simulate"]
@@ -39,10 +41,6 @@ __all__ = ["LibcosimError", "LibcosimResult", "simulate"]
 NANOSECOND = 1e-9
 
 _LOG_LEVELS = ("trace", "debug", "info", "warning", "error", "fatal")
-
-
-class LibcosimError(ValueError):
-    """libcosim cannot load the system, or an argument of :func:`simulate` is wrong."""
 
 
 @dataclass

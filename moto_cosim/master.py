@@ -94,13 +94,11 @@ records into preallocated numpy arrays (``benchmarks/bench_master.py``
 prints the per-step cost).
 """
 
-import ast
 import atexit
 import ctypes
 import itertools
 import math
 import os
-import re
 import shutil
 import signal
 import tempfile
@@ -112,8 +110,9 @@ from pathlib import Path
 
 import numpy as np
 
+from moto_cosim.errors import AlgebraicLoopError, MasterError, SystemDefinitionError, _status_name
 from moto_cosim.files import atomic_file, write_atomic
-from moto_cosim.ssp import System, SystemDefinitionError, read_system
+from moto_cosim.ssp import System, read_system
 
 __all__ = [
     "simulate",
@@ -134,96 +133,10 @@ ALGORITHMS = ("sampled", "jacobi", "gauss-seidel")
 #: Values of :attr:`Result.status`.
 STATUSES = ("completed", "fell", "diverged", "discarded", "error", "interrupted")
 
-_STATUS_NAMES = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
 
 #: Log lines kept per component, and attached to a MasterError.
 _LOG_KEEP = 200
 _LOG_REPORT = 20
-
-
-def _status_name(status):
-    return _STATUS_NAMES[status] if 0 <= status < len(_STATUS_NAMES) else "status %d" % status
-
-
-class MasterError(RuntimeError):
-    """An FMU failed during a co-simulation.
-
-    Attributes
-    ----------
-    component : str
-        Instance name of the failing component.
-    function : str
-        The FMI function, e.g. ``'fmi2DoStep'``.
-    status : int
-        The fmi2Status it returned (2 discard, 3 error, 4 fatal).
-    status_name : str
-        ``'fmi2Error'`` etc.
-    time : float or None
-        Communication point at which the call was made, s.
-    log : list of str
-        The component's last log messages.
-    reason : str or None
-        ``'ExceptionType: text'`` when the FMU (a pythonfmu FMU) failed with
-        a Python exception; it replaces the log in the message.
-    result : Result or None
-        The partial result (every row up to the failure), set by
-        :func:`simulate`.
-    """
-
-    def __init__(self, component, function, status, log=(), time=None, detail=None):
-        self.component = component
-        self.function = function
-        self.status = status
-        self.status_name = _status_name(status)
-        self.time = time
-        self.log = list(log)
-        self.result = None
-        self.reason = _python_exception(self.log)
-        when = "" if time is None else " at t = %.12g s" % time
-        message = "component %r: %s returned %s%s" % (
-            component, function, self.status_name, when)
-        if detail:
-            message += " (%s)" % detail
-        if self.reason:
-            message += ": " + self.reason
-        elif self.log:
-            message += "; FMU log: " + " | ".join(
-                " ".join(line.split()) for line in self.log[-5:])
-        super().__init__(message)
-
-
-#: How pythonfmu 0.7.0 logs a Python exception of an FMU (then returns fmi2Fatal).
-_PY_EXCEPTION = re.compile(
-    r"Fatal py exception encountered: \[[^\]]*\] \S+\s+([A-Za-z_][\w.]*)\((.*)\)\s*$", re.S)
-
-
-def _python_exception(log):
-    """``'ExceptionType: text'`` of the last Python exception in a pythonfmu FMU's log."""
-    for line in reversed(log):
-        match = _PY_EXCEPTION.search(line)
-        if match:
-            kind, args = match.groups()
-            try:
-                text = ast.literal_eval(args)
-            except (ValueError, SyntaxError):
-                text = args
-            return "%s: %s" % (kind, " ".join(str(text).split()))
-    return None
-
-
-class AlgebraicLoopError(SystemDefinitionError):
-    """The system has a cycle of direct feedthrough and no ``loop_tolerance``.
-
-    Attributes
-    ----------
-    loop : list of str
-        The variables of the cycle, 'component.variable', in order.
-    """
-
-    def __init__(self, loop, detail=""):
-        self.loop = list(loop)
-        text = "algebraic loop %s%s" % (" -> ".join(self.loop + self.loop[:1]), detail)
-        super().__init__(text)
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,8 @@ form (ERRATA items 5 and 6).
 import math
 from dataclasses import dataclass, fields
 
+from .errors import ParameterError
+
 __all__ = [
     "Params",
     "ParameterError",
@@ -61,10 +63,6 @@ FALL_ANGLE = math.pi / 2
 
 #: Indices of the measured states of chapter 3 (C selects beta and alpha).
 MEASURED = (0, 2)
-
-
-class ParameterError(ValueError):
-    """A model or controller parameter has a value the model cannot use."""
 
 
 def _finite(name, value):

@@ -50,6 +50,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from . import model, signals
+from .errors import LoopError
 
 __all__ = [
     "ClosedLoop",
@@ -127,10 +128,6 @@ FIELDS = {
 _FORWARDING_KEYS = ("L1", "L2", "lambda1", "lambda2", "k2", "k3")
 _SOLVERS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 _ZERO4 = (0.0, 0.0, 0.0, 0.0)
-
-
-class LoopError(ValueError):
-    """A closed loop or a simulation argument is invalid."""
 
 
 def _vector(name, value, n):

@@ -50,6 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from . import model, signals
+from .errors import ScenarioError
 from .files import atomic_file
 
 # design (cvxpy), build, ssp, master (fmpy) and reference (scipy) are
@@ -121,10 +122,6 @@ _PLANT_MODELS = ("linear", "reduced")
 _CONTROLLERS = ("state-feedback", "hinf", "forwarding")
 _GAINS = ("pole-set1", "pole-set2", "hinf", "forwarding")
 _OBSERVERS = (None, "set1", "set2")
-
-
-class ScenarioError(ValueError):
-    """An unknown scenario, component or parameter, or an invalid override."""
 
 
 @dataclass(frozen=True)

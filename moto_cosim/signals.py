@@ -59,6 +59,8 @@ import hashlib
 import math
 import struct
 
+from .errors import SignalError
+
 __all__ = [
     "CHANNELS",
     "CHANNEL_UNITS",
@@ -97,10 +99,6 @@ PROFILES = (
 )
 
 _GROUPS = {"w": (1, 2, 3, 4), "n": (5, 6, 7, 8)}
-
-
-class SignalError(ValueError):
-    """An unknown profile or channel, or an invalid signal parameter."""
 
 
 #: Appendix C computes dv on t = 0:0.01:20 up to index 1800 and holds it.

@@ -46,6 +46,7 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from moto_cosim.errors import Problem, SystemDefinitionError
 from moto_cosim.files import atomic_file, write_atomic
 
 __all__ = [
@@ -95,61 +96,6 @@ _SSC_TYPE = {
 
 # ---------------------------------------------------------------------------
 # errors
-
-
-@dataclass(frozen=True)
-class Problem:
-    """One error in a system description.
-
-    Attributes
-    ----------
-    component : str or None
-        The component concerned (None for the system as a whole).
-    connector : str or None
-        The connector (FMU variable) or parameter concerned, if any.
-    text : str
-        What is wrong, in one sentence that names both.
-    """
-
-    component: object
-    connector: object
-    text: str
-
-    def __str__(self):
-        return self.text
-
-
-class SystemDefinitionError(ValueError):
-    """A system (built in Python or read from an SSP file) cannot be run.
-
-    Attributes
-    ----------
-    problems : list of Problem
-        Every problem found; the message lists them all.
-    component, connector : str or None
-        Those of the first problem.
-    """
-
-    def __init__(self, problems, source=None):
-        if isinstance(problems, (str, Problem)):
-            problems = [problems]
-        self.problems = [
-            p if isinstance(p, Problem) else Problem(None, None, str(p)) for p in problems
-        ]
-        self.source = source
-        first = self.problems[0] if self.problems else Problem(None, None, "")
-        self.component = first.component
-        self.connector = first.connector
-        where = "" if source is None else "%s: " % source
-        if len(self.problems) == 1:
-            message = where + first.text
-        else:
-            message = "%s%d problems:\n%s" % (
-                where,
-                len(self.problems),
-                "\n".join("- " + p.text for p in self.problems),
-            )
-        super().__init__(message)
 
 
 # ---------------------------------------------------------------------------

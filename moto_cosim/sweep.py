@@ -85,6 +85,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import model
+from .errors import SweepError
 
 __all__ = [
     "CONTROLLERS",
@@ -138,10 +139,6 @@ _FIELDS = tuple(c[0] for c in COLUMNS)
 _INT_FIELDS = ("id", "point")
 _STR_FIELDS = ("controller", "outcome", "message")
 _FORMAT = 1  # version of the partial-file header
-
-
-class SweepError(ValueError):
-    """A sweep argument is invalid, or a partial file does not match."""
 
 
 # --------------------------------------------------------------------------

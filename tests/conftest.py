@@ -21,3 +21,16 @@ def fmus():
     from moto_cosim.build import build_fmus
 
     return build_fmus()
+
+
+@pytest.fixture(scope="session")
+def test_fmus(tmp_path_factory):
+    """dict name -> Path of the small test FMUs of tests/fmus (built per session)."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        "cosim_testfmus", Path(__file__).parent / "fmus" / "testfmus.py")
+    testfmus = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(testfmus)
+    return testfmus.build(tmp_path_factory.getbasetemp() / "cosim-test-fmus")

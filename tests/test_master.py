@@ -6,7 +6,6 @@ Part 2 validates it on the motorcycle FMUs against the monolithic references
 of moto_cosim.reference.
 """
 
-import importlib.util
 import json
 import math
 import os
@@ -21,17 +20,6 @@ from moto_cosim import design, master, model, reference, ssp
 from moto_cosim.master import AlgebraicLoopError, MasterError, simulate
 from moto_cosim.reference import ClosedLoop
 from moto_cosim.ssp import System, SystemDefinitionError
-
-_spec = importlib.util.spec_from_file_location(
-    "cosim_testfmus", Path(__file__).parent / "fmus" / "testfmus.py")
-testfmus = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(testfmus)
-
-
-@pytest.fixture(scope="session")
-def test_fmus(tmp_path_factory):
-    return testfmus.build(tmp_path_factory.getbasetemp() / "cosim-test-fmus")
-
 
 def feedback(fmus, k=-2.0, x0=1.0, integrator="HeldIntegrator", **integ):
     """x' = u held, u = k x: integ.x -> gain.u, gain.y -> integ.u."""

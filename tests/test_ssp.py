@@ -1,6 +1,5 @@
 """SSP system files: building, writing, reading, and every system error (tests/fmus FMUs)."""
 
-import importlib.util
 import shutil
 from pathlib import Path
 
@@ -10,17 +9,6 @@ from lxml import etree
 
 from moto_cosim import master, ssp
 from moto_cosim.ssp import Experiment, System, SystemDefinitionError, read_system, write_system
-
-_spec = importlib.util.spec_from_file_location(
-    "cosim_testfmus", Path(__file__).parent / "fmus" / "testfmus.py")
-testfmus = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(testfmus)
-
-
-@pytest.fixture(scope="session")
-def test_fmus(tmp_path_factory):
-    return testfmus.build(tmp_path_factory.getbasetemp() / "cosim-test-fmus")
-
 
 def loop_system(fmus, **integ):
     """x' = u, u = k x (k = -2): the integrator and the gain in a loop."""

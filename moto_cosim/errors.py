@@ -1,0 +1,232 @@
+"""Every exception of moto_cosim, in one place.
+
+All of them derive from :class:`MotoCosimError`, so that a caller can catch
+anything the package raises on purpose with one ``except`` clause; each also
+keeps the built-in base that says what kind of error it is (``ValueError``
+for bad input, ``RuntimeError`` for a failure while running).
+
+Standard library only: this module is embedded into every FMU (with
+``model.py`` and ``signals.py``, whose errors are defined here).
+The modules that raise an error re-export it (``moto_cosim.scenarios.
+ScenarioError`` is ``moto_cosim.errors.ScenarioError``).
+"""
+
+from __future__ import annotations
+
+import ast
+import re
+from dataclasses import dataclass
+from typing import Any, Iterable, Optional, Sequence, Union
+
+__all__ = [
+    "MotoCosimError",
+    "UsageError",
+    "ParameterError",
+    "SignalError",
+    "DesignError",
+    "LoopError",
+    "Problem",
+    "SystemDefinitionError",
+    "AlgebraicLoopError",
+    "MasterError",
+    "ScenarioError",
+    "SweepError",
+    "BuildError",
+    "CrosscheckError",
+    "ContainerError",
+    "LibcosimError",
+]
+
+
+class MotoCosimError(Exception):
+    """Base class of every exception moto_cosim raises on purpose."""
+
+
+class UsageError(MotoCosimError, ValueError):
+    """A command-line argument is wrong (exit status 2)."""
+
+
+class ParameterError(MotoCosimError, ValueError):
+    """A model or controller parameter has a value the model cannot use."""
+
+
+class SignalError(MotoCosimError, ValueError):
+    """An unknown profile or channel, or an invalid signal parameter."""
+
+
+class DesignError(MotoCosimError, ValueError):
+    """A design cannot be computed or fails its own certificate."""
+
+
+class LoopError(MotoCosimError, ValueError):
+    """A closed loop or a simulation argument is invalid."""
+
+
+class ScenarioError(MotoCosimError, ValueError):
+    """An unknown scenario, component or parameter, or an invalid override."""
+
+
+class SweepError(MotoCosimError, ValueError):
+    """A sweep argument is invalid, or a partial file does not match."""
+
+
+class CrosscheckError(MotoCosimError, ValueError):
+    """An FMU does not have the variables or defaults a cross-check case needs."""
+
+
+class ContainerError(MotoCosimError, ValueError):
+    """The system cannot become a container, or ``fmucontainer`` failed."""
+
+
+class LibcosimError(MotoCosimError, ValueError):
+    """libcosim cannot load the system, or an argument of :func:`simulate` is wrong."""
+
+
+class BuildError(MotoCosimError, RuntimeError):
+    """``pythonfmu build`` failed for an FMU (the message holds its output)."""
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One error in a system description.
+
+    Attributes
+    ----------
+    component : str or None
+        The component concerned (None for the system as a whole).
+    connector : str or None
+        The connector (FMU variable) or parameter concerned, if any.
+    text : str
+        What is wrong, in one sentence that names both.
+    """
+
+    component: object
+    connector: object
+    text: str
+
+    def __str__(self) -> str:
+        return self.text
+
+
+class SystemDefinitionError(MotoCosimError, ValueError):
+    """A system (built in Python or read from an SSP file) cannot be run.
+
+    Attributes
+    ----------
+    problems : list of Problem
+        Every problem found; the message lists them all.
+    component, connector : str or None
+        Those of the first problem.
+    """
+
+    def __init__(self, problems: Union[str, Problem, Iterable[Any]],
+                 source: Optional[str] = None) -> None:
+        if isinstance(problems, (str, Problem)):
+            problems = [problems]
+        self.problems = [
+            p if isinstance(p, Problem) else Problem(None, None, str(p)) for p in problems
+        ]
+        self.source = source
+        first = self.problems[0] if self.problems else Problem(None, None, "")
+        self.component = first.component
+        self.connector = first.connector
+        where = "" if source is None else "%s: " % source
+        if len(self.problems) == 1:
+            message = where + first.text
+        else:
+            message = "%s%d problems:\n%s" % (
+                where,
+                len(self.problems),
+                "\n".join("- " + p.text for p in self.problems),
+            )
+        super().__init__(message)
+
+
+class AlgebraicLoopError(SystemDefinitionError):
+    """The system has a cycle of direct feedthrough and no ``loop_tolerance``.
+
+    Attributes
+    ----------
+    loop : list of str
+        The variables of the cycle, 'component.variable', in order.
+    """
+
+    def __init__(self, loop: Sequence[str], detail: str = "") -> None:
+        self.loop = list(loop)
+        text = "algebraic loop %s%s" % (" -> ".join(self.loop + self.loop[:1]), detail)
+        super().__init__(text)
+
+
+_STATUS_NAMES = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
+
+
+def _status_name(status: int) -> str:
+    return _STATUS_NAMES[status] if 0 <= status < len(_STATUS_NAMES) else "status %d" % status
+
+
+#: How pythonfmu 0.7.0 logs a Python exception of an FMU (then returns fmi2Fatal).
+_PY_EXCEPTION = re.compile(
+    r"Fatal py exception encountered: \[[^\]]*\] \S+\s+([A-Za-z_][\w.]*)\((.*)\)\s*$", re.S)
+
+
+def _python_exception(log: Sequence[str]) -> Optional[str]:
+    """``'ExceptionType: text'`` of the last Python exception in a pythonfmu FMU's log."""
+    for line in reversed(log):
+        match = _PY_EXCEPTION.search(line)
+        if match:
+            kind, args = match.groups()
+            try:
+                text = ast.literal_eval(args)
+            except (ValueError, SyntaxError):
+                text = args
+            return "%s: %s" % (kind, " ".join(str(text).split()))
+    return None
+
+
+class MasterError(MotoCosimError, RuntimeError):
+    """An FMU failed during a co-simulation.
+
+    Attributes
+    ----------
+    component : str
+        Instance name of the failing component.
+    function : str
+        The FMI function, e.g. ``'fmi2DoStep'``.
+    status : int
+        The fmi2Status it returned (2 discard, 3 error, 4 fatal).
+    status_name : str
+        ``'fmi2Error'`` etc.
+    time : float or None
+        Communication point at which the call was made, s.
+    log : list of str
+        The component's last log messages.
+    reason : str or None
+        ``'ExceptionType: text'`` when the FMU (a pythonfmu FMU) failed with
+        a Python exception; it replaces the log in the message.
+    result : Result or None
+        The partial result (every row up to the failure), set by
+        :func:`moto_cosim.master.simulate`.
+    """
+
+    def __init__(self, component: str, function: str, status: int,
+                 log: Iterable[str] = (), time: Optional[float] = None,
+                 detail: Optional[str] = None) -> None:
+        self.component = component
+        self.function = function
+        self.status = status
+        self.status_name = _status_name(status)
+        self.time = time
+        self.log = list(log)
+        self.result = None
+        self.reason = _python_exception(self.log)
+        when = "" if time is None else " at t = %.12g s" % time
+        message = "component %r: %s returned %s%s" % (
+            component, function, self.status_name, when)
+        if detail:
+            message += " (%s)" % detail
+        if self.reason:
+            message += ": " + self.reason
+        elif self.log:
+            message += "; FMU log: " + " | ".join(
+                " ".join(line.split()) for line in self.log[-5:])
+        super().__init__(message)
