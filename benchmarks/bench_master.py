@@ -61,7 +61,7 @@ import numpy as np  # noqa: E402
 
 from common import fmt_s, machine, median, timed  # noqa: E402
 
-from moto_cosim import build, design, model, reference  # noqa: E402
+from moto_cosim import build, loops, model, reference  # noqa: E402
 
 STATES = model.STATE_NAMES
 X0 = (0.1, 0.1, 0.1, 0.1)
@@ -81,46 +81,32 @@ def fmu_files():
 
 def gains():
     """State feedback of pole set 2 and the observer gain of observer set 2."""
-    K = [float(k) for k in design.place_state_feedback(None, design.POLES_SET2)]
-    Ke = design.place_observer(None, design.OBSERVER_POLES_SET2)
-    return K, [[float(v) for v in row] for row in Ke]
+    g = loops.Gains.design("pole-set2", "set2")
+    return list(g.K), [list(row) for row in g.Ke]
 
 
 def make_system(n_fmus, fmus, K, Ke):
     """The benchmark system with 2, 3 or 4 FMUs as a :class:`moto_cosim.ssp.System`."""
-    from moto_cosim import ssp
-
-    system = ssp.System("bench_%d_fmus" % n_fmus)
-    plant = {name + "0": x for name, x in zip(STATES, X0)}
-    system.add_component("plant", fmus["MotorcyclePlant"], plant)
-    system.add_component(
-        "controller", fmus["StateFeedbackController"],
-        {"K%d" % (i + 1): k for i, k in enumerate(K)},
-    )
-    system.connect("controller.u", "plant.u")
+    parameters = {
+        "plant": {name + "0": x for name, x in zip(STATES, X0)},
+        "controller": loops.Gains(K=K).controller_parameters(),
+    }
     if n_fmus >= 3:
-        system.add_component("disturbance", fmus["Disturbance"], {"profile": PROFILE})
-        for w in W:
-            system.connect("disturbance.%s" % w, "plant.%s" % w)
+        parameters["disturbance"] = {"profile": PROFILE}
     if n_fmus >= 4:
-        params = {"Ke%d%d" % (i + 1, j + 1): Ke[i][j] for i in range(4) for j in range(2)}
-        params.update({name + "_hat0": x for name, x in zip(STATES, X0)})
-        system.add_component("observer", fmus["LuenbergerObserver"], params)
-        system.connect("plant.beta", "observer.y1")
-        system.connect("plant.alpha", "observer.y2")
-        system.connect("controller.u", "observer.u")
-        for name in STATES:
-            system.connect("observer.%s_hat" % name, "controller.%s" % name)
-    else:
-        for name in STATES:
-            system.connect("plant.%s" % name, "controller.%s" % name)
-    return system
+        observer = loops.Gains(Ke=Ke).observer_parameters()
+        observer.update({name + "_hat0": x for name, x in zip(STATES, X0)})
+        parameters["observer"] = observer
+    files = {"plant": fmus["MotorcyclePlant"], "controller": fmus["StateFeedbackController"],
+             "disturbance": fmus["Disturbance"], "observer": fmus["LuenbergerObserver"]}
+    return loops.closed_loop_system("bench_%d_fmus" % n_fmus, files, parameters,
+                                    use_w=n_fmus >= 3)
 
 
 def make_loop(K):
     """The 3-FMU system as a monolithic closed loop (Appendix C wiring: w only)."""
-    return reference.ClosedLoop(
-        plant="reduced", controller="state-feedback", K=K,
+    return loops.closed_loop_reference(
+        "reduced", "state-feedback", loops.Gains(K=K),
         disturbance={"profile": PROFILE}, use_dv=False, use_w=True, use_n=False,
     )
 

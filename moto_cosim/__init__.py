@@ -43,7 +43,7 @@ _LAZY = {
     "Experiment": "moto_cosim.ssp",
     "simulate": "moto_cosim.master",
     "Result": "moto_cosim.master",
-    "run_scenario": "moto_cosim.scenarios",
+    "run_scenario": "moto_cosim.runs",
     "get_scenario": "moto_cosim.scenarios",
 }
 

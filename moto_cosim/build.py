@@ -38,7 +38,6 @@ __all__ = [
     "fmu_defaults",
     "build_fmus",
     "fmu_path",
-    "cli_build",
 ]
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
@@ -60,7 +59,7 @@ FMU_NAMES = (
 
 _BASE_MODULE = "moto_cosim_fmu.py"
 _EMBEDDED = ("__init__.py", "errors.py", "model.py", "signals.py")
-_HASHED = _EMBEDDED + ("design.py", "build.py")
+_HASHED = _EMBEDDED + ("design.py", "build.py", "loops.py")
 _VERSIONED = ("pythonfmu", "numpy", "scipy", "control", "cvxpy")
 _DEFAULTS_FILE = "defaults.json"
 
@@ -79,10 +78,6 @@ def _check_names(names):
     return names
 
 
-def _floats(values):
-    return [float(x) for x in values]
-
-
 def fmu_defaults(names=None, params=None):
     """The design-time defaults baked into each FMU's ``defaults.json``.
 
@@ -97,41 +92,12 @@ def fmu_defaults(names=None, params=None):
     Returns
     -------
     dict
-        FMU name -> JSON-compatible dict: ``K`` (4 floats) of
-        ``StateFeedbackController`` (``design.place_state_feedback`` with
-        ``POLES_SET2``, u = -K x) and of ``HinfController``
-        (``design.design_hinf().K``, u = +K x), ``Ke`` (4 rows of 2 floats) of
-        ``LuenbergerObserver`` (``design.place_observer`` with
-        ``OBSERVER_POLES_SET2``), ``L1, L2, lambda1, lambda2, k2 (3), k3 (4)``
-        of ``ForwardingController`` (``design.design_forwarding()``), and an
-        empty dict for the FMUs without design values.
+        FMU name -> JSON-compatible dict, see
+        :func:`moto_cosim.loops.fmu_defaults` (the gains and their mapping).
     """
-    names = _check_names(names)
-    out = {name: {} for name in names}
-    if not set(names) & {"StateFeedbackController", "HinfController",
-                         "ForwardingController", "LuenbergerObserver"}:
-        return out
-    from moto_cosim import design
+    from moto_cosim import loops
 
-    if "StateFeedbackController" in out:
-        K = design.place_state_feedback(params, design.POLES_SET2)
-        out["StateFeedbackController"] = {"K": _floats(K)}
-    if "HinfController" in out:
-        out["HinfController"] = {"K": _floats(design.design_hinf(params).K)}
-    if "LuenbergerObserver" in out:
-        Ke = design.place_observer(params, design.OBSERVER_POLES_SET2)
-        out["LuenbergerObserver"] = {"Ke": [_floats(row) for row in Ke]}
-    if "ForwardingController" in out:
-        fw = design.design_forwarding(params)
-        out["ForwardingController"] = {
-            "L1": float(fw.L1),
-            "L2": float(fw.L2),
-            "lambda1": float(fw.lambda1),
-            "lambda2": float(fw.lambda2),
-            "k2": _floats(fw.k2),
-            "k3": _floats(fw.k3),
-        }
-    return out
+    return loops.fmu_defaults(_check_names(names), params)
 
 
 def _version(dist):
@@ -284,21 +250,3 @@ def fmu_path(name, out=None):
     Builds the FMU first if it is missing or stale.
     """
     return build_fmus(out, [name])[name]
-
-
-def cli_build(args):
-    """``moto-cosim build [--out DIR]``: build every FMU, print their paths."""
-    from moto_cosim.cli import UsageError
-
-    out = Path(DEFAULT_OUT if getattr(args, "out", None) is None else args.out)
-    if out.exists() and not out.is_dir():
-        raise UsageError("--out %s is not a folder" % out)
-    before = {n: _is_fresh(n, out.resolve()) for n in FMU_NAMES}
-    try:
-        paths = build_fmus(out)
-    except BuildError as exc:
-        sys.stderr.write("moto-cosim build: error: %s\n" % exc)
-        return 1
-    for name, path in paths.items():
-        print("%s  %s" % (path, "up to date" if before[name] else "built"))
-    return 0

@@ -1,35 +1,43 @@
-"""The ``moto-cosim`` command line.
+"""The ``moto-cosim`` command line: the parser and every command handler.
 
-Each sub-command is implemented by a ``cli_<command>(args) -> int`` function
-in the module that owns the concept; this module only parses arguments and
-turns user errors into a one-line message and exit status 2.
+Each sub-command is a ``cli_<command>(args) -> int`` function of this module
+that calls the module owning the concept (``design``, ``build``,
+``scenarios``/``runs``, ``report``, ``crosscheck``, ``sweep``), imported when
+the command runs so that ``moto-cosim list`` stays fast. A user error
+(:class:`moto_cosim.errors.UsageError`, or the module's own
+:class:`moto_cosim.errors.MotoCosimError` subclass turned into one) becomes a
+one-line message and exit status 2; no traceback reaches a CLI user.
 """
 
+from __future__ import annotations
+
 import argparse
-import importlib
+import json
+import math
 import sys
+from pathlib import Path
+from typing import List, Optional
 
-from moto_cosim.errors import UsageError
+from moto_cosim.errors import BuildError, CrosscheckError, ScenarioError, SweepError, UsageError
 
-__all__ = ["main", "UsageError"]
+__all__ = [
+    "main",
+    "make_parser",
+    "UsageError",
+    "cli_design",
+    "cli_build",
+    "cli_list",
+    "cli_run",
+    "cli_report",
+    "cli_crosscheck",
+    "cli_sweep",
+]
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, status 2, no usage dump
         sys.stderr.write("%s: error: %s\n" % (self.prog, message))
         sys.exit(2)
-
-
-#: sub-command -> (module, function)
-_HANDLERS = {
-    "design": ("moto_cosim.design", "cli_design"),
-    "build": ("moto_cosim.build", "cli_build"),
-    "list": ("moto_cosim.scenarios", "cli_list"),
-    "run": ("moto_cosim.scenarios", "cli_run"),
-    "report": ("moto_cosim.report", "cli_report"),
-    "crosscheck": ("moto_cosim.crosscheck", "cli_crosscheck"),
-    "sweep": ("moto_cosim.sweep", "cli_sweep"),
-}
 
 
 def _positive_float(text):
@@ -42,7 +50,18 @@ def _positive_float(text):
     return value
 
 
-def make_parser():
+def add_build_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The options of ``moto-cosim build`` (and of ``build_fmu.py``)."""
+    from moto_cosim.build import FMU_NAMES
+
+    p.add_argument("--out", default=None, help="output folder (default build/fmu)")
+    p.add_argument("--force", action="store_true", help="rebuild fresh FMUs too")
+    p.add_argument("names", nargs="*", metavar="NAME",
+                   help="FMUs to build (default all): " + ", ".join(FMU_NAMES))
+    return p
+
+
+def make_parser() -> argparse.ArgumentParser:
     """Build the argument parser of ``moto-cosim``."""
     parser = _Parser(
         prog="moto-cosim",
@@ -54,8 +73,7 @@ def make_parser():
     p = sub.add_parser("design", help="print every controller design of the thesis")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
-    p = sub.add_parser("build", help="build all FMUs")
-    p.add_argument("--out", default=None, help="output folder (default build/fmu)")
+    add_build_arguments(sub.add_parser("build", help="build the FMUs"))
 
     sub.add_parser("list", help="list the thesis scenarios")
 
@@ -148,12 +166,11 @@ def make_parser():
     return parser
 
 
-def main(argv=None):
+def main(argv: Optional[List[str]] = None) -> int:
     """Entry point of the ``moto-cosim`` console script."""
     parser = make_parser()
     args = parser.parse_args(argv)
-    module, func = _HANDLERS[args.command]
-    handler = getattr(importlib.import_module(module), func)
+    handler = _HANDLERS[args.command]
     try:
         return int(handler(args) or 0)
     except UsageError as exc:
@@ -167,9 +184,266 @@ def main(argv=None):
         return 0
 
 
+# ---------------------------------------------------------------------------
+# The command handlers
+
+
+def cli_design(args: argparse.Namespace) -> int:
+    """``moto-cosim design [--json]``: print every design.
+
+    With ``--json`` one JSON object (:func:`moto_cosim.design.all_designs`)
+    on standard output; without it the same numbers as readable tables.
+    """
+    from moto_cosim import design
+
+    designs = design.all_designs()
+    if getattr(args, "json", False):
+        print(json.dumps(designs, indent=2))
+    else:
+        print(design.designs_text(designs))
+    return 0
+
+
+def cli_build(args: argparse.Namespace) -> int:
+    """``moto-cosim build [--out DIR] [--force] [NAME ...]``: build, print the paths."""
+    from moto_cosim import build
+
+    out = Path(build.DEFAULT_OUT if getattr(args, "out", None) is None else args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError("--out %s is not a folder" % out)
+    force = getattr(args, "force", False)
+    names = getattr(args, "names", None) or None
+    try:
+        names = build._check_names(names)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    before = {n: not force and build._is_fresh(n, out.resolve()) for n in names}
+    try:
+        paths = build.build_fmus(out, names, force=force)
+    except BuildError as exc:
+        sys.stderr.write("moto-cosim build: error: %s\n" % exc)
+        return 1
+    for name, path in paths.items():
+        print("%s  %s" % (path, "up to date" if before[name] else "built"))
+    return 0
+
+
+def cli_list(args: argparse.Namespace) -> int:
+    """``moto-cosim list``: one line per scenario."""
+    from moto_cosim.scenarios import SCENARIOS
+
+    for s in SCENARIOS.values():
+        print(s.line())
+    return 0
+
+
+def cli_run(args: argparse.Namespace) -> int:
+    """``moto-cosim run NAME | --all``: co-simulate, compare, write the files.
+
+    Every run is planned (validated) before the first one starts; the runs
+    then use their plans without checking anything again.
+    """
+    from moto_cosim import runs, scenarios
+
+    if args.all and args.name:
+        raise UsageError("give a scenario name or --all, not both")
+    if not args.all and not args.name:
+        raise UsageError("give a scenario name (see 'moto-cosim list') or --all")
+    try:
+        names = scenarios.scenario_names() if args.all else [
+            scenarios.get_scenario(args.name).name]
+        overrides = scenarios.parse_overrides(args.set)
+        plans = []
+        for name in names:
+            plan = runs.plan_run(name, step=args.step, stop=args.stop,
+                                 algorithm=args.algorithm, overrides=overrides)
+            partner = None
+            if plan.scenario.partner is not None:
+                partner = runs.plan_run(
+                    plan.scenario.partner, step=plan.step, stop=plan.stop,
+                    algorithm=args.algorithm,
+                    overrides=runs.partner_overrides(plan.overrides, plan.scenario.partner))
+            plans.append((plan, partner))
+    except ScenarioError as exc:
+        raise UsageError(str(exc)) from None
+
+    root = Path(args.out) if args.out else Path("results")
+    cache = {}
+
+    def run(plan):
+        name = plan.scenario.name
+        if name not in cache:
+            try:
+                r = runs.execute(plan)
+            except ScenarioError as exc:  # an FMU refused a value before the first step
+                raise UsageError(str(exc)) from None
+            if r.cosim.status == "error":
+                print("moto-cosim run: warning: %s: the co-simulation stopped with an "
+                      "error: %s" % (name, r.cosim.message), file=sys.stderr)
+            cache[name] = r
+        return cache[name]
+
+    report = sys.stderr if args.json else sys.stdout
+    if args.all:
+        from tqdm import tqdm
+
+        bar = tqdm(plans, desc="scenarios", unit="scenario", file=sys.stderr)
+    else:
+        bar = plans
+    summaries = {}
+    for plan, partner_plan in bar:
+        s = plan.scenario
+        if args.all:
+            bar.set_postfix_str(s.name)
+        r = run(plan)
+        partner = None
+        if partner_plan is not None and not r.interrupted:
+            partner = run(partner_plan)
+        out = root / s.name if (args.all or not args.out) else root
+        paths = runs.write_run(r, out, partner)
+        summaries[s.name] = r.written
+        stopped = [x for x in (r, partner) if x is not None and x.interrupted]
+        if stopped:  # Ctrl-C: the rows so far are written; do not start anything else
+            print("moto-cosim run: interrupted: %s stopped at t = %s; the rows so far are "
+                  "in %s/" % (stopped[0].scenario.name,
+                              _fmt_time(stopped[0].summary["final_time"]), out),
+                  file=sys.stderr)
+            return 130
+        if not args.all:
+            sm = r.summary
+            print("%s: %s (fall_time %s, settling_time %s, peak |u| %.4g); reference: %s"
+                  % (s.name, sm["outcome"], _fmt_time(sm["fall_time"]),
+                     _fmt_time(sm["settling_time"]), sm["peak_abs_u"] or 0.0,
+                     sm["reference"]["continuous"]["outcome"]
+                     if sm["reference"]["continuous"] else "skipped (%s)"
+                     % sm["reference"]["note"]), file=report)
+            print("wall time: %s" % ", ".join(
+                "%s %.2f s" % kv for kv in r.wall_time.items()), file=report)
+            print("results written to %s/ (%s)" % (
+                out, ", ".join(p.name for p in paths.values())), file=report)
+    if args.all:
+        print("results written to %s/<scenario>/ for %d scenarios" % (root, len(plans)),
+              file=report)
+    if args.json:
+        obj = summaries if args.all else summaries[names[0]]
+        json.dump(obj, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    return 0
+
+
+def _fmt_time(t: Optional[float]) -> str:
+    return "-" if t is None else "%.3f s" % t
+
+
+def cli_report(args: argparse.Namespace) -> int:
+    """``moto-cosim report``: write results/REPORT.md from the committed results."""
+    from moto_cosim import report
+
+    results = Path(getattr(args, "results", None) or "results")
+    try:
+        path = report.write_report(results, getattr(args, "out", None))
+    except FileNotFoundError as exc:
+        raise UsageError(str(exc)) from None
+    print("report written to %s" % path)
+    return 0
+
+
+def cli_crosscheck(args: argparse.Namespace) -> int:
+    """``moto-cosim crosscheck [--out DIR]``: write the files, print the folders."""
+    from moto_cosim import crosscheck
+
+    try:
+        folders = crosscheck.write_crosscheck(args.out)
+    except CrosscheckError as exc:
+        raise UsageError(str(exc)) from None
+    except BuildError as exc:
+        sys.stderr.write("moto-cosim crosscheck: error: %s\n" % exc)
+        return 1
+    for folder in folders.values():
+        print(folder)
+    return 0
+
+
+def cli_sweep(args: argparse.Namespace) -> int:
+    """``moto-cosim sweep``: run a domain-of-attraction sweep (see :mod:`moto_cosim.sweep`).
+
+    Prints the converged fraction per controller and the files written.
+    Bad arguments raise :class:`UsageError` before any work.
+    """
+    from moto_cosim import sweep
+
+    try:
+        controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+        alpha0 = tuple(math.radians(a) for a in sweep.parse_range(args.alpha0, "--alpha0"))
+        points = sweep.make_points(
+            alpha0,
+            sweep.parse_range(args.psi_alpha0, "--psi-alpha0"),
+            sweep.parse_range(args.beta0, "--beta0"),
+            sweep.parse_range(args.psi_beta0, "--psi-beta0"),
+            random=args.random,
+            seed=args.seed,
+        )
+        spec = sweep.SweepSpec(
+            name=args.name,
+            points=points,
+            controllers=controllers,
+            engine=args.engine,
+            stop=args.stop,
+            step=args.step,
+            substeps=args.substeps,
+            tol=args.tol,
+            grid=args.random is None,
+        )
+        result = sweep.run_sweep(
+            spec,
+            out=args.out,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            serial=args.serial,
+            resume=args.resume,
+            progress=not args.quiet,
+        )
+    except SweepError as exc:
+        raise UsageError(str(exc)) from None
+    except KeyboardInterrupt:
+        sys.stderr.write(
+            "the finished points are in %s: run the same command with --resume to "
+            "complete the sweep\n"
+            % (Path("results/sweeps" if args.out is None else args.out)
+               / (args.name + ".csv.partial"))
+        )
+        raise
+    for c, s in result.summary["controllers"].items():
+        counts = ", ".join("%s %d" % (o, n) for o, n in s["counts"].items() if n)
+        print("%-15s %5.1f %% converged of %d (%s)"
+              % (c, 100 * s["converged_fraction"], s["points"], counts))
+    run = result.summary["run"]
+    rate = run["points_per_second"]
+    print(
+        "%d points computed, %d reused, %.1f s on %d worker(s)%s"
+        % (result.computed, result.reused, result.wall_s, result.workers,
+           ", %.1f points/s" % rate if rate else "")
+    )
+    for p in (result.csv_path, result.json_path, result.png_path):
+        print("wrote %s" % p)
+    return 0
+
+
+#: sub-command -> handler
+_HANDLERS = {
+    "design": cli_design,
+    "build": cli_build,
+    "list": cli_list,
+    "run": cli_run,
+    "report": cli_report,
+    "crosscheck": cli_crosscheck,
+    "sweep": cli_sweep,
+}
+
+
 if __name__ == "__main__":  # pragma: no cover
     # Run the imported module's main so that `python -m moto_cosim.cli` and the
-    # console script share one UsageError class.
+    # console script share one module.
     from moto_cosim.cli import main as _main
 
     sys.exit(_main())

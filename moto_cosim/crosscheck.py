@@ -53,7 +53,7 @@ import os
 import shutil
 from pathlib import Path
 
-from . import __version__, model, signals
+from . import __version__, loops, model, signals
 from .errors import CrosscheckError
 
 __all__ = [
@@ -71,7 +71,6 @@ __all__ = [
     "model_folder",
     "reference_results",
     "write_crosscheck",
-    "cli_crosscheck",
 ]
 
 #: Start time of every case, s.
@@ -138,6 +137,15 @@ def _need(name, starts, keys):
     return [starts[k] for k in keys]
 
 
+def _gains(name, starts, law, observer=None):
+    """The :class:`moto_cosim.loops.Gains` in the start values of a controller (and observer)."""
+    controller = dict(zip(loops.gain_names(law), _need(name, starts, loops.gain_names(law))))
+    if observer is not None:
+        observer = dict(zip(loops.OBSERVER_GAIN_NAMES,
+                            _need(loops.OBSERVER_FMU, observer, loops.OBSERVER_GAIN_NAMES)))
+    return loops.Gains.from_parameters(law, controller, observer)
+
+
 def _params(name, starts, keys=("p", "c", "b", "v", "g")):
     values = dict(zip(keys, _need(name, starts, keys)))
     return model.Params(**values)
@@ -179,15 +187,11 @@ def _driving_loop(starts, n):
             "MotorcyclePlant's default model is %r; the cross-check loop needs one of %s"
             % (kind, ", ".join(reference.PLANTS))
         )
-    K = _need("StateFeedbackController", sf, ("K1", "K2", "K3", "K4"))
+    gains = _gains("StateFeedbackController", sf, "state-feedback", obs)
     (u_max,) = _need("StateFeedbackController", sf, ("u_max",))
-    loop = reference.ClosedLoop(
-        plant=kind,
-        params=params,
-        controller="state-feedback",
-        K=K,
+    loop = loops.closed_loop_reference(
+        kind, "state-feedback", gains, params,
         u_max=u_max if u_max > 0.0 else None,
-        Ke=[_need("LuenbergerObserver", obs, ("Ke%d1" % i, "Ke%d2" % i)) for i in range(1, 5)],
         xhat0=_need("LuenbergerObserver", obs, tuple(s + "_hat0" for s in model.STATE_NAMES)),
         disturbance=dict(DRIVE_PROFILE, amplitude=DRIVE_AMPLITUDE, frequency=DRIVE_FREQUENCY),
         use_dv=False,
@@ -229,7 +233,7 @@ def _state_feedback_case(starts, loop):
 
 def _hinf_case(starts, loop):
     name = "HinfController"
-    K = _need(name, starts, ("K1", "K2", "K3", "K4"))
+    K = _gains(name, starts, "hinf").K
     (u_max,) = _need(name, starts, ("u_max",))
     inputs = {s: loop[s] for s in model.STATE_NAMES}
     u = [model.linear_feedback(x, K, 1.0, u_max if u_max > 0.0 else None)
@@ -240,11 +244,10 @@ def _hinf_case(starts, loop):
 def _forwarding_case(starts, loop):
     name = "ForwardingController"
     params = _params(name, starts, ("p", "c", "v", "g"))
-    L1, L2, lambda1, lambda2 = _need(name, starts, ("L1", "L2", "lambda1", "lambda2"))
-    k2 = _need(name, starts, ("k2_1", "k2_2", "k2_3"))
-    k3 = _need(name, starts, ("k3_1", "k3_2", "k3_3", "k3_4"))
+    f = _gains(name, starts, "forwarding").forwarding
     inputs = {s: loop[s] for s in model.STATE_NAMES}
-    u = [model.forwarding_control(x, params, L1, L2, lambda1, lambda2, k2, k3)
+    u = [model.forwarding_control(x, params, f["L1"], f["L2"], f["lambda1"], f["lambda2"],
+                                  f["k2"], f["k3"])
          for x in _states(loop)]
     return inputs, {"u": u}
 
@@ -471,22 +474,3 @@ def write_crosscheck(out=None, fmus=None):
             f.write(_readme(name, mds[name], inputs, ref))
         folders[name] = folder
     return folders
-
-
-def cli_crosscheck(args):
-    """``moto-cosim crosscheck [--out DIR]``: write the files, print the folders."""
-    import sys
-
-    from .build import BuildError
-    from .cli import UsageError
-
-    try:
-        folders = write_crosscheck(args.out)
-    except CrosscheckError as exc:
-        raise UsageError(str(exc)) from None
-    except BuildError as exc:
-        sys.stderr.write("moto-cosim crosscheck: error: %s\n" % exc)
-        return 1
-    for folder in folders.values():
-        print(folder)
-    return 0

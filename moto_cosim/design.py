@@ -58,7 +58,6 @@ reading notes ``shared/seed/ERRATA.md`` are cited as ERRATA n).
 
 import copy
 import functools
-import json
 import math
 import warnings
 from dataclasses import dataclass, replace
@@ -88,7 +87,7 @@ __all__ = [
     "transformed_linearization",
     "design_forwarding",
     "all_designs",
-    "cli_design",
+    "designs_text",
 ]
 
 #: Closed-loop poles of state feedback, set 1 (3.4).
@@ -953,7 +952,8 @@ def _table(rows, indent="    "):
     return "\n".join(indent + " ".join(_fmt(x) for x in row) for row in rows)
 
 
-def _text(d):
+def designs_text(d: dict) -> str:
+    """The designs of :func:`all_designs` as readable tables (``moto-cosim design``)."""
     pr = d["params"]
     out = [
         "moto_cosim designs (Yuan 2007)",
@@ -1009,17 +1009,3 @@ def _text(d):
         "    poles of F3 + G3 k3: %s" % ", ".join(_fmt_pole(p) for p in f["closed_loop_poles"]),
     ]
     return "\n".join(out)
-
-
-def cli_design(args):
-    """``moto-cosim design [--json]``: print every design.
-
-    With ``--json`` one JSON object (:func:`all_designs`) on standard output;
-    without it the same numbers as readable tables. Returns 0.
-    """
-    designs = all_designs()
-    if getattr(args, "json", False):
-        print(json.dumps(designs, indent=2))
-    else:
-        print(_text(designs))
-    return 0

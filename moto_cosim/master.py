@@ -112,6 +112,7 @@ import numpy as np
 
 from moto_cosim.errors import AlgebraicLoopError, MasterError, SystemDefinitionError, _status_name
 from moto_cosim.files import atomic_file, write_atomic
+from moto_cosim.outcomes import MASTER_STATUSES
 from moto_cosim.ssp import System, read_system
 
 __all__ = [
@@ -130,8 +131,8 @@ __all__ = [
 #: Coupling schemes of :func:`simulate`.
 ALGORITHMS = ("sampled", "jacobi", "gauss-seidel")
 
-#: Values of :attr:`Result.status`.
-STATUSES = ("completed", "fell", "diverged", "discarded", "error", "interrupted")
+#: Values of :attr:`Result.status` (:data:`moto_cosim.outcomes.MASTER_STATUSES`).
+STATUSES = MASTER_STATUSES
 
 
 #: Log lines kept per component, and attached to a MasterError.

@@ -51,6 +51,7 @@ from scipy.integrate import solve_ivp
 
 from . import model, signals
 from .errors import LoopError
+from .outcomes import FALL_THRESHOLD, RATE_BOUND, REFERENCE_STATUSES, STATE_BOUND
 
 __all__ = [
     "ClosedLoop",
@@ -88,17 +89,12 @@ CONTROLLERS = ("state-feedback", "hinf", "forwarding")
 #: on the H-infinity loop, Radau was 10-30 times slower.
 DEFAULT_METHOD = "LSODA"
 
-#: Outcomes of a run.
-STATUSES = ("completed", "fell", "diverged", "failed")
+#: How a run ends (:data:`moto_cosim.outcomes.REFERENCE_STATUSES`).
+STATUSES = REFERENCE_STATUSES
 
-#: |alpha| (rad) at which a run stops with status 'fell'.
-FALL_THRESHOLD = model.FALL_ANGLE - 1e-3
-
-#: Default divergence bound on |psi_beta| (1/m) and |psi_alpha| (rad/s).
-RATE_BOUND = 1e3
-
-#: Default divergence bound on the magnitude of any state or estimate.
-STATE_BOUND = 1e6
+# FALL_THRESHOLD (|alpha| at which a run stops with status 'fell'), RATE_BOUND
+# (default bound on |psi_beta|, |psi_alpha|) and STATE_BOUND (on any state or
+# estimate) are defined in moto_cosim.outcomes and re-exported here.
 
 _HAT_NAMES = tuple(name + "_hat" for name in model.STATE_NAMES)
 

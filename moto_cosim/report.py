@@ -24,9 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import model
+from . import model, outcomes
+from .outcomes import reference_status
 
-__all__ = ["THESIS", "load_summaries", "render_report", "write_report", "cli_report"]
+__all__ = ["THESIS", "load_summaries", "render_report", "write_report"]
 
 #: Numbers printed in the thesis (equation numbers in the keys).
 THESIS = {
@@ -122,17 +123,16 @@ def _describe(sm):
     o = sm["outcome"]
     peak = sm.get("peak_abs_state") or {}
     if o == "fell":
-        return "the motorcycle falls (|alpha| reaches pi/2 - 1e-3) at t = %s; peak |u| = %s" % (
-            _time(sm["fall_time"]), _num(sm["peak_abs_u"]))
+        return "%s at t = %s; peak |u| = %s" % (
+            outcomes.describe("fell"), _time(sm["fall_time"]), _num(sm["peak_abs_u"]))
     if o == "diverged":
         return ("the loop diverges at t = %s (%s); peak |u| = %s"
                 % (_time(sm["final_time"]), sm.get("message", "").strip() or "bound crossed",
                    _num(sm["peak_abs_u"])))
     final = sm["final_state"] or {}
     big = max(abs(v) for v in final.values()) if final else float("nan")
-    text = ("every state settles below 1e-3" if o == "converged" else
-            "the states stay bounded but do not settle below 1e-3 (final max |x_i| = %s)"
-            % _num(big))
+    text = (outcomes.describe("converged") if o == "converged" else
+            "%s (final max |x_i| = %s)" % (outcomes.describe("bounded"), _num(big)))
     text += "; settling time %s; peak |u| = %s" % (_time(sm["settling_time"]),
                                                    _num(sm["peak_abs_u"]))
     if peak:
@@ -179,7 +179,8 @@ def _alternative_runs():
     Returns a dict of measured facts (each a small dict).
     """
     from . import design, reference
-    from .scenarios import Trajectory, get_scenario, reference_setup, summarize_trajectory
+    from .runs import Trajectory, summarize_trajectory
+    from .scenarios import get_scenario, reference_setup
 
     out = {}
     # ch5 case 1: which linear controller falls from the thesis's initial state
@@ -217,7 +218,7 @@ def _alternative_runs():
     d = res.data
     traj = Trajectory("printed k3", d["time"],
                       np.column_stack([d[n] for n in model.STATE_NAMES]), d["u"],
-                      status={"failed": "error"}.get(res.status, res.status))
+                      status=reference_status(res.status))
     out["printed-k3"] = {
         "outcome": summarize_trajectory(traj, stop)["outcome"],
         "max_abs_beta": float(np.max(np.abs(d["beta"]))),
@@ -562,8 +563,7 @@ def render_report(summaries, results_dir, link_base=None):
         Folder the figure links are relative to (default ``results_dir``:
         the report is written there).
     """
-    from .scenarios import (CONVERGED_FRACTION, CONVERGED_TOL, SCENARIOS,
-                            SETTLING_FLOOR, SETTLING_FRACTION)
+    from .scenarios import SCENARIOS
 
     alt = _alternative_runs()
     extra = _evidence_claims(summaries)
@@ -580,11 +580,13 @@ def render_report(summaries, results_dir, link_base=None):
         "coupling does).",
         "",
         "Rules: *converged* = every |state| < %g over the last %g%% of the run; *fell* = "
-        "|alpha| reached pi/2 - 1e-3; *diverged* = a state became non-finite or |psi_beta|, "
-        "|psi_alpha| crossed the plant's bound (1e3); *bounded* = none of these. "
+        "|alpha| reached pi/2 - %s; *diverged* = a state became non-finite or |psi_beta|, "
+        "|psi_alpha| crossed the plant's bound (%s); *bounded* = none of these. "
         "Settling time = the time after which every state stays within max(%g max|x_i|, "
-        "%g) to the end." % (CONVERGED_TOL, 100 * CONVERGED_FRACTION, SETTLING_FRACTION,
-                             SETTLING_FLOOR),
+        "%g) to the end." % (outcomes.CONVERGED_TOL, 100 * outcomes.CONVERGED_FRACTION,
+                             outcomes.power_of_ten(outcomes.FALL_MARGIN),
+                             outcomes.power_of_ten(outcomes.RATE_BOUND),
+                             outcomes.SETTLING_FRACTION, outcomes.SETTLING_FLOOR),
         "",
         "**In %d of %d scenarios the outcome is the one the thesis claims**; %d further "
         "claim(s) checked on the results do not hold (listed below)." % (
@@ -669,16 +671,3 @@ def write_report(results_dir="results", out=None):
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)
     return out
-
-
-def cli_report(args):
-    """``moto-cosim report``: write results/REPORT.md from the committed results."""
-    from .cli import UsageError
-
-    results = Path(getattr(args, "results", None) or "results")
-    try:
-        path = write_report(results, getattr(args, "out", None))
-    except FileNotFoundError as exc:
-        raise UsageError(str(exc)) from None
-    print("report written to %s" % path)
-    return 0

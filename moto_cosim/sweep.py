@@ -34,28 +34,16 @@ Engines (``engine``):
     continuously (solve_ivp, ``rtol``/``atol`` of :func:`run_sweep`), the
     setting of the thesis's theorems. Its rows are sampled every ``step``.
 
-Classification of a run (:data:`OUTCOMES`), from how the engine ended it:
-
-``fell``
-    ``|alpha|`` reached pi/2. ``cosim``: the plant FMU discarded the step in
-    which ``|alpha|`` reached its ``fall_angle`` (pi/2) at an RK4 substep;
-    references: ``|alpha|`` reached ``reference.FALL_THRESHOLD`` (pi/2 -
-    1e-3) at the end of a step (sampled) or at the event (continuous).
-``diverged``
-    the divergence bound: ``|psi_beta| > 1e3`` 1/m or ``|psi_alpha| > 1e3``
-    rad/s (the plant FMU's ``psi_beta_max``/``psi_alpha_max``, the
-    references' ``RATE_BOUND``), a state beyond 1e6 (references), a
-    non-finite state, or a control law that cannot be evaluated (references).
-``error``
-    the run failed for another reason (an FMU error, a solver failure, a
-    run that stopped early); the row keeps the message.
-``converged``
-    the run reached the stop time with ``max_i |x_i(t_stop)| < tol``, the
-    infinity norm of (beta, psi_beta, alpha, psi_alpha) in their units
-    (rad, 1/m, rad, rad/s); ``tol = 1e-2`` by default.
-``moving``
-    the run reached the stop time upright and bounded, but not within
-    ``tol``.
+Classification of a run (:data:`OUTCOMES`, the rules
+:data:`moto_cosim.outcomes.SWEEP_RULES`, written into ``NAME.json`` under
+``classification``), from how the engine ended it: ``fell``, ``diverged``,
+``error`` (an FMU error, a solver failure, a run that stopped early; the row
+keeps the message), or at the stop time ``converged`` (``max_i |x_i(t_stop)|
+< tol``, the infinity norm of (beta, psi_beta, alpha, psi_alpha) in their
+units; ``tol = 1e-2`` by default) or ``moving`` (upright and bounded, but not
+within ``tol``). The cosim engine sees a fall when the plant FMU discards the
+step in which ``|alpha|`` reached its ``fall_angle`` (pi/2) at an RK4 substep;
+the references at :data:`moto_cosim.outcomes.FALL_THRESHOLD`.
 
 A fall and a divergence are both a failure of the controller; which of the
 two is seen first in a violent blow-up (the forwarding law near
@@ -84,8 +72,10 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from . import model
+from . import loops, model
 from .errors import SweepError
+from .files import atomic_file, write_atomic
+from .outcomes import SWEEP_OUTCOMES, SWEEP_RULES, rules_text, sweep_outcome
 
 __all__ = [
     "CONTROLLERS",
@@ -106,12 +96,12 @@ __all__ = [
     "read_rows",
     "summarize",
     "plot_sweep",
-    "cli_sweep",
 ]
 
 CONTROLLERS = ("state-feedback", "observer", "hinf", "forwarding")
 ENGINES = ("cosim", "monolithic", "continuous")
-OUTCOMES = ("converged", "moving", "fell", "diverged", "error")
+#: The outcomes of a point (:data:`moto_cosim.outcomes.SWEEP_OUTCOMES`).
+OUTCOMES = SWEEP_OUTCOMES
 
 #: (column, unit, meaning) of the rows of ``NAME.csv``.
 COLUMNS = (
@@ -406,35 +396,25 @@ def controller_setup(name, params=None):
         where ``law`` is ``state-feedback`` (u = -K x), ``hinf`` (u = +K x)
         or ``forwarding``.
     """
-    from . import design
-
     if name not in CONTROLLERS:
         raise SweepError("unknown controller %r: use one of %s" % (name, ", ".join(CONTROLLERS)))
-    params = params or model.Params()
-    setup = {"controller": name, "K": None, "Ke": None, "forwarding": None}
-    if name in ("state-feedback", "observer"):
-        setup["controller"] = "state-feedback"
-        setup["K"] = [float(k) for k in design.place_state_feedback(params, design.POLES_SET2)]
-        if name == "observer":
-            Ke = design.place_observer(params, design.OBSERVER_POLES_SET2)
-            setup["Ke"] = [[float(v) for v in row] for row in Ke]
-    elif name == "hinf":
-        setup["K"] = [float(k) for k in design.design_hinf(params).K]
-    else:
-        d = design.design_forwarding(params)
-        setup["forwarding"] = {
-            "L1": float(d.L1),
-            "L2": float(d.L2),
-            "lambda1": float(d.lambda1),
-            "lambda2": float(d.lambda2),
-            "k2": [float(v) for v in d.k2],
-            "k3": [float(v) for v in d.k3],
-        }
-    return setup
+    gains = loops.Gains.design(_GAINS[name], "set2" if name == "observer" else None,
+                               params or model.Params()).as_dict()
+    return {
+        "controller": "state-feedback" if name == "observer" else name,
+        "K": gains.get("K"),
+        "Ke": gains.get("Ke"),
+        "forwarding": gains.get("forwarding"),
+    }
+
+
+#: The gains of each sweep controller (:data:`moto_cosim.loops.GAIN_SOURCES`).
+_GAINS = {"state-feedback": "pole-set2", "observer": "pole-set2", "hinf": "hinf",
+          "forwarding": "forwarding"}
 
 
 def classify(status, final_state, tol):
-    """Classify a closed-loop run (the rules are in the module docstring).
+    """Classify a closed-loop run: :func:`moto_cosim.outcomes.sweep_outcome`.
 
     Parameters
     ----------
@@ -452,13 +432,7 @@ def classify(status, final_state, tol):
     str
         One of :data:`OUTCOMES`.
     """
-    if status in ("fell", "diverged"):
-        return status
-    if status != "completed":
-        return "error"
-    if not all(math.isfinite(v) for v in final_state):
-        return "diverged"
-    return "converged" if max(abs(v) for v in final_state) < tol else "moving"
+    return sweep_outcome(status, final_state, tol)
 
 
 def _trajectory_row(time, states, u, status, message, t_stop, tol):
@@ -502,18 +476,11 @@ class _ReferenceRunner:
 
         self._reference = reference
         self._config = config
-        self._loop = reference.ClosedLoop(
-            plant="reduced",
-            params=model.Params(**config["params"]),
-            controller=setup["controller"],
-            K=setup["K"],
-            forwarding=setup["forwarding"],
-            Ke=setup["Ke"],
+        self._loop = loops.closed_loop_reference(
+            "reduced", setup["controller"], _gains(setup),
+            model.Params(**config["params"]),
             xhat0=None if setup["Ke"] is None else (0.0, 0.0, 0.0, 0.0),
             disturbance={"profile": "none"},
-            use_dv=False,
-            use_w=False,
-            use_n=False,
         )
 
     def run(self, x0):
@@ -543,12 +510,9 @@ class _ReferenceRunner:
         )
 
 
-#: FMU of each control law of :func:`controller_setup`.
-_CONTROLLER_FMUS = {
-    "state-feedback": "StateFeedbackController",
-    "hinf": "HinfController",
-    "forwarding": "ForwardingController",
-}
+def _gains(setup):
+    """The :class:`moto_cosim.loops.Gains` of a :func:`controller_setup`."""
+    return loops.Gains(K=setup["K"], forwarding=setup["forwarding"], Ke=setup["Ke"])
 
 
 def _fmu_files(controllers):
@@ -557,7 +521,7 @@ def _fmu_files(controllers):
 
     names = {"MotorcyclePlant"}
     for c in controllers:
-        names.add(_CONTROLLER_FMUS["state-feedback" if c == "observer" else c])
+        names.add(loops.CONTROLLER_FMUS["state-feedback" if c == "observer" else c])
         if c == "observer":
             names.add("LuenbergerObserver")
     try:
@@ -579,7 +543,7 @@ class _CosimRunner:
     """
 
     def __init__(self, config, setup):
-        from . import master, ssp
+        from . import master
 
         self._master = master
         self._config = config
@@ -587,36 +551,18 @@ class _CosimRunner:
         params = config["params"]
         plant = dict(params)
         plant.update(model="reduced", substeps=config["substeps"])
-        system = ssp.System("sweep_%s" % setup["controller"])
-        system.add_component("plant", fmus["MotorcyclePlant"], plant)
         law = setup["controller"]
-        if law == "forwarding":
-            gains = setup["forwarding"]
-            cparams = {k: params[k] for k in ("p", "c", "v", "g")}
-            cparams.update(L1=gains["L1"], L2=gains["L2"], lambda1=gains["lambda1"],
-                           lambda2=gains["lambda2"])
-            cparams.update({"k2_%d" % (i + 1): v for i, v in enumerate(gains["k2"])})
-            cparams.update({"k3_%d" % (i + 1): v for i, v in enumerate(gains["k3"])})
-        else:
-            cparams = {"K%d" % (i + 1): k for i, k in enumerate(setup["K"])}
-            cparams["u_max"] = 0.0
-        system.add_component("controller", fmus[_CONTROLLER_FMUS[law]], cparams)
-        system.connect("controller.u", "plant.u")
+        gains = _gains(setup)
+        parameters = {"plant": plant,
+                      "controller": loops.controller_parameters(law, gains, params)}
         self._observer = setup["Ke"] is not None
         if self._observer:
-            oparams = {k: params[k] for k in ("p", "c", "v", "g")}
-            oparams.update({"Ke%d%d" % (i + 1, j + 1): setup["Ke"][i][j]
-                            for i in range(4) for j in range(2)})
-            oparams["substeps"] = config["substeps"]
-            system.add_component("observer", fmus["LuenbergerObserver"], oparams)
-            system.connect("plant.beta", "observer.y1")
-            system.connect("plant.alpha", "observer.y2")
-            system.connect("controller.u", "observer.u")
-            for name in model.STATE_NAMES:
-                system.connect("observer.%s_hat" % name, "controller.%s" % name)
-        else:
-            for name in model.STATE_NAMES:
-                system.connect("plant.%s" % name, "controller.%s" % name)
+            parameters["observer"] = loops.observer_parameters(
+                gains, params, substeps=config["substeps"])
+        files = {"plant": fmus[loops.PLANT_FMU],
+                 "controller": fmus[loops.CONTROLLER_FMUS[law]],
+                 "observer": fmus.get(loops.OBSERVER_FMU)}
+        system = loops.closed_loop_system("sweep_%s" % law, files, parameters)
         system.resolve()  # a wrong name fails here, once, not at every point
         self._system = system
         self._outputs = ["plant.%s" % n for n in model.STATE_NAMES] + ["controller.u"]
@@ -835,13 +781,9 @@ class _PartialFile:
     """Append-only row stream: header line, CSV header, rows; fsync per batch."""
 
     def __init__(self, path, identity, rows=()):
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "w", newline="") as f:
+        with atomic_file(path, "w", newline="") as f:
             f.write(_header_line(identity))
             f.write(_csv_text(rows, header=True))
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
         self._file = open(path, "a", newline="")
 
     def append(self, rows):
@@ -851,15 +793,6 @@ class _PartialFile:
 
     def close(self):
         self._file.close()
-
-
-def _write_atomic(path, text):
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", newline="") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 # --------------------------------------------------------------------------
@@ -1198,8 +1131,8 @@ def run_sweep(
         "wall_s": wall,
         "points_per_second": computed[0] / wall if computed[0] and wall > 0 else None,
     }
-    _write_atomic(csv_path, _csv_text(rows, header=True))
-    _write_atomic(json_path, json.dumps(summary, indent=1, sort_keys=False) + "\n")
+    write_atomic(csv_path, _csv_text(rows, header=True), newline="")
+    write_atomic(json_path, json.dumps(summary, indent=1, sort_keys=False) + "\n", newline="")
     plot_sweep(rows, png_path, spec)
     partial_path.unlink()
     return SweepResult(
@@ -1211,26 +1144,6 @@ def run_sweep(
 
 # --------------------------------------------------------------------------
 # summary and maps
-
-_RULES = {
-    "converged": "reached t_stop with max(|beta|, |psi_beta|, |alpha|, |psi_alpha|) < tol "
-    "(rad, 1/m, rad, rad/s)",
-    "moving": "reached t_stop upright and bounded, but not within tol",
-    "fell": "|alpha| reached pi/2 (cosim: the plant FMU discarded the step at an RK4 "
-    "substep; references: pi/2 - 1e-3 at a step end or at the event)",
-    "diverged": "|psi_beta| > 1e3 1/m or |psi_alpha| > 1e3 rad/s, a state beyond 1e6, a "
-    "non-finite state or a control law that cannot be evaluated, before t_stop",
-    "error": "an FMU error or solver failure ended the run (see message)",
-}
-
-_COLOURS = {
-    "converged": "#2ca02c",
-    "moving": "#ffbf00",
-    "fell": "#d62728",
-    "diverged": "#7b3294",
-    "error": "#000000",
-    "mixed": "#b0b0b0",
-}
 
 
 def summarize(rows, spec):
@@ -1286,26 +1199,17 @@ def summarize(rows, spec):
         "rows": len(rows),
         "complete": len(rows) == spec.n_rows,
         "axes": axes,
-        "classification": dict(_RULES),
+        "classification": rules_text(SWEEP_RULES),
         "controllers": per,
         "converged_fraction": {c: per[c]["converged_fraction"] for c in spec.controllers},
         "columns": {name: unit for name, unit, _ in COLUMNS},
     }
 
 
-def _edges(values):
-    if len(values) == 1:
-        return [values[0] - 0.5, values[0] + 0.5]
-    mids = [(a + b) / 2 for a, b in zip(values[:-1], values[1:])]
-    return [2 * values[0] - mids[0]] + mids + [2 * values[-1] - mids[-1]]
-
-
 def plot_sweep(rows, path, spec):
     """Draw one map per controller in the alpha0 x psi_alpha0 plane.
 
-    Each point (grid cell, or dot for a random sample) is coloured by its
-    outcome; where several points share (alpha0, psi_alpha0) (beta0 or
-    psi_beta0 varied) with different outcomes, the cell is grey ("mixed").
+    See :func:`moto_cosim.plots.plot_sweep` (the figure is drawn there).
 
     Parameters
     ----------
@@ -1321,130 +1225,6 @@ def plot_sweep(rows, path, spec):
     Path
         ``path``.
     """
-    import numpy as np
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.colors import ListedColormap
-    from matplotlib.figure import Figure
-    from matplotlib.patches import Patch
+    from . import plots
 
-    cats = OUTCOMES + ("mixed",)
-    cmap = ListedColormap([_COLOURS[c] for c in cats])
-    n = len(spec.controllers)
-    ncols = 2 if n in (2, 4) else min(n, 3)
-    nrows = math.ceil(n / ncols)
-    fig = Figure(figsize=(5.2 * ncols, 4.3 * nrows + 0.8))
-    FigureCanvasAgg(fig)
-    seen = set()
-    for k, controller in enumerate(spec.controllers):
-        ax = fig.add_subplot(nrows, ncols, k + 1)
-        cells = {}
-        for r in rows:
-            if r["controller"] == controller:
-                key = (r["alpha0"], r["psi_alpha0"])
-                cells.setdefault(key, set()).add(r["outcome"])
-        cat = {key: (next(iter(o)) if len(o) == 1 else "mixed") for key, o in cells.items()}
-        seen.update(cat.values())
-        alphas = sorted({a for a, _ in cat})
-        rates = sorted({pa for _, pa in cat})
-        if spec.grid and len(cat) == len(alphas) * len(rates) and cat:
-            z = np.full((len(rates), len(alphas)), np.nan)
-            ia = {a: i for i, a in enumerate(alphas)}
-            ir = {pa: i for i, pa in enumerate(rates)}
-            for (a, pa), c in cat.items():
-                z[ir[pa], ia[a]] = cats.index(c)
-            ax.pcolormesh(
-                np.degrees(_edges(alphas)), _edges(rates), z,
-                cmap=cmap, vmin=-0.5, vmax=len(cats) - 0.5, shading="flat",
-            )
-        elif cat:
-            keys = list(cat)
-            ax.scatter(
-                [math.degrees(a) for a, _ in keys], [pa for _, pa in keys],
-                c=[cats.index(cat[key]) for key in keys], cmap=cmap,
-                vmin=-0.5, vmax=len(cats) - 0.5, s=12,
-            )
-        mine = [r for r in rows if r["controller"] == controller]
-        frac = sum(r["outcome"] == "converged" for r in mine) / len(mine) if mine else float("nan")
-        ax.set_title("%s: %.0f %% converged (%d points)" % (controller, 100 * frac, len(mine)))
-        ax.set_xlabel("alpha0 (deg)")
-        ax.set_ylabel("psi_alpha0 (rad/s)")
-    handles = [Patch(color=_COLOURS[c], label=c) for c in cats if c in seen]
-    fig.legend(handles=handles, loc="lower center", ncol=len(handles), frameon=False)
-    fig.suptitle(
-        "%s: %s engine, reduced plant, t_stop = %g s, h = %g s, tol = %g"
-        % (spec.name, spec.engine, spec.stop, spec.step, spec.tol)
-    )
-    fig.tight_layout(rect=(0, 0.05, 1, 0.97))
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    return path
-
-
-# --------------------------------------------------------------------------
-# command line
-
-
-def cli_sweep(args):
-    """``moto-cosim sweep``: run a domain-of-attraction sweep (see the module doc).
-
-    Prints the converged fraction per controller and the files written;
-    returns the exit status 0. Bad arguments raise
-    :class:`moto_cosim.cli.UsageError` before any work.
-    """
-    from .cli import UsageError
-
-    try:
-        controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
-        alpha0 = tuple(math.radians(a) for a in parse_range(args.alpha0, "--alpha0"))
-        points = make_points(
-            alpha0,
-            parse_range(args.psi_alpha0, "--psi-alpha0"),
-            parse_range(args.beta0, "--beta0"),
-            parse_range(args.psi_beta0, "--psi-beta0"),
-            random=args.random,
-            seed=args.seed,
-        )
-        spec = SweepSpec(
-            name=args.name,
-            points=points,
-            controllers=controllers,
-            engine=args.engine,
-            stop=args.stop,
-            step=args.step,
-            substeps=args.substeps,
-            tol=args.tol,
-            grid=args.random is None,
-        )
-        result = run_sweep(
-            spec,
-            out=args.out,
-            workers=args.workers,
-            scheduler=args.scheduler,
-            serial=args.serial,
-            resume=args.resume,
-            progress=not args.quiet,
-        )
-    except SweepError as exc:
-        raise UsageError(str(exc)) from None
-    except KeyboardInterrupt:
-        sys.stderr.write(
-            "the finished points are in %s: run the same command with --resume to "
-            "complete the sweep\n"
-            % (Path("results/sweeps" if args.out is None else args.out)
-               / (args.name + ".csv.partial"))
-        )
-        raise
-    for c, s in result.summary["controllers"].items():
-        counts = ", ".join("%s %d" % (o, n) for o, n in s["counts"].items() if n)
-        print("%-15s %5.1f %% converged of %d (%s)"
-              % (c, 100 * s["converged_fraction"], s["points"], counts))
-    run = result.summary["run"]
-    rate = run["points_per_second"]
-    print(
-        "%d points computed, %d reused, %.1f s on %d worker(s)%s"
-        % (result.computed, result.reused, result.wall_s, result.workers,
-           ", %.1f points/s" % rate if rate else "")
-    )
-    for p in (result.csv_path, result.json_path, result.png_path):
-        print("wrote %s" % p)
-    return 0
+    return plots.plot_sweep(rows, path, spec)

@@ -130,3 +130,22 @@ def test_report_includes_the_sweep_discussion_with_its_figures(tmp_path, capsys)
 def test_report_without_results_is_a_usage_error(tmp_path, capsys):
     assert cli.main(["report", "--results", str(tmp_path)]) == 2
     assert "no scenario summaries under" in capsys.readouterr().err
+
+
+def test_run_takes_its_gains_from_the_fmus_and_designs_nothing(fmus, tmp_path):
+    """``moto-cosim run`` reads the gains baked into the FMUs: no cvxpy, no python-control."""
+    code = (
+        "import sys\n"
+        "from moto_cosim import cli\n"
+        "status = cli.main(['run', 'ch4-case1', '--stop', '0.1', '--out', sys.argv[1]])\n"
+        "print(sorted(m for m in ('cvxpy', 'control', 'matplotlib.pyplot') "
+        "if m in sys.modules))\n"
+        "sys.exit(status)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code, str(tmp_path)], cwd=REPO,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines()[-1] == "[]"
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    baked = json.loads(fmus["HinfController"].with_suffix(".fmu.json").read_text())
+    assert summary["gains"] == {"K": baked["defaults"]["K"]}

@@ -480,7 +480,7 @@ def test_cli_design_json(capsys):
 
 
 def test_cli_design_text(capsys):
-    assert design.cli_design(argparse.Namespace(json=False)) == 0
+    assert cli.cli_design(argparse.Namespace(json=False)) == 0
     text = capsys.readouterr().out
     for number in ("-71.0204", "14.2722", "-58.3840", "19.5918"):
         assert number in text

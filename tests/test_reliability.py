@@ -3,7 +3,7 @@
 Every case of the README table "What happens when ..." has a test here, at
 the level a user meets it: the co-simulation master (:mod:`moto_cosim.master`
 with :mod:`moto_cosim.ssp`), the scenario runner
-(:func:`moto_cosim.scenarios.run_scenario`, its files ``result.csv`` and
+(:func:`moto_cosim.runs.run_scenario`, its files ``result.csv`` and
 ``summary.json``) and the command line (``moto-cosim run``).
 
 Faulty FMUs are built here, in the test session, from the source
@@ -33,7 +33,7 @@ import control
 import numpy as np
 import pytest
 
-from moto_cosim import cli, design, master, model, reference, scenarios, ssp
+from moto_cosim import cli, design, master, model, reference, runs, ssp
 
 STATES = model.STATE_NAMES
 H = 0.01
@@ -304,8 +304,8 @@ def test_fall_ends_the_run_with_status_fell_and_keeps_every_row(fmus):
 
 def test_fallen_scenario_reports_fell_and_fall_time_with_every_row_in_the_files(fmus, tmp_path):
     zero = {"controller": {"K%d" % i: 0.0 for i in range(1, 5)}}
-    run = scenarios.run_scenario("ch3-state-feedback-set2-nonlinear", stop=3.0, overrides=zero)
-    paths = scenarios.write_run(run, tmp_path)
+    run = runs.run_scenario("ch3-state-feedback-set2-nonlinear", stop=3.0, overrides=zero)
+    paths = runs.write_run(run, tmp_path)
     summary = json.loads(paths["summary"].read_text())
     assert summary["outcome"] == "fell"
     n = len(run.result)
@@ -340,8 +340,8 @@ def test_diverging_controller_is_reported_as_diverged_with_the_bound(fmus):
 def test_diverging_scenario_is_diverged_in_the_summary(fmus, tmp_path):
     overrides = {"controller": gains(unstable_gain(50.0)),
                  "plant": {"psi_beta0": 0.001, "psi_beta_max": 1.0, "psi_alpha_max": 1.0}}
-    run = scenarios.run_scenario("ch3-state-feedback-set1", stop=3.0, overrides=overrides)
-    summary = json.loads(scenarios.write_run(run, tmp_path)["summary"].read_text())
+    run = runs.run_scenario("ch3-state-feedback-set1", stop=3.0, overrides=overrides)
+    summary = json.loads(runs.write_run(run, tmp_path)["summary"].read_text())
     assert summary["outcome"] == "diverged"
     assert summary["fall_time"] is None
     assert "exceeds psi_" in summary["message"]
@@ -472,12 +472,12 @@ def file_contents(folder):
 @pytest.fixture(scope="module")
 def short_runs(fmus):
     """Two short runs of one scenario (0.05 s and 0.1 s): different result files."""
-    return [scenarios.run_scenario("ch3-state-feedback-set1", stop=stop) for stop in (0.05, 0.1)]
+    return [runs.run_scenario("ch3-state-feedback-set1", stop=stop) for stop in (0.05, 0.1)]
 
 
 def test_result_files_are_replaced_atomically(short_runs, tmp_path, monkeypatch):
     first, second = short_runs
-    paths = scenarios.write_run(first, tmp_path)
+    paths = runs.write_run(first, tmp_path)
     before = file_contents(tmp_path)
     assert set(before) == {p.name for p in paths.values()}
     renamed = []
@@ -489,13 +489,13 @@ def test_result_files_are_replaced_atomically(short_runs, tmp_path, monkeypatch)
 
     monkeypatch.setattr(os, "replace", failing_replace)
     with pytest.raises(OSError, match="No space left"):
-        scenarios.write_run(second, tmp_path)
+        runs.write_run(second, tmp_path)
     # written next to the target, then renamed; the failure leaves the old files, no temporaries
     src, dst = renamed[0]
     assert src.parent == dst.parent == tmp_path and src != dst
     assert file_contents(tmp_path) == before
     monkeypatch.setattr(os, "replace", real_replace)
-    scenarios.write_run(second, tmp_path)
+    runs.write_run(second, tmp_path)
     after = file_contents(tmp_path)
     assert set(after) == set(before)
     assert len(after["result.csv"].splitlines()) == len(second.result) + 1
@@ -504,7 +504,7 @@ def test_result_files_are_replaced_atomically(short_runs, tmp_path, monkeypatch)
 def test_a_failure_while_writing_a_file_leaves_the_previous_one(short_runs, tmp_path,
                                                                  monkeypatch):
     first, second = short_runs
-    scenarios.write_run(first, tmp_path)
+    runs.write_run(first, tmp_path)
     before = file_contents(tmp_path)
 
     def half_dump(obj, fh, **kwargs):
@@ -513,7 +513,7 @@ def test_a_failure_while_writing_a_file_leaves_the_previous_one(short_runs, tmp_
 
     monkeypatch.setattr(json, "dump", half_dump)
     with pytest.raises(KeyboardInterrupt):
-        scenarios.write_run(second, tmp_path)
+        runs.write_run(second, tmp_path)
     after = file_contents(tmp_path)
     assert set(after) == set(before)  # no temporary file is left
     assert after["summary.json"] == before["summary.json"]
@@ -596,7 +596,7 @@ def test_200_runs_free_every_instance_and_temporary_folder(fmus, private_tmp):
     name = "ch3-observer-set2-nonlinear"  # plant, controller, observer: three FMUs a run
 
     def one_run():
-        run = scenarios.run_scenario(name, stop=0.005)
+        run = runs.run_scenario(name, stop=0.005)
         assert run.result.status == "completed"
         assert len(run.result) == round(0.005 / run.step) + 1
 

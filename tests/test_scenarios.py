@@ -6,16 +6,14 @@ import math
 import numpy as np
 import pytest
 
-from moto_cosim import model, scenarios
-from moto_cosim.scenarios import (
-    SCENARIOS,
-    ScenarioError,
+from moto_cosim import model, runs, scenarios
+from moto_cosim.runs import (
     Trajectory,
     compare_trajectories,
-    get_scenario,
     settling_time,
     summarize_trajectory,
 )
+from moto_cosim.scenarios import SCENARIOS, ScenarioError, get_scenario
 
 DEG = math.pi / 180.0
 
@@ -337,7 +335,7 @@ def test_system_file_describes_the_scenario(smoke_runs):
     ],
 )
 def test_cosimulation_agrees_with_the_monolithic_reference(fmus, name, outcome):
-    run = scenarios.run_scenario(name)
+    run = runs.run_scenario(name)
     sm = run.summary
     cont, samp = sm["reference"]["continuous"], sm["reference"]["sampled"]
     assert sm["outcome"] == cont["outcome"] == samp["outcome"] == outcome
@@ -354,7 +352,7 @@ def test_cosimulation_agrees_with_the_monolithic_reference(fmus, name, outcome):
 
 
 def test_overrides_reach_both_the_fmus_and_the_reference(fmus):
-    run = scenarios.run_scenario(
+    run = runs.run_scenario(
         "ch3-state-feedback-set2", stop=1.0,
         overrides=["plant.alpha0=0.2", "controller.K1=-12", "plant.substeps=2"])
     assert run.cosim.states[0, 2] == 0.2 and run.sampled.states[0, 2] == 0.2
@@ -365,7 +363,7 @@ def test_overrides_reach_both_the_fmus_and_the_reference(fmus):
 
 
 def test_override_without_reference_counterpart_skips_it(fmus):
-    run = scenarios.run_scenario("ch5-case2-forwarding", stop=0.1,
+    run = runs.run_scenario("ch5-case2-forwarding", stop=0.1,
                                  overrides={"plant": {"v": 9.0}})
     assert run.continuous is None and run.sampled is None
     assert run.summary["max_abs_error_vs_continuous"] is None

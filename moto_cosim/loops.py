@@ -1,0 +1,477 @@
+"""Closed loops: the gains, their FMU parameters, the co-simulated system and its reference.
+
+One place for what every closed loop of the package is made of:
+
+* :class:`Gains` -- the gains of a control law and of an observer, designed
+  by :mod:`moto_cosim.design` (:meth:`Gains.design`), or read back from the
+  defaults baked into an FMU (:meth:`Gains.from_fmu`, no design, no numpy),
+  or decoded from FMU parameters (:meth:`Gains.from_parameters`);
+* the mapping between gains and FMU parameter names (``K1..K4``,
+  ``Ke11..Ke42``, ``L1, L2, lambda1, lambda2, k2_1..k2_3, k3_1..k3_4``) and
+  the ``defaults.json`` entries of the build (:meth:`Gains.defaults`,
+  :func:`fmu_defaults`);
+* :func:`connections` and :func:`closed_loop_system`, the co-simulated
+  closed loop as a :class:`moto_cosim.ssp.System`, and
+  :func:`closed_loop_reference`, the same loop as a monolithic
+  :class:`moto_cosim.reference.ClosedLoop`.
+
+The components have the same names everywhere: ``plant``, ``controller``,
+``observer``, ``disturbance``.
+
+Importing this module costs nothing: design (cvxpy, python-control), ssp and
+reference (scipy) are imported by the functions that need them.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+import zipfile
+from dataclasses import dataclass
+from typing import Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
+
+from . import model
+from .errors import DesignError
+
+__all__ = [
+    "LAWS",
+    "GAIN_SOURCES",
+    "OBSERVER_SETS",
+    "CONTROLLER_FMUS",
+    "BAKED",
+    "PHYSICAL",
+    "Gains",
+    "gain_names",
+    "OBSERVER_GAIN_NAMES",
+    "fmu_defaults",
+    "controller_parameters",
+    "observer_parameters",
+    "connections",
+    "closed_loop_system",
+    "closed_loop_reference",
+]
+
+#: Control laws: ``state-feedback`` (u = -K x), ``hinf`` (u = +K x), ``forwarding`` (5.43).
+LAWS = ("state-feedback", "hinf", "forwarding")
+#: Where gains come from: pole set 1 (3.4), pole set 2 (3.5), the LMI (4.25),
+#: the forwarding design of section 5.3.3.
+GAIN_SOURCES = ("pole-set1", "pole-set2", "hinf", "forwarding")
+#: Observer pole sets: (3.11) and (3.12).
+OBSERVER_SETS = ("set1", "set2")
+
+#: FMU class of each control law.
+CONTROLLER_FMUS = {
+    "state-feedback": "StateFeedbackController",
+    "hinf": "HinfController",
+    "forwarding": "ForwardingController",
+}
+PLANT_FMU = "MotorcyclePlant"
+OBSERVER_FMU = "LuenbergerObserver"
+DISTURBANCE_FMU = "Disturbance"
+
+#: The design each FMU bakes into its ``defaults.json``: FMU -> (gain
+#: source, observer set); the FMUs not listed have no design values.
+BAKED = {
+    "StateFeedbackController": ("pole-set2", None),
+    "HinfController": ("hinf", None),
+    "ForwardingController": ("forwarding", None),
+    "LuenbergerObserver": (None, "set2"),
+}
+
+#: The motorcycle constants an FMU may carry.
+PHYSICAL = ("p", "c", "b", "v", "g")
+#: The constants of the controller and observer FMUs.
+_LAW_CONSTANTS = ("p", "c", "v", "g")
+
+_FORWARDING_SCALARS = ("L1", "L2", "lambda1", "lambda2")
+
+#: The observer gain's FMU parameters, row by row.
+OBSERVER_GAIN_NAMES = tuple("Ke%d%d" % (i, j) for i in (1, 2, 3, 4) for j in (1, 2))
+
+
+def gain_names(law: str) -> Tuple[str, ...]:
+    """The FMU parameters that hold the gains of a control law (see :data:`LAWS`)."""
+    if law == "forwarding":
+        return (_FORWARDING_SCALARS + tuple("k2_%d" % i for i in (1, 2, 3))
+                + tuple("k3_%d" % i for i in (1, 2, 3, 4)))
+    return ("K1", "K2", "K3", "K4")
+_DEFAULTS_FILE = "resources/defaults.json"
+
+
+def _floats(values: Iterable[float]) -> Tuple[float, ...]:
+    return tuple(float(v) for v in values)
+
+
+@dataclass(frozen=True)
+class Gains:
+    """The gains of one closed loop (any of them may be absent).
+
+    Parameters
+    ----------
+    K : tuple of 4 floats or None
+        Gain of the linear laws (``state-feedback``: u = -K x, ``hinf``:
+        u = +K x), 1/(m s) per state unit.
+    forwarding : dict or None
+        The forwarding law (5.43): ``L1, L2, lambda1, lambda2`` (floats) and
+        ``k2`` (3 floats), ``k3`` (4 floats), the arguments of
+        :func:`moto_cosim.model.forwarding_control`.
+    Ke : tuple of 4 tuples of 2 floats or None
+        Observer gain (3.10), shape (4, 2).
+    """
+
+    K: Optional[Tuple[float, ...]] = None
+    forwarding: Optional[Dict[str, object]] = None
+    Ke: Optional[Tuple[Tuple[float, ...], ...]] = None
+
+    def __post_init__(self) -> None:
+        if self.K is not None:
+            K = _floats(self.K)
+            if len(K) != 4:
+                raise DesignError("K must have 4 entries, got %d" % len(K))
+            object.__setattr__(self, "K", K)
+        if self.forwarding is not None:
+            f = self.forwarding
+            fw = {k: float(f[k]) for k in _FORWARDING_SCALARS}
+            fw["k2"] = _floats(f["k2"])
+            fw["k3"] = _floats(f["k3"])
+            if len(fw["k2"]) != 3 or len(fw["k3"]) != 4:
+                raise DesignError("forwarding k2 needs 3 and k3 4 entries")
+            object.__setattr__(self, "forwarding", fw)
+        if self.Ke is not None:
+            Ke = tuple(_floats(row) for row in self.Ke)
+            if len(Ke) != 4 or any(len(row) != 2 for row in Ke):
+                raise DesignError("Ke must have shape (4, 2)")
+            object.__setattr__(self, "Ke", Ke)
+
+    # ------------------------------------------------------------ sources
+    @classmethod
+    def design(cls, gains: Optional[str] = None, observer: Optional[str] = None,
+               params: Optional[model.Params] = None) -> "Gains":
+        """Design the gains with :mod:`moto_cosim.design` (cached per argument).
+
+        Parameters
+        ----------
+        gains : str or None
+            One of :data:`GAIN_SOURCES`, or None for no control law gains.
+        observer : str or None
+            One of :data:`OBSERVER_SETS`, or None for no observer.
+        params : moto_cosim.model.Params or None
+            Motorcycle constants (default the thesis's, ``model.Params()``).
+        """
+        return _designed(gains, observer, model.Params() if params is None else params)
+
+    @classmethod
+    def from_defaults(cls, defaults: Mapping[str, Mapping[str, object]]) -> "Gains":
+        """The gains in ``defaults.json`` entries, {FMU name: entry} (see :meth:`defaults`)."""
+        K = forwarding = Ke = None
+        for name, entry in defaults.items():
+            if name == "ForwardingController" and entry:
+                forwarding = entry
+            elif name in ("StateFeedbackController", "HinfController") and entry:
+                K = entry["K"]
+            elif name == OBSERVER_FMU and entry:
+                Ke = entry["Ke"]
+        return cls(K=K, forwarding=forwarding, Ke=Ke)
+
+    @classmethod
+    def from_fmu(cls, *paths: "os.PathLike[str] | str") -> "Gains":
+        """The gains baked into FMUs (``resources/defaults.json``), no design.
+
+        Parameters
+        ----------
+        *paths : path
+            ``.fmu`` files of moto_cosim (a controller and/or the observer);
+            the FMU name is the file's stem.
+        """
+        return cls.from_defaults({name: entry for name, entry in
+                                  (_baked_defaults(os.fspath(p)) for p in paths)})
+
+    @classmethod
+    def from_parameters(cls, law: str, controller: Mapping[str, float],
+                        observer: Optional[Mapping[str, float]] = None) -> "Gains":
+        """Decode FMU parameters (``K1..K4`` or ``L1 .. k3_4``, ``Ke11..Ke42``)."""
+        if law == "forwarding":
+            fw = {k: controller[k] for k in _FORWARDING_SCALARS}
+            fw["k2"] = tuple(controller["k2_%d" % (i + 1)] for i in range(3))
+            fw["k3"] = tuple(controller["k3_%d" % (i + 1)] for i in range(4))
+            gains = cls(forwarding=fw)
+        else:
+            gains = cls(K=tuple(controller["K%d" % (i + 1)] for i in range(4)))
+        if observer is not None:
+            gains = cls(gains.K, gains.forwarding, tuple(
+                tuple(observer["Ke%d%d" % (i + 1, j + 1)] for j in range(2))
+                for i in range(4)))
+        return gains
+
+    # ------------------------------------------------------------ mappings
+    def controller_parameters(self) -> Dict[str, float]:
+        """The control law gains as FMU parameters (``K1..K4`` or ``L1 .. k3_4``)."""
+        if self.forwarding is not None:
+            f = self.forwarding
+            out = {k: f[k] for k in _FORWARDING_SCALARS}
+            out.update(("k2_%d" % (i + 1), k) for i, k in enumerate(f["k2"]))
+            out.update(("k3_%d" % (i + 1), k) for i, k in enumerate(f["k3"]))
+            return out
+        if self.K is None:
+            raise DesignError("these gains have no control law")
+        return {"K%d" % (i + 1): k for i, k in enumerate(self.K)}
+
+    def observer_parameters(self) -> Dict[str, float]:
+        """The observer gain as FMU parameters ``Ke11 .. Ke42``."""
+        if self.Ke is None:
+            raise DesignError("these gains have no observer")
+        return {"Ke%d%d" % (i + 1, j + 1): self.Ke[i][j] for i in range(4) for j in range(2)}
+
+    def defaults(self, fmu: str) -> Dict[str, object]:
+        """The ``defaults.json`` entry of FMU ``fmu`` (JSON-compatible; {} if none)."""
+        if fmu in ("StateFeedbackController", "HinfController"):
+            return {"K": list(self.K)}
+        if fmu == "ForwardingController":
+            f = self.forwarding
+            out = {k: f[k] for k in _FORWARDING_SCALARS}
+            out.update(k2=list(f["k2"]), k3=list(f["k3"]))
+            return out
+        if fmu == OBSERVER_FMU:
+            return {"Ke": [list(row) for row in self.Ke]}
+        return {}
+
+    def as_dict(self) -> Dict[str, object]:
+        """JSON-compatible {``K`` | ``forwarding``, ``Ke``} of the gains present."""
+        out: Dict[str, object] = {}
+        if self.K is not None:
+            out["K"] = list(self.K)
+        if self.forwarding is not None:
+            out["forwarding"] = {k: (list(v) if isinstance(v, tuple) else v)
+                                 for k, v in self.forwarding.items()}
+        if self.Ke is not None:
+            out["Ke"] = [list(row) for row in self.Ke]
+        return out
+
+
+@functools.lru_cache(maxsize=None)
+def _designed(gains: Optional[str], observer: Optional[str], params: model.Params) -> Gains:
+    from . import design
+
+    if gains is not None and gains not in GAIN_SOURCES:
+        raise DesignError("unknown gains %r: use one of %s" % (gains, ", ".join(GAIN_SOURCES)))
+    if observer is not None and observer not in OBSERVER_SETS:
+        raise DesignError("unknown observer set %r: use set1 or set2" % (observer,))
+    K = forwarding = Ke = None
+    if gains == "pole-set1":
+        K = design.place_state_feedback(params, design.POLES_SET1)
+    elif gains == "pole-set2":
+        K = design.place_state_feedback(params, design.POLES_SET2)
+    elif gains == "hinf":
+        K = design.design_hinf(params).K
+    elif gains == "forwarding":
+        f = design.design_forwarding(params)
+        forwarding = {"L1": f.L1, "L2": f.L2, "lambda1": f.lambda1, "lambda2": f.lambda2,
+                      "k2": f.k2, "k3": f.k3}
+    if observer is not None:
+        poles = design.OBSERVER_POLES_SET1 if observer == "set1" else design.OBSERVER_POLES_SET2
+        Ke = design.place_observer(params, poles)
+    return Gains(K=K, forwarding=forwarding, Ke=Ke)
+
+
+@functools.lru_cache(maxsize=None)
+def _read_baked(path: str, mtime: float) -> str:
+    with zipfile.ZipFile(path) as z:
+        return z.read(_DEFAULTS_FILE).decode("utf-8")
+
+
+def _baked_defaults(path: str) -> Tuple[str, Dict[str, object]]:
+    """(FMU name, its ``defaults.json``) of a built moto_cosim FMU."""
+    name = os.path.splitext(os.path.basename(path))[0]
+    return name, json.loads(_read_baked(path, os.path.getmtime(path)))
+
+
+def fmu_defaults(names: Optional[Iterable[str]] = None,
+                 params: Optional[model.Params] = None) -> Dict[str, Dict[str, object]]:
+    """The design-time defaults baked into each FMU's ``defaults.json``.
+
+    Parameters
+    ----------
+    names : iterable of str
+        FMUs whose defaults are wanted; only the designs these FMUs need are
+        computed (see :data:`BAKED`).
+    params : moto_cosim.model.Params or None
+        Motorcycle constants of the designs (default: the thesis values).
+
+    Returns
+    -------
+    dict
+        FMU name -> JSON-compatible dict: ``K`` (4 floats) of
+        ``StateFeedbackController`` (pole set 2, u = -K x) and of
+        ``HinfController`` (the LMI design, u = +K x), ``Ke`` (4 rows of 2
+        floats) of ``LuenbergerObserver`` (observer set 2), ``L1, L2,
+        lambda1, lambda2, k2 (3), k3 (4)`` of ``ForwardingController``, and an
+        empty dict for the FMUs without design values.
+    """
+    out = {}
+    for name in names:
+        if name in BAKED:
+            out[name] = Gains.design(*BAKED[name], params=params).defaults(name)
+        else:
+            out[name] = {}
+    return out
+
+
+# ---------------------------------------------------------------------------
+# FMU parameters of the components
+
+
+def controller_parameters(law: str, gains: Gains,
+                          params: Optional[Mapping[str, float]] = None) -> Dict[str, float]:
+    """The parameters of the controller FMU of ``law``.
+
+    The forwarding controller carries the constants ``p, c, v, g`` (from
+    ``params``, a ``Params.as_dict()``; default nominal) and its gains; the
+    linear laws their gain ``K1..K4`` and ``u_max = 0`` (no saturation).
+    """
+    if law not in LAWS:
+        raise DesignError("unknown control law %r: use one of %s" % (law, ", ".join(LAWS)))
+    if law == "forwarding":
+        nominal = model.Params().as_dict() if params is None else params
+        out = {k: nominal[k] for k in _LAW_CONSTANTS}
+        out.update(gains.controller_parameters())
+        return out
+    out = gains.controller_parameters()
+    out["u_max"] = 0.0
+    return out
+
+
+def observer_parameters(gains: Gains, params: Optional[Mapping[str, float]] = None,
+                        xhat0: Optional[Sequence[float]] = None,
+                        substeps: int = 4) -> Dict[str, float]:
+    """The parameters of the observer FMU: ``p, c, v, g``, ``Ke..``, ``*_hat0``, ``substeps``."""
+    nominal = model.Params().as_dict() if params is None else params
+    out = {k: nominal[k] for k in _LAW_CONSTANTS}
+    out.update(gains.observer_parameters())
+    if xhat0 is not None:
+        for name, value in zip(model.STATE_NAMES, xhat0):
+            out[name + "_hat0"] = float(value)
+    out["substeps"] = substeps
+    return out
+
+
+# ---------------------------------------------------------------------------
+# The closed loop as a co-simulated system and as a monolithic reference
+
+
+def connections(observer: bool = False, use_dv: bool = False, use_w: bool = False,
+                use_n: bool = False) -> List[Tuple[str, str]]:
+    """The connections of a closed loop, a list of ("comp.output", "comp.input").
+
+    Parameters
+    ----------
+    observer : bool
+        An observer reads (beta, alpha) and u, the controller its estimate;
+        else the controller reads the plant's states.
+    use_dv, use_w, use_n : bool
+        The disturbance channels that reach the plant: the speed deviation,
+        the additive process disturbance w1..w4, the measurement noise n1..n4
+        (the controller, or the observer, then reads the noisy measurements
+        ``plant.*_meas``).
+    """
+    out = []
+    meas = "_meas" if use_n else ""
+    if observer:
+        out.append(("plant.beta" + meas, "observer.y1"))
+        out.append(("plant.alpha" + meas, "observer.y2"))
+        out.append(("controller.u", "observer.u"))
+        for name in model.STATE_NAMES:
+            out.append(("observer.%s_hat" % name, "controller." + name))
+    else:
+        for name in model.STATE_NAMES:
+            out.append(("plant.%s%s" % (name, meas), "controller." + name))
+    out.append(("controller.u", "plant.u"))
+    if use_dv:
+        out.append(("disturbance.dv", "plant.dv"))
+    if use_w:
+        for i in range(1, 5):
+            out.append(("disturbance.w%d" % i, "plant.w%d" % i))
+    if use_n:
+        for i in range(1, 5):
+            out.append(("disturbance.n%d" % i, "plant.n%d" % i))
+    return out
+
+
+def closed_loop_system(name: str, fmus: Mapping[str, object],
+                       parameters: Mapping[str, Mapping[str, object]],
+                       use_dv: bool = False, use_w: bool = False, use_n: bool = False,
+                       experiment: Optional[object] = None):
+    """The co-simulated closed loop (a :class:`moto_cosim.ssp.System`).
+
+    Parameters
+    ----------
+    name : str
+        System name.
+    fmus : dict
+        {component: FMU path} for ``plant``, ``controller`` and, if the loop
+        has them, ``observer`` and ``disturbance``.
+    parameters : dict
+        {component: {parameter: value}}; its keys are the components, in
+        the order they are added (``plant``, ``controller`` first).
+    use_dv, use_w, use_n : bool
+        The disturbance channels that reach the plant (see :func:`connections`).
+    experiment : moto_cosim.ssp.Experiment or None
+        The default experiment written into the system.
+
+    Returns
+    -------
+    moto_cosim.ssp.System
+    """
+    from . import ssp
+
+    system = ssp.System(name, experiment)
+    for comp, values in parameters.items():
+        system.add_component(comp, fmus[comp], values)
+    for start, end in connections("observer" in parameters, use_dv, use_w, use_n):
+        system.connect(start, end)
+    return system
+
+
+def closed_loop_reference(plant: str, law: str, gains: Gains,
+                          params: Optional[model.Params] = None,
+                          u_max: Optional[float] = None,
+                          xhat0: Optional[Sequence[float]] = None,
+                          disturbance: Optional[Mapping[str, object]] = None,
+                          use_dv: bool = False, use_w: bool = False, use_n: bool = False):
+    """The same closed loop as a monolithic :class:`moto_cosim.reference.ClosedLoop`.
+
+    Parameters
+    ----------
+    plant : {'reduced', 'linear'}
+        Plant model.
+    law : str
+        One of :data:`LAWS`.
+    gains : Gains
+        ``K`` or ``forwarding`` for the law, ``Ke`` for an observer.
+    params : moto_cosim.model.Params or None
+        Motorcycle constants of plant, controller and observer.
+    u_max : float or None
+        Saturation of a linear law (None: none).
+    xhat0 : sequence of 4 floats or None
+        Initial estimate of the observer (None: zeros).
+    disturbance : dict or None
+        Profile and arguments of :func:`moto_cosim.signals.evaluate`.
+    use_dv, use_w, use_n : bool
+        The disturbance channels that reach the plant.
+    """
+    from . import reference
+
+    kwargs = dict(plant=plant, controller=law, use_dv=use_dv, use_w=use_w, use_n=use_n)
+    if params is not None:
+        kwargs["params"] = params
+    if law == "forwarding":
+        kwargs["forwarding"] = dict(gains.forwarding)
+    else:
+        kwargs["K"] = gains.K
+        kwargs["u_max"] = u_max
+    if gains.Ke is not None:
+        kwargs["Ke"] = gains.Ke
+        kwargs["xhat0"] = xhat0
+    if disturbance is not None:
+        kwargs["disturbance"] = dict(disturbance)
+    return reference.ClosedLoop(**kwargs)
