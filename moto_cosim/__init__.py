@@ -39,8 +39,8 @@ __version__ = "0.1.0"
 _LAZY = {
     "build_fmus": "moto_cosim.build",
     "fmu_path": "moto_cosim.build",
-    "System": "moto_cosim.ssp",
-    "Experiment": "moto_cosim.ssp",
+    "System": "moto_cosim.system",
+    "Experiment": "moto_cosim.system",
     "simulate": "moto_cosim.master",
     "Result": "moto_cosim.master",
     "run_scenario": "moto_cosim.runs",

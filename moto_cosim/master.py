@@ -1,6 +1,10 @@
-"""The co-simulation master: runs a :class:`moto_cosim.ssp.System` of FMI 2.0 FMUs.
+"""The co-simulation master: runs a :class:`moto_cosim.system.System` of FMI 2.0 FMUs.
 
-fmpy is the FMI layer (``fmpy.extract``, ``fmpy.read_model_description``,
+The master is four modules, one per concern: the FMI instance layer
+(:mod:`moto_cosim.fmi`: extraction, raw entry points, instances and their
+cache), the dependency graph (:mod:`moto_cosim.graph`), the result
+(:mod:`moto_cosim.result`) and, here, the loop. fmpy is the FMI layer
+(``fmpy.extract``, ``fmpy.read_model_description``,
 ``fmpy.fmi2.FMU2Slave``); the orchestration is here. :func:`simulate`
 instantiates every component, sets its parameters, initializes the system
 (values propagated along the connections in dependency order, see below),
@@ -94,26 +98,31 @@ records into preallocated numpy arrays (``benchmarks/bench_master.py``
 prints the per-step cost).
 """
 
-import atexit
 import ctypes
-import itertools
 import math
-import os
-import shutil
 import signal
-import tempfile
 import threading
 import time as _time
-from collections import deque
-from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from moto_cosim.errors import AlgebraicLoopError, MasterError, SystemDefinitionError, _status_name
-from moto_cosim.files import atomic_file, write_atomic
+from moto_cosim.errors import AlgebraicLoopError, MasterError, SystemDefinitionError
+from moto_cosim.fmi import (  # noqa: F401 - _EXTRACTED, _LOG_SINKS, _Instance: tests
+    _EXTRACTED,
+    _LOG_SINKS,
+    _TYPES,
+    InstanceCache,
+    _buffer,
+    _Instance,
+    _Stop,
+    _vr_array,
+    clear_cache,
+)
+from moto_cosim.graph import analyse
 from moto_cosim.outcomes import MASTER_STATUSES
-from moto_cosim.ssp import System, read_system
+from moto_cosim.result import Column, Result, write_csv
+from moto_cosim.system import System
+from moto_cosim.ssp import read_system
 
 __all__ = [
     "simulate",
@@ -135,485 +144,6 @@ ALGORITHMS = ("sampled", "jacobi", "gauss-seidel")
 STATUSES = MASTER_STATUSES
 
 
-#: Log lines kept per component, and attached to a MasterError.
-_LOG_KEEP = 200
-_LOG_REPORT = 20
-
-
-@dataclass(frozen=True)
-class Column:
-    """Documentation of one result column.
-
-    Attributes
-    ----------
-    name : str
-        'component.variable' ('time' for the time column).
-    component, variable : str or None
-    unit : str
-        From the model description ('' when it has none); 's' for time.
-    description : str
-    causality : str
-    type : str
-        FMI type: 'Real', 'Integer', 'Enumeration' or 'Boolean'.
-    """
-
-    name: str
-    component: object
-    variable: object
-    unit: str
-    description: str
-    causality: str
-    type: str
-
-
-class Result:
-    """The outcome of :func:`simulate`.
-
-    Attributes
-    ----------
-    data : numpy structured array, shape (rows,)
-        Field ``'time'`` (s) first, then one field per recorded variable,
-        named 'component.variable' (float64, int32 or bool). One row at t0
-        and one at every accepted communication point up to the stop time
-        or the failure.
-    columns : dict
-        Field name -> :class:`Column` (unit, description, ...).
-    status : str
-        One of :data:`STATUSES`.
-    message : str
-        What happened, in one line.
-    failure : MasterError or None
-        Component, function, status, time and log of a failure.
-    algorithm : str
-    step : float or None
-        The macro step h (None for an adaptive run).
-    accepted_steps, rejected_steps, forced_steps : int
-        Macro steps accepted, rejected by the error control, and accepted at
-        ``min_step`` despite the error (adaptive runs; otherwise
-        ``accepted_steps`` is the number of steps taken).
-    logs : dict
-        Component -> list of its log lines ('[STATUS] category: message').
-    """
-
-    def __init__(self, data, columns, status, message, algorithm, step, accepted_steps=0,
-                 rejected_steps=0, forced_steps=0, failure=None, logs=None):
-        self.data = data
-        self.columns = columns
-        self.status = status
-        self.message = message
-        self.algorithm = algorithm
-        self.step = step
-        self.accepted_steps = accepted_steps
-        self.rejected_steps = rejected_steps
-        self.forced_steps = forced_steps
-        self.failure = failure
-        self.logs = logs or {}
-
-    def __repr__(self):
-        return "<Result %s: %d rows, %d columns, %s>" % (
-            self.status, len(self.data), len(self.columns), self.message)
-
-    def __len__(self):
-        return len(self.data)
-
-    def __getitem__(self, name):
-        return self.data[name]
-
-    @property
-    def names(self):
-        """Field names, 'time' first."""
-        return list(self.data.dtype.names)
-
-    @property
-    def time(self):
-        """The time column, s."""
-        return self.data["time"]
-
-    @property
-    def ok(self):
-        """True when the run reached its stop time."""
-        return self.status == "completed"
-
-    def to_csv(self, path, columns=None, sidecar=True):
-        """Write the result as CSV (see :func:`write_csv`)."""
-        return write_csv(self, path, columns=columns, sidecar=sidecar)
-
-
-def write_csv(result, path, columns=None, sidecar=True):
-    """Write a result in the style of the FMI cross-check CSV files.
-
-    A header of quoted names (``"time","plant.beta",...``), then one line
-    per row: Real values with 17 significant digits (round trip), Integers
-    as integers, Booleans as 0/1. ``fmpy.util.read_csv`` reads it.
-    The file (and the sidecar) is written atomically: a temporary file in
-    the same folder, renamed over ``path`` when complete
-    (:func:`moto_cosim.files.atomic_file`).
-
-    Parameters
-    ----------
-    result : Result
-    path : str or Path
-    columns : list of str or None
-        Columns to write after 'time' (default: all).
-    sidecar : bool
-        Also write ``<path>.json`` with every column's unit and
-        description and the run's status, message and algorithm.
-
-    Returns
-    -------
-    Path
-    """
-    import json
-
-    path = Path(path)
-    data = result.data
-    names = list(data.dtype.names)
-    if columns is not None:
-        unknown = [c for c in columns if c not in names]
-        if unknown:
-            raise ValueError("write_csv: no column %s in the result" % ", ".join(map(repr, unknown)))
-        names = ["time"] + [c for c in columns if c != "time"]
-    fmts = []
-    for n in names:
-        kind = data.dtype[n].kind
-        fmts.append("%.17g" if kind == "f" else "%d")
-    table = np.empty((len(data), len(names)), dtype=object)
-    for j, n in enumerate(names):
-        col = data[n]
-        table[:, j] = col.astype(np.int64) if col.dtype.kind == "b" else col
-    with atomic_file(path, "w", newline="\n") as f:
-        f.write(",".join('"%s"' % n for n in names) + "\n")
-        if len(data):
-            np.savetxt(f, table, fmt=fmts, delimiter=",")
-    if sidecar:
-        meta = {
-            "status": result.status,
-            "message": result.message,
-            "algorithm": result.algorithm,
-            "step": result.step,
-            "accepted_steps": result.accepted_steps,
-            "rejected_steps": result.rejected_steps,
-            "columns": {
-                n: {
-                    "unit": result.columns[n].unit,
-                    "description": result.columns[n].description,
-                    "component": result.columns[n].component,
-                    "variable": result.columns[n].variable,
-                    "causality": result.columns[n].causality,
-                    "type": result.columns[n].type,
-                }
-                for n in names
-            },
-        }
-        write_atomic(Path(str(path) + ".json"), json.dumps(meta, indent=1) + "\n")
-    return path
-
-
-# ---------------------------------------------------------------------------
-# FMU extraction, cached per file version
-
-_EXTRACTED = {}  # (path, mtime_ns, size) -> folder
-_EXTRACT_LOCK = threading.Lock()
-_LEAKED = []  # instances after fmi2Fatal: never freed, their callbacks kept alive
-
-
-def _extract(path):
-    from fmpy import extract
-
-    path = Path(path).resolve()
-    st = path.stat()
-    key = (str(path), st.st_mtime_ns, st.st_size)
-    with _EXTRACT_LOCK:
-        folder = _EXTRACTED.get(key)
-        if folder is None or not Path(folder).is_dir():
-            folder = tempfile.mkdtemp(prefix="moto_cosim_fmu_")
-            try:
-                extract(str(path), folder)
-            except BaseException:
-                shutil.rmtree(folder, ignore_errors=True)
-                raise
-            _EXTRACTED[key] = folder
-        return folder
-
-
-def _forget(path):
-    """Remove the extraction of ``path`` (an FMU that cannot be loaded)."""
-    path = Path(path).resolve()
-    with _EXTRACT_LOCK:
-        for key in [k for k in _EXTRACTED if k[0] == str(path)]:
-            shutil.rmtree(_EXTRACTED.pop(key), ignore_errors=True)
-
-
-def clear_cache():
-    """Remove the extracted FMUs (they are also removed at interpreter exit)."""
-    with _EXTRACT_LOCK:
-        for folder in _EXTRACTED.values():
-            shutil.rmtree(folder, ignore_errors=True)
-        _EXTRACTED.clear()
-
-
-atexit.register(clear_cache)
-
-
-# ---------------------------------------------------------------------------
-# raw FMI entry points
-
-_VALUE = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t,
-                          ctypes.c_void_p)
-_DO_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
-                            ctypes.c_int)
-_STATE = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p)
-
-#: FMI type -> (ctypes element type, numpy dtype of the recorded column, getter, setter)
-_TYPES = {
-    "Real": (ctypes.c_double, np.float64, "fmi2GetReal", "fmi2SetReal"),
-    "Integer": (ctypes.c_int, np.int32, "fmi2GetInteger", "fmi2SetInteger"),
-    "Enumeration": (ctypes.c_int, np.int32, "fmi2GetInteger", "fmi2SetInteger"),
-    "Boolean": (ctypes.c_int, np.bool_, "fmi2GetBoolean", "fmi2SetBoolean"),
-    "String": (ctypes.c_char_p, None, "fmi2GetString", "fmi2SetString"),
-}
-
-
-_LOG_SINKS = {}  # componentEnvironment -> deque of log lines
-_LOG_IDS = itertools.count(1)
-_LOGGER = []  # the one fmi2CallbackLoggerTYPE object, created on first use, kept forever
-
-
-def _log_message(env, instance, status, category, message):
-    """The FMU logger: append to the instance's log, or print when it is not ours."""
-    try:
-        sink = _LOG_SINKS.get(env)
-        if sink is None:
-            from fmpy.fmi1 import printLogMessage
-
-            printLogMessage(env, instance, status, category, message)
-            return
-        text = message.decode("utf-8", "replace") if message else ""
-        cat = category.decode("utf-8", "replace") if category else ""
-        sink.append("[%s] %s: %s" % (_status_name(status)[4:].upper(), cat, text))
-    except Exception:  # a logger must never raise into the FMU
-        pass
-
-
-def _logger():
-    if not _LOGGER:
-        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
-
-        _LOGGER.append(fmi2CallbackLoggerTYPE(_log_message))
-    return _LOGGER[0]
-
-
-def _entry(dll, name, proto):
-    """A ctypes function for ``dll``'s ``name`` with our own argument types."""
-    return proto(ctypes.cast(getattr(dll, name), ctypes.c_void_p).value)
-
-
-class _Stop(Exception):
-    """Internal: a component failed; carries the MasterError (and, for a
-    discarded step, the outcome read at that moment, see _discard_outcome)."""
-
-    def __init__(self, error, outcome=None):
-        super().__init__(str(error))
-        self.error = error
-        self.outcome = outcome
-
-
-class _Instance:
-    """One component at run time: the fmpy slave and its raw entry points."""
-
-    def __init__(self, index, rc, log_on):
-        from fmpy import calloc, free
-        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,
-                               fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions)
-        from fmpy.logging import addLoggerProxy
-
-        self.index = index
-        self.name = rc.name
-        self.rc = rc
-        self.log = deque(maxlen=_LOG_KEEP)
-        self.fatal = False
-        self.instantiated = False
-        self.fmu = None
-        self.c = None
-
-        # fmpy's logger proxy (which formats the variadic message) keeps ONE Python logger
-        # for the whole process: a single module-level logger dispatches on the
-        # componentEnvironment pointer, which is unique per instance.
-        self.env = next(_LOG_IDS)
-        _LOG_SINKS[self.env] = self.log
-        cb = fmi2CallbackFunctions()
-        cb.logger = _logger()
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        cb.componentEnvironment = self.env
-        addLoggerProxy(ctypes.byref(cb))
-        self.callbacks = cb
-
-        md = rc.md
-        cwd = os.getcwd()
-        try:
-            folder = _extract(rc.source)
-            self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder,
-                                 modelIdentifier=md.coSimulation.modelIdentifier,
-                                 instanceName=rc.name)
-        except Exception as exc:  # fmpy raises plain Exception for a missing binary
-            os.chdir(cwd)  # fmpy changes to the binary's folder and stays there on failure
-            _forget(rc.source)
-            _LOG_SINKS.pop(self.env, None)
-            raise _Stop(MasterError(self.name, "fmi2Instantiate", 3, self.log,
-                                    detail="cannot load the FMU %s: %s"
-                                    % (rc.source, " ".join(str(exc).split())))) from None
-        try:
-            self.fmu.instantiate(callbacks=cb, loggingOn=log_on)
-        except Exception:
-            _LOG_SINKS.pop(self.env, None)
-            self.fmu.freeLibrary()
-            self.fmu = None
-            raise _Stop(MasterError(self.name, "fmi2Instantiate", 3, self.log,
-                                    detail="the FMU returned no instance")) from None
-        _dedupe_sys_path(folder)
-        self.instantiated = True
-        self.initialized = False
-        self.errored = False
-        self.c = self.fmu.component
-        dll = self.fmu.dll
-        self.get = {}
-        self.set = {}
-        for vtype, (_, _, getter, setter) in _TYPES.items():
-            self.get[vtype] = _entry(dll, getter, _VALUE)
-            self.set[vtype] = _entry(dll, setter, _VALUE)
-        self.do_step = _entry(dll, "fmi2DoStep", _DO_STEP)
-        self.can_state = bool(md.coSimulation.canGetAndSetFMUstate)
-        if self.can_state:
-            self.get_state = _entry(dll, "fmi2GetFMUstate", _STATE)
-            self.set_state = _entry(dll, "fmi2SetFMUstate", _STATE)
-            self.free_state = _entry(dll, "fmi2FreeFMUstate", _STATE)
-
-    def error(self, function, status, t, detail=None):
-        if status >= 4:
-            self.fatal = True
-        elif status == 3:
-            self.errored = True
-        return MasterError(self.name, function, status, list(self.log)[-_LOG_REPORT:], t, detail)
-
-    def call(self, function, *args, t=None):
-        """Call an fmpy high-level method; turn its exception into MasterError."""
-        from fmpy.fmi1 import FMICallException
-
-        try:
-            return getattr(self.fmu, function)(*args)
-        except FMICallException as exc:
-            raise _Stop(self.error(exc.function, exc.status, t)) from None
-
-    def reuse(self, index, rc):
-        """Serve component ``rc`` of a new run (an instance from an InstanceCache)."""
-        self.index = index
-        self.rc = rc
-        self.log.clear()
-        self.initialized = False
-        self.errored = False
-
-    def release(self):
-        """Terminate and fmi2Reset the instance; True if it can serve another run."""
-        if self.fmu is None or self.fatal or self.errored or not self.instantiated:
-            return False
-        functions = self.fmu._functions
-        if self.initialized and functions["fmi2Terminate"](self.c) > 1:
-            return False
-        self.initialized = False
-        return functions["fmi2Reset"](self.c) <= 1
-
-    def close(self):
-        """Terminate and free the instance (not after fmi2Fatal)."""
-        if self.fmu is None:
-            return
-        if self.fatal:
-            _LEAKED.append((self.fmu, self.callbacks))
-            self.fmu = None
-            return
-        _LOG_SINKS.pop(self.env, None)
-        try:
-            if self.instantiated:
-                if self.initialized and not self.errored:
-                    self.fmu._functions["fmi2Terminate"](self.c)
-                self.fmu.fmi2FreeInstance(self.c)
-        finally:
-            self.instantiated = False
-            try:
-                self.fmu.freeLibrary()
-            finally:
-                self.fmu = None
-
-
-def _dedupe_sys_path(folder):
-    """pythonfmu puts the FMU's resources folder first on sys.path at every
-    instantiation; keep one entry per folder so repeated runs do not grow it."""
-    import sys
-
-    resources = str(Path(folder, "resources"))
-    while sys.path and sys.path[0] == resources and sys.path.count(resources) > 1:
-        del sys.path[0]
-
-
-class InstanceCache:
-    """FMU instances kept between calls of :func:`simulate`, reset instead of freed.
-
-    fmi2Instantiate loads the FMU's binary and, for a pythonfmu FMU, imports
-    its Python module; a caller that runs many short simulations of the same
-    FMUs (a sweep worker) passes one cache to every call. At the end of a run
-    each instance is terminated, reset with fmi2Reset and kept; the next run
-    of a component with the same FMU file (path, modification time, size),
-    the same component name and the same logging flag takes it instead of
-    instantiating. The run then sets its parameters as usual, so a reused
-    instance behaves as a new one. An instance that returned fmi2Error or
-    fmi2Fatal, or whose reset failed, is never kept.
-
-    Not thread-safe: one cache per thread. :meth:`close` (or leaving a
-    ``with`` block) frees the idle instances.
-    """
-
-    def __init__(self):
-        self._idle = {}
-
-    def __len__(self):
-        """Number of idle instances."""
-        return sum(len(v) for v in self._idle.values())
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-    @staticmethod
-    def _key(rc, log_on):
-        path = Path(rc.source).resolve()
-        st = path.stat()
-        return (str(path), st.st_mtime_ns, st.st_size, rc.name, bool(log_on))
-
-    def _take(self, rc, log_on):
-        idle = self._idle.get(self._key(rc, log_on))
-        return idle.pop() if idle else None
-
-    def _put(self, inst):
-        self._idle.setdefault(inst.cache_key, []).append(inst)
-
-    def close(self):
-        """Free every idle instance."""
-        idle, self._idle = self._idle, {}
-        for instances in idle.values():
-            for inst in instances:
-                inst.close()
-
-
-def _buffer(ctype, n):
-    return (ctype * max(n, 1))()
-
-
-def _vr_array(vrs):
-    return (ctypes.c_uint * max(len(vrs), 1))(*vrs)
-
-
 class _Run:
     """Everything prepared for one call of :func:`simulate`."""
 
@@ -633,86 +163,12 @@ class _Run:
 
     def _analyse(self):
         """Feedthrough graph, its topological order and the algebraic loops."""
-        rs = self.resolved
-        connected_inputs = {}
-        for rconn in rs.connections:
-            connected_inputs[(rconn.end.name, rconn.end_variable.name)] = rconn
-        # nodes: ('out'|'in', component, variable)
-        succ = {}
-        nodes = []
-
-        def add(node):
-            if node not in succ:
-                succ[node] = []
-                nodes.append(node)
-
-        for rconn in rs.connections:
-            src = ("out", rconn.start.name, rconn.start_variable.name)
-            dst = ("in", rconn.end.name, rconn.end_variable.name)
-            add(src)
-            add(dst)
-            succ[src].append(dst)
-        self.feedthrough = {}
-        for name, rc in rs.components.items():
-            for out in rc.outputs:
-                deps = [d for d in rc.dependencies(out) if (name, d) in connected_inputs]
-                self.feedthrough[(name, out.name)] = rc.dependencies(out)
-                onode = ("out", name, out.name)
-                for d in deps:
-                    inode = ("in", name, d)
-                    add(inode)
-                    add(onode)
-                    succ[inode].append(onode)
-        # Kahn's algorithm, ties in insertion order (stable)
-        indeg = {n: 0 for n in nodes}
-        for n in nodes:
-            for m in succ[n]:
-                indeg[m] += 1
-        order = []
-        ready = deque(n for n in nodes if indeg[n] == 0)
-        while ready:
-            n = ready.popleft()
-            order.append(n)
-            for m in succ[n]:
-                indeg[m] -= 1
-                if indeg[m] == 0:
-                    ready.append(m)
-        self.loops = []
-        if len(order) < len(nodes):
-            self.loops = _cycles(succ, [n for n in nodes if indeg[n] > 0])
-        rank = {n: i for i, n in enumerate(order)}
-        # output levels: 0 without connected feedthrough, else 1 + max level of its inputs' sources
-        level = {}
-        for n in order:
-            if n[0] == "out":
-                lv = 0
-                rc = rs.components[n[1]]
-                var = rc.variables[n[2]]
-                for d in rc.dependencies(var):
-                    rconn = connected_inputs.get((n[1], d))
-                    if rconn is not None:
-                        src = ("out", rconn.start.name, rconn.start_variable.name)
-                        lv = max(lv, level.get(src, 0) + 1)
-                level[n] = lv
-        self.connected_inputs = connected_inputs
-        self.transfer_level = [
-            level.get(("out", r.start.name, r.start_variable.name), 0) for r in rs.connections
-        ]
-        # gauss-seidel step order: components with an output that depends on no connected
-        # input first (insertion order), then by the topological rank of their first output
-        key = {}
-        big = len(order) + 1
-        for name, rc in rs.components.items():
-            outs = rc.outputs
-            if not outs:
-                key[name] = (2, 0, self.index[name])
-            elif any(not any((name, d) in connected_inputs for d in self.feedthrough[(name, v.name)])
-                     for v in outs):
-                key[name] = (0, 0, self.index[name])
-            else:
-                key[name] = (1, min(rank.get(("out", name, v.name), big) for v in outs),
-                             self.index[name])
-        self.step_order = sorted(self.names, key=key.__getitem__)
+        g = analyse(self.resolved)
+        self.feedthrough = g.feedthrough
+        self.loops = g.loops
+        self.connected_inputs = g.connected_inputs
+        self.transfer_level = g.transfer_level
+        self.step_order = g.step_order
 
     def _columns(self, outputs):
         rs = self.resolved
@@ -895,12 +351,6 @@ class _Run:
             % (tol, self.loop_max_iterations, t),
         )
 
-    def step_all(self, t, h):
-        for inst in self.instances:
-            st = inst.do_step(inst.c, t, h, 1)
-            if st > 1:
-                raise _Stop(inst.error("fmi2DoStep", st, t))
-
     # -- states for rollback -------------------------------------------------
 
     def save(self, t):
@@ -994,82 +444,6 @@ class _Transfer:
         self.svr_a = ctypes.addressof(svr)
         self.dvr_a = ctypes.addressof(dvr)
         self.buf_a = ctypes.addressof(buf)
-
-
-def _cycles(succ, nodes):
-    """One cycle per strongly connected component among ``nodes`` (Tarjan)."""
-    nodeset = set(nodes)
-    index = {}
-    low = {}
-    stack = []
-    on = set()
-    sccs = []
-    counter = [0]
-
-    def strong(v):
-        work = [(v, iter([m for m in succ[v] if m in nodeset]))]
-        index[v] = low[v] = counter[0]
-        counter[0] += 1
-        stack.append(v)
-        on.add(v)
-        while work:
-            node, it = work[-1]
-            advanced = False
-            for m in it:
-                if m not in index:
-                    index[m] = low[m] = counter[0]
-                    counter[0] += 1
-                    stack.append(m)
-                    on.add(m)
-                    work.append((m, iter([x for x in succ[m] if x in nodeset])))
-                    advanced = True
-                    break
-                if m in on:
-                    low[node] = min(low[node], index[m])
-            if advanced:
-                continue
-            work.pop()
-            if work:
-                low[work[-1][0]] = min(low[work[-1][0]], low[node])
-            if low[node] == index[node]:
-                comp = []
-                while True:
-                    w = stack.pop()
-                    on.discard(w)
-                    comp.append(w)
-                    if w == node:
-                        break
-                if len(comp) > 1 or node in succ[node]:
-                    sccs.append(comp)
-
-    for v in nodes:
-        if v not in index:
-            strong(v)
-    loops = []
-    for comp in sccs:
-        members = set(comp)
-        start = min(comp, key=nodes.index)
-        # shortest cycle through ``start`` inside its component (breadth first)
-        parent = {start: None}
-        queue = deque([start])
-        end = None
-        while queue and end is None:
-            node = queue.popleft()
-            for m in succ[node]:
-                if m == start:
-                    end = node
-                    break
-                if m in members and m not in parent:
-                    parent[m] = node
-                    queue.append(m)
-        path = []
-        node = end
-        while node is not None:
-            path.append(node)
-            node = parent[node]
-        path.reverse()
-        loops.append(["%s.%s" % (n[1], n[2]) for n in path])
-    return loops
 
 
 # ---------------------------------------------------------------------------

@@ -23,14 +23,22 @@ def fmus():
     return build_fmus()
 
 
-@pytest.fixture(scope="session")
-def test_fmus(tmp_path_factory):
-    """dict name -> Path of the small test FMUs of tests/fmus (built per session)."""
+def _load_testfmus():
     import importlib.util
     from pathlib import Path
 
     spec = importlib.util.spec_from_file_location(
         "cosim_testfmus", Path(__file__).parent / "fmus" / "testfmus.py")
-    testfmus = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(testfmus)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+#: tests/fmus/testfmus.py, the builder of the master's test FMUs
+testfmus = _load_testfmus()
+
+
+@pytest.fixture(scope="session")
+def test_fmus(tmp_path_factory):
+    """dict name -> Path of the small test FMUs of tests/fmus (built per session)."""
     return testfmus.build(tmp_path_factory.getbasetemp() / "cosim-test-fmus")

@@ -1,0 +1,186 @@
+"""The result of a co-simulation: the recorded columns, how the run ended, CSV files.
+
+A :class:`Result` is what :func:`moto_cosim.master.simulate` returns: a numpy
+structured array (``time`` then one field per recorded ``component.variable``),
+the documentation of every column (:class:`Column`), the status (one of
+:data:`moto_cosim.outcomes.MASTER_STATUSES`) and message, and the step
+statistics. :func:`write_csv` writes it in the style of the FMI cross-check
+files.
+"""
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from moto_cosim.files import atomic_file, write_atomic
+
+__all__ = ["Column", "Result", "write_csv"]
+
+
+@dataclass(frozen=True)
+class Column:
+    """Documentation of one result column.
+
+    Attributes
+    ----------
+    name : str
+        'component.variable' ('time' for the time column).
+    component, variable : str or None
+    unit : str
+        From the model description ('' when it has none); 's' for time.
+    description : str
+    causality : str
+    type : str
+        FMI type: 'Real', 'Integer', 'Enumeration' or 'Boolean'.
+    """
+
+    name: str
+    component: object
+    variable: object
+    unit: str
+    description: str
+    causality: str
+    type: str
+
+
+class Result:
+    """The outcome of :func:`simulate`.
+
+    Attributes
+    ----------
+    data : numpy structured array, shape (rows,)
+        Field ``'time'`` (s) first, then one field per recorded variable,
+        named 'component.variable' (float64, int32 or bool). One row at t0
+        and one at every accepted communication point up to the stop time
+        or the failure.
+    columns : dict
+        Field name -> :class:`Column` (unit, description, ...).
+    status : str
+        One of :data:`moto_cosim.outcomes.MASTER_STATUSES`.
+    message : str
+        What happened, in one line.
+    failure : MasterError or None
+        Component, function, status, time and log of a failure.
+    algorithm : str
+    step : float or None
+        The macro step h (None for an adaptive run).
+    accepted_steps, rejected_steps, forced_steps : int
+        Macro steps accepted, rejected by the error control, and accepted at
+        ``min_step`` despite the error (adaptive runs; otherwise
+        ``accepted_steps`` is the number of steps taken).
+    logs : dict
+        Component -> list of its log lines ('[STATUS] category: message').
+    """
+
+    def __init__(self, data, columns, status, message, algorithm, step, accepted_steps=0,
+                 rejected_steps=0, forced_steps=0, failure=None, logs=None):
+        self.data = data
+        self.columns = columns
+        self.status = status
+        self.message = message
+        self.algorithm = algorithm
+        self.step = step
+        self.accepted_steps = accepted_steps
+        self.rejected_steps = rejected_steps
+        self.forced_steps = forced_steps
+        self.failure = failure
+        self.logs = logs or {}
+
+    def __repr__(self):
+        return "<Result %s: %d rows, %d columns, %s>" % (
+            self.status, len(self.data), len(self.columns), self.message)
+
+    def __len__(self):
+        return len(self.data)
+
+    def __getitem__(self, name):
+        return self.data[name]
+
+    @property
+    def names(self):
+        """Field names, 'time' first."""
+        return list(self.data.dtype.names)
+
+    @property
+    def time(self):
+        """The time column, s."""
+        return self.data["time"]
+
+    @property
+    def ok(self):
+        """True when the run reached its stop time."""
+        return self.status == "completed"
+
+    def to_csv(self, path, columns=None, sidecar=True):
+        """Write the result as CSV (see :func:`write_csv`)."""
+        return write_csv(self, path, columns=columns, sidecar=sidecar)
+
+
+def write_csv(result, path, columns=None, sidecar=True):
+    """Write a result in the style of the FMI cross-check CSV files.
+
+    A header of quoted names (``"time","plant.beta",...``), then one line
+    per row: Real values with 17 significant digits (round trip), Integers
+    as integers, Booleans as 0/1. ``fmpy.util.read_csv`` reads it.
+    The file (and the sidecar) is written atomically: a temporary file in
+    the same folder, renamed over ``path`` when complete
+    (:func:`moto_cosim.files.atomic_file`).
+
+    Parameters
+    ----------
+    result : Result
+    path : str or Path
+    columns : list of str or None
+        Columns to write after 'time' (default: all).
+    sidecar : bool
+        Also write ``<path>.json`` with every column's unit and
+        description and the run's status, message and algorithm.
+
+    Returns
+    -------
+    Path
+    """
+    path = Path(path)
+    data = result.data
+    names = list(data.dtype.names)
+    if columns is not None:
+        unknown = [c for c in columns if c not in names]
+        if unknown:
+            raise ValueError("write_csv: no column %s in the result" % ", ".join(map(repr, unknown)))
+        names = ["time"] + [c for c in columns if c != "time"]
+    fmts = []
+    for n in names:
+        kind = data.dtype[n].kind
+        fmts.append("%.17g" if kind == "f" else "%d")
+    table = np.empty((len(data), len(names)), dtype=object)
+    for j, n in enumerate(names):
+        col = data[n]
+        table[:, j] = col.astype(np.int64) if col.dtype.kind == "b" else col
+    with atomic_file(path, "w", newline="\n") as f:
+        f.write(",".join('"%s"' % n for n in names) + "\n")
+        if len(data):
+            np.savetxt(f, table, fmt=fmts, delimiter=",")
+    if sidecar:
+        meta = {
+            "status": result.status,
+            "message": result.message,
+            "algorithm": result.algorithm,
+            "step": result.step,
+            "accepted_steps": result.accepted_steps,
+            "rejected_steps": result.rejected_steps,
+            "columns": {
+                n: {
+                    "unit": result.columns[n].unit,
+                    "description": result.columns[n].description,
+                    "component": result.columns[n].component,
+                    "variable": result.columns[n].variable,
+                    "causality": result.columns[n].causality,
+                    "type": result.columns[n].type,
+                }
+                for n in names
+            },
+        }
+        write_atomic(Path(str(path) + ".json"), json.dumps(meta, indent=1) + "\n")
+    return path

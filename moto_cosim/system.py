@@ -1,0 +1,617 @@
+"""The in-memory co-simulation system: components, connections, parameters, resolution.
+
+A :class:`System` is what the master (:mod:`moto_cosim.master`) runs: named
+components, each an FMI 2.0 co-simulation FMU with parameter values, the
+connections from outputs to inputs, and a default experiment
+(:class:`Experiment`: start, stop, macro step, coupling scheme). It is built
+in Python::
+
+    system = System("closed_loop")
+    system.add_component("plant", "build/fmu/MotorcyclePlant.fmu", {"alpha0": 0.1})
+    system.add_component("controller", "build/fmu/StateFeedbackController.fmu")
+    system.connect("plant.beta", "controller.beta")
+    system.connect("controller.u", "plant.u")
+
+or read from an SSP 1.0 file (:func:`moto_cosim.ssp.read_system`, which also
+writes it, :func:`moto_cosim.ssp.write_system`); this module knows nothing of
+the file format.
+
+Every error in a system -- a missing FMU file, an unknown connector, a
+connection that starts at an input or ends at an output, an input fed twice,
+a type mismatch, a duplicate component name, an unknown or unsettable
+parameter -- is found by :meth:`System.resolve` before anything runs, and
+reported in one :class:`moto_cosim.errors.SystemDefinitionError` (a
+``ValueError``) whose problems each name the component and the connector.
+The resolution (:class:`ResolvedSystem`) reads the FMUs' model descriptions
+(:func:`model_description`, cached per file version).
+"""
+
+import math
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from moto_cosim.errors import Problem, SystemDefinitionError
+
+__all__ = [
+    "System",
+    "Component",
+    "Connection",
+    "Experiment",
+    "Problem",
+    "SystemDefinitionError",
+    "ResolvedSystem",
+    "ResolvedComponent",
+    "ResolvedConnection",
+    "model_description",
+]
+
+#: Causalities whose values a system may set before initialization.
+_SETTABLE = ("parameter", "input")
+
+#: FMI 2.0 variable types and their SSP connector type names.
+_SSC_TYPE = {
+    "Real": "Real",
+    "Integer": "Integer",
+    "Enumeration": "Integer",
+    "Boolean": "Boolean",
+    "String": "String",
+}
+
+
+# ---------------------------------------------------------------------------
+# model descriptions, cached per file version
+
+_MD_CACHE = {}
+_MD_LOCK = threading.Lock()
+
+
+def model_description(path):
+    """Read (and cache) the model description of an FMU.
+
+    The cache key is the absolute path with its modification time and size,
+    so a rebuilt FMU is read again.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.fmu`` file.
+
+    Returns
+    -------
+    fmpy.model_description.ModelDescription
+    """
+    from fmpy import read_model_description
+
+    path = Path(path).resolve()
+    st = path.stat()
+    key = (str(path), st.st_mtime_ns, st.st_size)
+    with _MD_LOCK:
+        md = _MD_CACHE.get(key)
+    if md is None:
+        md = read_model_description(str(path))
+        with _MD_LOCK:
+            _MD_CACHE[key] = md
+    return md
+
+
+# ---------------------------------------------------------------------------
+# the system
+
+
+@dataclass
+class Experiment:
+    """Default experiment of a system.
+
+    Attributes
+    ----------
+    start_time : float
+        t0, s.
+    stop_time : float or None
+        End time, s.
+    step : float or None
+        Macro (communication) step h, s.
+    algorithm : str or None
+        Coupling scheme the system is meant to run with
+        (see :data:`moto_cosim.master.ALGORITHMS`).
+    """
+
+    start_time: float = 0.0
+    stop_time: object = None
+    step: object = None
+    algorithm: object = None
+
+    def __post_init__(self):
+        self.start_time = _finite_time("start_time", self.start_time)
+        if self.stop_time is not None:
+            self.stop_time = _finite_time("stop_time", self.stop_time)
+            if not self.stop_time > self.start_time:
+                raise SystemDefinitionError(
+                    "experiment stop_time %r must be greater than start_time %r"
+                    % (self.stop_time, self.start_time)
+                )
+        if self.step is not None:
+            self.step = _finite_time("step", self.step)
+            if not self.step > 0.0:
+                raise SystemDefinitionError(
+                    "experiment step must be > 0, got %r" % self.step
+                )
+        if self.algorithm is not None and not isinstance(self.algorithm, str):
+            raise SystemDefinitionError(
+                "experiment algorithm must be a string, got %r" % (self.algorithm,)
+            )
+
+
+def _finite_time(name, value):
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise SystemDefinitionError(
+            "experiment %s must be a number of seconds, got %r" % (name, value)
+        ) from None
+    if not math.isfinite(value):
+        raise SystemDefinitionError("experiment %s must be finite, got %r" % (name, value))
+    return value
+
+
+@dataclass
+class Component:
+    """An FMU instance of a system.
+
+    Attributes
+    ----------
+    name : str
+        Instance name, unique in the system, without '.'.
+    source : Path
+        The ``.fmu`` file (absolute).
+    parameters : dict
+        Variable name -> value set before initialization (overrides the
+        FMU's start value): float, int, bool or str by the variable's type.
+    connectors : dict or None
+        Connector name -> (kind, type) as declared in an SSP file (None when
+        built in Python); checked against the FMU.
+    parameter_types : dict or None
+        Parameter name -> SSP type ('Real', 'Integer', ...) as given in an
+        SSP parameter set; checked against the FMU.
+    """
+
+    name: str
+    source: Path
+    parameters: dict = field(default_factory=dict)
+    connectors: object = None
+    parameter_types: object = None
+
+
+@dataclass(frozen=True)
+class Connection:
+    """A connection from ``start_component.start_connector`` (an output) to
+    ``end_component.end_connector`` (an input)."""
+
+    start_component: str
+    start_connector: str
+    end_component: str
+    end_connector: str
+
+    @property
+    def start(self):
+        """``'component.connector'`` of the source."""
+        return "%s.%s" % (self.start_component, self.start_connector)
+
+    @property
+    def end(self):
+        """``'component.connector'`` of the destination."""
+        return "%s.%s" % (self.end_component, self.end_connector)
+
+    def __str__(self):
+        return "%s -> %s" % (self.start, self.end)
+
+
+def _split(name, what):
+    if not isinstance(name, str) or "." not in name:
+        raise SystemDefinitionError(
+            "%s %r must be written 'component.variable'" % (what, name)
+        )
+    component, variable = name.split(".", 1)
+    if not component or not variable:
+        raise SystemDefinitionError(
+            "%s %r must be written 'component.variable'" % (what, name)
+        )
+    return component, variable
+
+
+class System:
+    """A co-simulation system: components, connections, parameters, experiment.
+
+    Parameters
+    ----------
+    name : str
+        Name of the system (the SSD's name).
+    experiment : Experiment or None
+        Default experiment; ``Experiment()`` (t0 = 0, no stop, no step) if
+        None.
+
+    Attributes
+    ----------
+    components : dict
+        Name -> :class:`Component`, in the order they were added.
+    connections : list of Connection
+    experiment : Experiment
+    """
+
+    def __init__(self, name="system", experiment=None):
+        if not isinstance(name, str) or not name:
+            raise SystemDefinitionError("system name must be a non-empty string, got %r" % (name,))
+        self.name = name
+        self.components = {}
+        self.connections = []
+        self.experiment = Experiment() if experiment is None else experiment
+        self.source = None
+
+    def __repr__(self):
+        return "System(%r, components=%r, connections=%d)" % (
+            self.name,
+            list(self.components),
+            len(self.connections),
+        )
+
+    @property
+    def parameters(self):
+        """Every parameter value, as a new dict 'component.variable' -> value."""
+        return {"%s.%s" % (c.name, k): v for c in self.components.values()
+                for k, v in c.parameters.items()}
+
+    def add_component(self, name, fmu_path, parameters=None):
+        """Add an FMU instance.
+
+        Parameters
+        ----------
+        name : str
+            Instance name: non-empty, unique in the system, without '.'.
+        fmu_path : str or Path
+            The ``.fmu`` file (checked by :meth:`resolve`).
+        parameters : dict or None
+            Variable name -> value, set before initialization.
+
+        Returns
+        -------
+        Component
+
+        Raises
+        ------
+        SystemDefinitionError
+            For a duplicate or malformed name.
+        """
+        if not isinstance(name, str) or not name or "." in name or name != name.strip():
+            raise SystemDefinitionError(
+                Problem(name, None, "component name %r must be a non-empty string "
+                        "without '.' or surrounding blanks" % (name,))
+            )
+        if name in self.components:
+            raise SystemDefinitionError(
+                Problem(name, None, "duplicate component name %r" % name)
+            )
+        component = Component(name, Path(fmu_path).absolute(), dict(parameters or {}))
+        self.components[name] = component
+        return component
+
+    def connect(self, start, end):
+        """Connect output ``start`` to input ``end`` ('component.variable').
+
+        Returns
+        -------
+        Connection
+        """
+        connection = Connection(*_split(start, "connection start"), *_split(end, "connection end"))
+        self.connections.append(connection)
+        return connection
+
+    def set_parameter(self, name, value):
+        """Set parameter ``name`` ('component.variable') to ``value``."""
+        component, variable = _split(name, "parameter")
+        if component not in self.components:
+            raise SystemDefinitionError(
+                Problem(component, variable, "parameter %r: no component named %r"
+                        % (name, component))
+            )
+        self.components[component].parameters[variable] = value
+
+    def copy(self):
+        """A copy whose components, parameters and connections can be changed freely."""
+        other = System(self.name, Experiment(**vars(self.experiment)))
+        for c in self.components.values():
+            other.components[c.name] = Component(
+                c.name, c.source, dict(c.parameters),
+                None if c.connectors is None else dict(c.connectors),
+                None if c.parameter_types is None else dict(c.parameter_types),
+            )
+        other.connections = list(self.connections)
+        other.source = self.source
+        return other
+
+    def resolve(self, parameters=None):
+        """Check the system against its FMUs' model descriptions.
+
+        Parameters
+        ----------
+        parameters : dict or None
+            Extra 'component.variable' -> value overrides (the system is not
+            changed).
+
+        Returns
+        -------
+        ResolvedSystem
+
+        Raises
+        ------
+        SystemDefinitionError
+            Listing every problem found, each naming component and connector.
+        """
+        return _resolve(self, parameters or {})
+
+
+# ---------------------------------------------------------------------------
+# resolution against the model descriptions
+
+
+@dataclass
+class ResolvedComponent:
+    """A component with its model description (see :meth:`System.resolve`).
+
+    Attributes
+    ----------
+    name : str
+    source : Path
+    md : fmpy.model_description.ModelDescription
+    variables : dict
+        Name -> fmpy ModelVariable.
+    parameters : list of (ModelVariable, value)
+        Values converted to the variable's type, in model-description order.
+    """
+
+    name: str
+    source: Path
+    md: object
+    variables: dict
+    parameters: list
+
+    @property
+    def inputs(self):
+        """Input variables, in model-description order."""
+        return [v for v in self.md.modelVariables if v.causality == "input"]
+
+    @property
+    def outputs(self):
+        """Output variables, in model-description order."""
+        return [v for v in self.md.modelVariables if v.causality == "output"]
+
+    def dependencies(self, output):
+        """Names of the inputs ``output`` depends on directly.
+
+        From the model description's ModelStructure; an output listed
+        without ``dependencies`` (or not listed) depends on every input.
+        """
+        inputs = [v.name for v in self.inputs]
+        for unknown in self.md.outputs:
+            if unknown.variable is output or unknown.variable.name == output.name:
+                if unknown.dependencies is None:
+                    return inputs
+                return [d.name for d in unknown.dependencies if d.causality == "input"]
+        return inputs
+
+
+@dataclass
+class ResolvedConnection:
+    """A connection with both ends' variables."""
+
+    connection: Connection
+    start: ResolvedComponent
+    start_variable: object
+    end: ResolvedComponent
+    end_variable: object
+
+
+@dataclass
+class ResolvedSystem:
+    """A system checked against its FMUs (what the master runs)."""
+
+    system: System
+    components: dict
+    connections: list
+
+
+def _type_of(variable):
+    return "Integer" if variable.type == "Enumeration" else variable.type
+
+
+def _convert(variable, value):
+    """Convert ``value`` to the Python type of FMI ``variable``; raise ValueError."""
+    vtype = variable.type
+    if vtype == "Real":
+        if isinstance(value, bool):
+            raise ValueError("a Real parameter takes a number, not a bool")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ValueError("a Real parameter must be finite")
+        return value
+    if vtype in ("Integer", "Enumeration"):
+        if isinstance(value, str):
+            value = value.strip()
+            number = int(value)
+        elif isinstance(value, bool):
+            raise ValueError("an Integer parameter takes an integer, not a bool")
+        else:
+            number = int(value)
+            if number != value:
+                raise ValueError("%r is not an integer" % (value,))
+        if not -(2 ** 31) <= number < 2 ** 31:
+            raise ValueError("%r is outside the 32-bit range of fmi2Integer" % number)
+        return number
+    if vtype == "Boolean":
+        if isinstance(value, str):
+            text = value.strip().lower()
+            if text in ("true", "1"):
+                return True
+            if text in ("false", "0"):
+                return False
+            raise ValueError("%r is not a Boolean (true/false/1/0)" % value)
+        if isinstance(value, (bool, int)) and value in (0, 1):
+            return bool(value)
+        try:
+            import numpy as np
+
+            if isinstance(value, np.bool_):
+                return bool(value)
+        except ImportError:  # pragma: no cover - numpy is a dependency
+            pass
+        raise ValueError("%r is not a Boolean" % (value,))
+    if vtype == "String":
+        if not isinstance(value, str):
+            raise ValueError("a String parameter takes a str, got %r" % (value,))
+        return value
+    raise ValueError("variables of type %s cannot be set" % vtype)
+
+
+def _resolve(system, overrides):
+    problems = []
+    components = {}
+    for name, comp in system.components.items():
+        if comp.source is None or not Path(comp.source).is_file():
+            problems.append(Problem(name, None, "component %r: FMU file %s does not exist"
+                                    % (name, comp.source)))
+            continue
+        try:
+            md = model_description(comp.source)
+        except Exception as exc:  # fmpy raises plain Exception / ValidationError
+            problems.append(Problem(name, None, "component %r: cannot read the model "
+                                    "description of %s: %s" % (name, comp.source, exc)))
+            continue
+        if md.fmiVersion != "2.0":
+            problems.append(Problem(name, None, "component %r: %s is FMI %s; only FMI 2.0 "
+                                    "is supported" % (name, comp.source, md.fmiVersion)))
+            continue
+        if md.coSimulation is None:
+            problems.append(Problem(name, None, "component %r: %s has no Co-Simulation "
+                                    "interface" % (name, comp.source)))
+            continue
+        variables = {v.name: v for v in md.modelVariables}
+        components[name] = ResolvedComponent(name, Path(comp.source), md, variables, [])
+
+        # connectors declared in an SSP file must exist in the FMU, same kind and type
+        for cname, (kind, ctype) in (comp.connectors or {}).items():
+            var = variables.get(cname)
+            if var is None:
+                problems.append(Problem(name, cname, "component %r: unknown connector %r "
+                                        "(the FMU %s has no such variable)"
+                                        % (name, cname, comp.source.name)))
+                continue
+            if kind is not None and kind != var.causality:
+                problems.append(Problem(name, cname, "component %r: connector %r is declared "
+                                        "%r but the FMU variable has causality %r"
+                                        % (name, cname, kind, var.causality)))
+            if ctype is not None and ctype != _SSC_TYPE.get(var.type):
+                problems.append(Problem(name, cname, "component %r: connector %r is declared "
+                                        "%s but the FMU variable is %s (type mismatch)"
+                                        % (name, cname, ctype, var.type)))
+
+    # parameters (system values, then call overrides)
+    merged = {name: dict(comp.parameters) for name, comp in system.components.items()}
+    for key, value in overrides.items():
+        try:
+            cname, vname = _split(key, "parameter")
+        except SystemDefinitionError as exc:
+            problems.append(Problem(None, key, str(exc)))
+            continue
+        if cname not in system.components:
+            problems.append(Problem(cname, vname, "parameter %r: no component named %r"
+                                    % (key, cname)))
+            continue
+        merged[cname][vname] = value
+    for cname, values in merged.items():
+        rc = components.get(cname)
+        if rc is None:
+            continue
+        declared_types = system.components[cname].parameter_types or {}
+        for vname, value in values.items():
+            var = rc.variables.get(vname)
+            if var is None:
+                problems.append(Problem(cname, vname, "component %r has no parameter %r"
+                                        % (cname, vname)))
+                continue
+            ptype = declared_types.get(vname)
+            if ptype is not None and ptype != _SSC_TYPE.get(var.type):
+                problems.append(Problem(cname, vname, "component %r: parameter %r is given "
+                                        "as %s but the FMU variable is %s (type mismatch)"
+                                        % (cname, vname, ptype, var.type)))
+                continue
+            if var.causality not in _SETTABLE or var.variability == "constant":
+                problems.append(Problem(cname, vname, "component %r: %r is a %s %s variable "
+                                        "and cannot be set as a parameter"
+                                        % (cname, vname, var.variability or "", var.causality)))
+                continue
+            try:
+                converted = _convert(var, value)
+            except (TypeError, ValueError) as exc:
+                problems.append(Problem(cname, vname, "component %r: parameter %r (%s): bad "
+                                        "value %r: %s" % (cname, vname, var.type, value, exc)))
+                continue
+            rc.parameters.append((var, converted))
+        order = {v.name: i for i, v in enumerate(rc.md.modelVariables)}
+        rc.parameters.sort(key=lambda p: order[p[0].name])
+
+    # connections
+    resolved = []
+    fed = {}
+    for conn in system.connections:
+        ends = []
+        for role, cname, vname in (
+            ("from", conn.start_component, conn.start_connector),
+            ("to", conn.end_component, conn.end_connector),
+        ):
+            if cname not in system.components:
+                problems.append(Problem(cname, vname, "connection %s: unknown component %r"
+                                        % (conn, cname)))
+                ends.append(None)
+                continue
+            rc = components.get(cname)
+            if rc is None:  # its FMU is already reported
+                ends.append(None)
+                continue
+            var = rc.variables.get(vname)
+            declared = system.components[cname].connectors
+            if var is None or (declared is not None and vname not in declared):
+                problems.append(Problem(cname, vname, "connection %s: unknown connector %r "
+                                        "of component %r" % (conn, vname, cname)))
+                ends.append(None)
+                continue
+            if role == "from" and var.causality != "output":
+                problems.append(Problem(cname, vname, "connection %s: it starts at %s, an %s of "
+                                        "component %r; a connection must start at an output"
+                                        % (conn, conn.start, var.causality, cname)))
+                ends.append(None)
+                continue
+            if role == "to" and var.causality != "input":
+                problems.append(Problem(cname, vname, "connection %s: it ends at %s, an %s of "
+                                        "component %r; a connection must end at an input"
+                                        % (conn, conn.end, var.causality, cname)))
+                ends.append(None)
+                continue
+            ends.append((rc, var))
+        if None in ends:
+            continue
+        (src, svar), (dst, dvar) = ends
+        if _type_of(svar) != _type_of(dvar):
+            problems.append(Problem(dst.name, dvar.name, "connection %s: type mismatch, %s is "
+                                    "%s but %s is %s"
+                                    % (conn, conn.start, svar.type, conn.end, dvar.type)))
+            continue
+        fed.setdefault(conn.end, []).append(conn)
+        resolved.append(ResolvedConnection(conn, src, svar, dst, dvar))
+    for end, conns in fed.items():
+        if len(conns) > 1:
+            cname, vname = _split(end, "input")
+            problems.append(Problem(cname, vname, "input %s of component %r is fed %d times: "
+                                    "from %s" % (end, cname, len(conns),
+                                                 ", ".join(c.start for c in conns))))
+    if problems:
+        raise SystemDefinitionError(problems, source=system.source)
+    return ResolvedSystem(system, components, resolved)
