@@ -38,18 +38,8 @@ from .outcomes import (
     run_outcome,
     settling_time,
 )
-from .scenarios import (
-    Scenario,
-    check_grid,
-    effective_parameters,
-    fmu_files,
-    get_scenario,
-    parse_overrides,
-    reference_setup,
-    to_system,
-    validate_overrides,
-    _gains,
-)
+from .overrides import effective_parameters, parse_overrides, reference_setup, validate_overrides
+from .scenarios import Scenario, _gains, check_grid, fmu_files, get_scenario, to_system
 
 # master (fmpy), reference (scipy), ssp and plots (matplotlib) are imported
 # where they are needed.

@@ -62,8 +62,6 @@ the end the rows are written sorted by ``id`` to ``NAME.csv``, with a summary
 The columns of ``NAME.csv`` and their units are :data:`COLUMNS`.
 """
 
-import csv
-import io
 import json
 import math
 import os
@@ -74,8 +72,20 @@ from pathlib import Path
 
 from . import loops, model
 from .errors import SweepError
-from .files import atomic_file, write_atomic
-from .outcomes import SWEEP_OUTCOMES, SWEEP_RULES, rules_text, sweep_outcome
+from .files import write_atomic
+from .outcomes import SWEEP_OUTCOMES, sweep_outcome
+from .sweep_exec import _batches, _default_workers, _run_dask, _run_serial, start_local_cluster
+from .sweep_files import (
+    _FORMAT,
+    COLUMNS,
+    _csv_text,
+    _differences,
+    _PartialFile,
+    _read_identity,
+    plot_sweep,
+    read_rows,
+    summarize,
+)
 
 __all__ = [
     "CONTROLLERS",
@@ -102,34 +112,6 @@ CONTROLLERS = ("state-feedback", "observer", "hinf", "forwarding")
 ENGINES = ("cosim", "monolithic", "continuous")
 #: The outcomes of a point (:data:`moto_cosim.outcomes.SWEEP_OUTCOMES`).
 OUTCOMES = SWEEP_OUTCOMES
-
-#: (column, unit, meaning) of the rows of ``NAME.csv``.
-COLUMNS = (
-    ("id", "", "row number: controller index * number of points + point"),
-    ("controller", "", "one of CONTROLLERS"),
-    ("point", "", "index of the initial state in the point set"),
-    ("beta0", "rad", "initial yaw angle"),
-    ("psi_beta0", "1/m", "initial path curvature"),
-    ("alpha0", "rad", "initial roll angle"),
-    ("psi_alpha0", "rad/s", "initial roll rate"),
-    ("outcome", "", "one of OUTCOMES"),
-    ("t_end", "s", "time of the last state: the stop time, or (cosim) the last accepted "
-     "communication point before the discarded step, (references) the time at which the "
-     "fall or divergence was seen"),
-    ("beta", "rad", "yaw angle at t_end"),
-    ("psi_beta", "1/m", "path curvature at t_end"),
-    ("alpha", "rad", "roll angle at t_end"),
-    ("psi_alpha", "rad/s", "roll rate at t_end"),
-    ("max_abs_alpha", "rad", "largest |alpha| on the run"),
-    ("max_abs_u", "1/(m s)", "largest |u| applied on the run"),
-    ("wall_s", "s", "wall time of the run on its worker"),
-    ("message", "", "why the run ended early (empty if it reached t_stop)"),
-)
-_FIELDS = tuple(c[0] for c in COLUMNS)
-_INT_FIELDS = ("id", "point")
-_STR_FIELDS = ("controller", "outcome", "message")
-_FORMAT = 1  # version of the partial-file header
-
 
 # --------------------------------------------------------------------------
 # points
@@ -678,124 +660,6 @@ def _worker_check(paths):
 
 
 # --------------------------------------------------------------------------
-# rows on disk
-
-
-def _cell(value):
-    if isinstance(value, float):
-        return repr(value)  # round-trips exactly
-    return " ".join(str(value).split())  # one line per row, always
-
-
-def _typed(raw):
-    row = {}
-    for name in _FIELDS:
-        text = raw[name]
-        if name in _INT_FIELDS:
-            row[name] = int(text)
-        elif name in _STR_FIELDS:
-            row[name] = text
-        else:
-            row[name] = float(text)
-    if row["outcome"] not in OUTCOMES:
-        raise ValueError("unknown outcome %r" % row["outcome"])
-    return row
-
-
-def _header_line(identity):
-    return "# moto_cosim sweep " + json.dumps(identity, sort_keys=True) + "\n"
-
-
-def _csv_text(rows, header=False):
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    if header:
-        writer.writerow(_FIELDS)
-    for row in rows:
-        writer.writerow([_cell(row[name]) for name in _FIELDS])
-    return buf.getvalue()
-
-
-def read_rows(path, strict=True):
-    """Read the rows of a sweep CSV (``NAME.csv`` or ``NAME.csv.partial``).
-
-    Parameters
-    ----------
-    path : str or Path
-        The file.
-    strict : bool
-        If False, skip rows that do not parse (a line cut by an interrupted
-        write) instead of raising.
-
-    Returns
-    -------
-    list of dict
-        One dict per row, keys :data:`COLUMNS` with ints, floats and strs.
-
-    Raises
-    ------
-    SweepError
-        For a file without the expected header, or (``strict``) a bad row.
-    """
-    path = Path(path)
-    with open(path, newline="") as f:
-        lines = f.read().split("\n")
-    if lines and lines[0].startswith("#"):
-        lines = lines[1:]
-    reader = csv.reader(lines)
-    header = next(reader, None)
-    if header is None or tuple(header) != _FIELDS:
-        raise SweepError("%s is not a sweep table: its header is %r" % (path, header))
-    rows = []
-    for number, cells in enumerate(reader, start=2):
-        if not cells:
-            continue
-        try:
-            if len(cells) != len(_FIELDS):
-                raise ValueError("%d cells instead of %d" % (len(cells), len(_FIELDS)))
-            rows.append(_typed(dict(zip(_FIELDS, cells))))
-        except ValueError as exc:
-            if strict:
-                raise SweepError("%s line %d: %s" % (path, number, exc)) from None
-    return rows
-
-
-def _read_identity(path):
-    with open(path) as f:
-        first = f.readline()
-    prefix = "# moto_cosim sweep "
-    if not first.startswith(prefix):
-        raise SweepError("%s has no sweep header line; delete it to start over" % path)
-    try:
-        return json.loads(first[len(prefix):])
-    except ValueError:
-        raise SweepError("%s has a damaged header line; delete it to start over" % path) from None
-
-
-def _differences(old, new):
-    keys = sorted(set(old) | set(new))
-    return [k for k in keys if old.get(k) != new.get(k)]
-
-
-class _PartialFile:
-    """Append-only row stream: header line, CSV header, rows; fsync per batch."""
-
-    def __init__(self, path, identity, rows=()):
-        with atomic_file(path, "w", newline="") as f:
-            f.write(_header_line(identity))
-            f.write(_csv_text(rows, header=True))
-        self._file = open(path, "a", newline="")
-
-    def append(self, rows):
-        self._file.write(_csv_text(rows))
-        self._file.flush()
-        os.fsync(self._file.fileno())
-
-    def close(self):
-        self._file.close()
-
-
-# --------------------------------------------------------------------------
 # running a sweep
 
 
@@ -841,13 +705,6 @@ def _digest(identity):
     return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()
 
 
-def _default_workers():
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
-
-
 def make_worker_config(spec):
     """Everything a worker needs to run the points of ``spec``, JSON-able.
 
@@ -884,109 +741,6 @@ def make_worker_config(spec):
     stamp["fmu_mtimes"] = {n: os.stat(p).st_mtime_ns for n, p in config["fmus"].items()}
     config["key"] = json.dumps(stamp, sort_keys=True)
     return config
-
-
-def _batches(tasks, workers, batch_size):
-    if batch_size is None:  # about 16 batches per worker, at most 16 points each
-        batch_size = max(1, min(16, math.ceil(len(tasks) / (16 * max(1, workers)))))
-    # tasks are ordered by controller: a batch mostly uses one loaded system
-    out = []
-    for i in range(0, len(tasks), batch_size):
-        out.append(tasks[i:i + batch_size])
-    return out
-
-
-def _run_serial(config, batches, sink):
-    for batch in batches:
-        sink(_run_batch(config, batch))
-
-
-def start_local_cluster(workers=None):
-    """Start the Dask cluster of a sweep on this machine.
-
-    A ``LocalCluster`` of ``workers`` worker processes (default: one per
-    core) with one thread each, on the loopback interface, the dashboard on
-    a free loopback port, logs below ERROR silenced.
-
-    The worker processes start with a copy of this process's ``sys.path``.
-    A pythonfmu FMU instantiated in this process has put its ``resources/``
-    folder -- with a minimal embedded ``moto_cosim`` (model, signals) -- in
-    front of it, where the workers would find that package instead of this
-    one; the folder of this package is put first while they start.
-
-    Parameters
-    ----------
-    workers : int or None
-        Number of worker processes (>= 1).
-
-    Returns
-    -------
-    distributed.LocalCluster
-        Close it (or use it in a ``with`` block) when done.
-    """
-    import logging
-
-    from dask.distributed import LocalCluster
-
-    if workers is None:
-        workers = _default_workers()
-    if isinstance(workers, bool) or int(workers) != workers or workers < 1:
-        raise SweepError("workers must be a whole number >= 1, got %r" % (workers,))
-    root = str(Path(__file__).resolve().parent.parent)
-    sys.path.insert(0, root)
-    try:
-        return LocalCluster(
-            n_workers=int(workers),
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address="127.0.0.1:0",
-            silence_logs=logging.ERROR,
-        )
-    finally:
-        sys.path.remove(root)
-
-
-def _run_dask(config, batches, sink, workers, scheduler):
-    from dask.distributed import Client, as_completed
-
-    cluster = None
-    if scheduler is None:
-        cluster = start_local_cluster(workers)
-        client = Client(cluster)
-    else:
-        try:
-            client = Client(scheduler, timeout=30)
-        except (OSError, ValueError, TypeError) as exc:
-            raise SweepError("cannot reach the Dask scheduler %r: %s" % (scheduler, exc)) from None
-    futures = []
-    try:
-        n_workers = len(client.scheduler_info()["workers"])
-        if n_workers == 0:
-            client.wait_for_workers(1, timeout=60)
-            n_workers = len(client.scheduler_info()["workers"])
-        try:
-            checks = client.run(_worker_check, list(config["fmus"].values()))
-        except Exception as exc:  # the worker cannot unpickle moto_cosim.sweep
-            raise SweepError(
-                "the Dask workers cannot run moto_cosim.sweep (is moto_cosim installed "
-                "where they run?): %s" % exc
-            ) from None
-        problems = {w: m for w, m in checks.items() if m}
-        if problems:
-            worker, message = next(iter(problems.items()))
-            raise SweepError("worker %s: %s" % (worker, message))
-        shared = client.scatter(config, broadcast=True)
-        futures = client.map(_run_batch, [shared] * len(batches), batches, pure=False)
-        for future, rows in as_completed(futures, with_results=True):
-            sink(rows)
-        return n_workers
-    finally:
-        if futures:
-            client.cancel(futures)
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 def run_sweep(
@@ -1140,91 +894,3 @@ def run_sweep(
         png_path=png_path, computed=computed[0], reused=len(rows) - computed[0],
         wall_s=wall, workers=n_workers,
     )
-
-
-# --------------------------------------------------------------------------
-# summary and maps
-
-
-def summarize(rows, spec):
-    """The JSON summary of a sweep: counts and converged fraction per controller.
-
-    Parameters
-    ----------
-    rows : list of dict
-        Rows of the sweep (:data:`COLUMNS`).
-    spec : SweepSpec
-        The sweep they belong to.
-
-    Returns
-    -------
-    dict
-        ``name``, ``engine``, ``stop_s``, ``step_s``, ``substeps``, ``tol``,
-        ``points``, ``rows``, ``complete``, ``axes`` (range of each initial
-        state entry), ``classification`` (the rules), ``controllers``
-        ({controller: {points, counts {outcome: n}, converged_fraction}}),
-        ``converged_fraction`` ({controller: fraction in [0, 1]}) and
-        ``columns`` ({column: unit}).
-    """
-    per = {}
-    for c in spec.controllers:
-        mine = [r for r in rows if r["controller"] == c]
-        counts = {o: sum(1 for r in mine if r["outcome"] == o) for o in OUTCOMES}
-        per[c] = {
-            "points": len(mine),
-            "counts": counts,
-            "converged_fraction": counts["converged"] / len(mine) if mine else None,
-        }
-    axes = {}
-    for i, (key, scale) in enumerate(
-        (("beta0_rad", 1.0), ("psi_beta0_1/m", 1.0), ("alpha0_deg", 180.0 / math.pi),
-         ("psi_alpha0_rad/s", 1.0))
-    ):
-        values = sorted({p[i] for p in spec.points})
-        axes[key] = {
-            "min": values[0] * scale,
-            "max": values[-1] * scale,
-            "distinct": len(values),
-        }
-    return {
-        "name": spec.name,
-        "engine": spec.engine,
-        "plant": "reduced (2.2), no disturbance",
-        "stop_s": spec.stop,
-        "step_s": spec.step,
-        "substeps": spec.substeps,
-        "tol": spec.tol,
-        "sampling": "grid" if spec.grid else "random",
-        "points": len(spec.points),
-        "rows": len(rows),
-        "complete": len(rows) == spec.n_rows,
-        "axes": axes,
-        "classification": rules_text(SWEEP_RULES),
-        "controllers": per,
-        "converged_fraction": {c: per[c]["converged_fraction"] for c in spec.controllers},
-        "columns": {name: unit for name, unit, _ in COLUMNS},
-    }
-
-
-def plot_sweep(rows, path, spec):
-    """Draw one map per controller in the alpha0 x psi_alpha0 plane.
-
-    See :func:`moto_cosim.plots.plot_sweep` (the figure is drawn there).
-
-    Parameters
-    ----------
-    rows : list of dict
-        Rows of the sweep.
-    path : str or Path
-        The PNG file to write.
-    spec : SweepSpec
-        The sweep (controllers, name, engine, times).
-
-    Returns
-    -------
-    Path
-        ``path``.
-    """
-    from . import plots
-
-    return plots.plot_sweep(rows, path, spec)

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from moto_cosim import model, runs, scenarios
+from moto_cosim import model, overrides, runs, scenarios
 from moto_cosim.runs import (
     Trajectory,
     compare_trajectories,
@@ -144,7 +144,7 @@ def test_gains_come_from_the_design():
 
 
 def test_parse_overrides():
-    assert scenarios.parse_overrides(["controller.K1=-10", "plant.alpha0=0.5",
+    assert overrides.parse_overrides(["controller.K1=-10", "plant.alpha0=0.5",
                                       "controller.K1=3"]) == {
         "controller": {"K1": 3.0}, "plant": {"alpha0": 0.5}}
 
@@ -161,13 +161,13 @@ def test_parse_overrides():
 )
 def test_parse_overrides_errors(item, message):
     with pytest.raises(ScenarioError, match=message):
-        scenarios.parse_overrides([item])
+        overrides.parse_overrides([item])
 
 
 def test_reference_setup_maps_overrides():
     ov = {"plant": {"alpha0": 0.2, "v": 8.0, "substeps": 2},
           "controller": {"K1": -12.0, "u_max": 5.0}}
-    setup = scenarios.reference_setup("ch5-case2-linear", ov)
+    setup = overrides.reference_setup("ch5-case2-linear", ov)
     assert setup.note == ""
     assert setup.x0[2] == 0.2 and setup.x0[0] == pytest.approx(5 * DEG)
     assert setup.loop.params.v == 8.0
@@ -181,16 +181,16 @@ def test_fall_threshold_is_the_references():
     assert scenarios.FALL_THRESHOLD == reference.FALL_THRESHOLD
     assert scenarios.component_parameters("ch4-case4")["plant"]["fall_angle"] == (
         reference.FALL_THRESHOLD)
-    setup = scenarios.reference_setup("ch4-case4", {"plant": {"fall_angle": 1.0}})
+    setup = overrides.reference_setup("ch4-case4", {"plant": {"fall_angle": 1.0}})
     assert setup.loop is None and "plant.fall_angle = 1.0 differs" in setup.note
 
 
 def test_reference_setup_flags_what_it_cannot_reproduce():
     # the forwarding law carries its own constants: a plant-only change of v
-    setup = scenarios.reference_setup("ch5-case1-forwarding", {"plant": {"v": 8.0}})
+    setup = overrides.reference_setup("ch5-case1-forwarding", {"plant": {"v": 8.0}})
     assert setup.loop is None
     assert "controller.v = 10.0 differs from plant.v = 8.0" in setup.note
-    both = scenarios.reference_setup(
+    both = overrides.reference_setup(
         "ch5-case1-forwarding", {"plant": {"v": 8.0}, "controller": {"v": 8.0}})
     assert both.loop is not None and both.loop.params.v == 8.0
 
