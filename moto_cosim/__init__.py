@@ -15,23 +15,8 @@ import with the standard library alone, so every other name is imported on
 first access (PEP 562 module ``__getattr__``).
 """
 
-from moto_cosim.errors import (
-    AlgebraicLoopError,
-    BuildError,
-    ContainerError,
-    CrosscheckError,
-    DesignError,
-    LibcosimError,
-    LoopError,
-    MasterError,
-    MotoCosimError,
-    ParameterError,
-    ScenarioError,
-    SignalError,
-    SweepError,
-    SystemDefinitionError,
-    UsageError,
-)
+from moto_cosim import errors as _errors
+from moto_cosim.errors import *  # noqa: F401,F403 - every error, see errors.__all__
 
 __version__ = "0.1.0"
 
@@ -58,22 +43,7 @@ __all__ = [
     "Result",
     "run_scenario",
     "get_scenario",
-    "MotoCosimError",
-    "UsageError",
-    "ParameterError",
-    "SignalError",
-    "DesignError",
-    "LoopError",
-    "SystemDefinitionError",
-    "AlgebraicLoopError",
-    "MasterError",
-    "ScenarioError",
-    "SweepError",
-    "BuildError",
-    "CrosscheckError",
-    "ContainerError",
-    "LibcosimError",
-]
+] + list(_errors.__all__)
 
 
 def __getattr__(name):

@@ -59,7 +59,7 @@ FMU_NAMES = (
 
 _BASE_MODULE = "moto_cosim_fmu.py"
 _EMBEDDED = ("__init__.py", "errors.py", "model.py", "signals.py")
-_HASHED = _EMBEDDED + ("design.py", "build.py", "loops.py")
+_HASHED = _EMBEDDED + ("design.py", "build.py", "loops.py", "norms.py")
 _VERSIONED = ("pythonfmu", "numpy", "scipy", "control", "cvxpy")
 _DEFAULTS_FILE = "defaults.json"
 

@@ -42,6 +42,7 @@ import zipfile
 from pathlib import Path
 
 from moto_cosim.errors import Problem, SystemDefinitionError
+from moto_cosim import system as _system
 from moto_cosim.files import ExtractionCache, atomic_file, write_atomic
 from moto_cosim.system import (  # noqa: F401 - re-exported: the data model of the files
     Component,
@@ -56,23 +57,8 @@ from moto_cosim.system import (  # noqa: F401 - re-exported: the data model of t
     model_description,
 )
 
-__all__ = [
-    "System",
-    "Component",
-    "Connection",
-    "Experiment",
-    "Problem",
-    "SystemDefinitionError",
-    "ResolvedSystem",
-    "ResolvedComponent",
-    "ResolvedConnection",
-    "read_system",
-    "write_system",
-    "model_description",
-    "NAMESPACES",
-    "ANNOTATION_TYPE",
-    "FMU_TYPE",
-]
+__all__ = _system.__all__ + ["read_system", "write_system", "NAMESPACES", "ANNOTATION_TYPE",
+                            "FMU_TYPE"]
 
 #: The SSP 1.0 namespaces.
 NAMESPACES = {

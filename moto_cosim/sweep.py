@@ -396,24 +396,7 @@ _GAINS = {"state-feedback": "pole-set2", "observer": "pole-set2", "hinf": "hinf"
 
 
 def classify(status, final_state, tol):
-    """Classify a closed-loop run: :func:`moto_cosim.outcomes.sweep_outcome`.
-
-    Parameters
-    ----------
-    status : str
-        How the engine ended the run: ``'completed'`` (reached the stop
-        time), ``'fell'``, ``'diverged'``; anything else counts as an error.
-    final_state : sequence of 4 floats
-        (beta, psi_beta, alpha, psi_alpha) at the last accepted time, in
-        (rad, 1/m, rad, rad/s).
-    tol : float
-        Convergence threshold on ``max_i |x_i|`` at the stop time.
-
-    Returns
-    -------
-    str
-        One of :data:`OUTCOMES`.
-    """
+    """One of :data:`OUTCOMES` for a run: :func:`moto_cosim.outcomes.sweep_outcome`."""
     return sweep_outcome(status, final_state, tol)
 
 

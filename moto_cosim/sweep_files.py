@@ -236,24 +236,7 @@ def summarize(rows, spec):
 
 
 def plot_sweep(rows, path, spec):
-    """Draw one map per controller in the alpha0 x psi_alpha0 plane.
-
-    See :func:`moto_cosim.plots.plot_sweep` (the figure is drawn there).
-
-    Parameters
-    ----------
-    rows : list of dict
-        Rows of the sweep.
-    path : str or Path
-        The PNG file to write.
-    spec : SweepSpec
-        The sweep (controllers, name, engine, times).
-
-    Returns
-    -------
-    Path
-        ``path``.
-    """
+    """Draw the maps ``NAME.png`` of a sweep: :func:`moto_cosim.plots.plot_sweep`."""
     from . import plots
 
     return plots.plot_sweep(rows, path, spec)
