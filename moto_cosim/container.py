@@ -24,6 +24,8 @@ embedded FMUs step and their outputs are passed on afterwards -- the same as
 ``[Error] Solver configure`` line when the container is instantiated.
 """
 
+from __future__ import annotations
+
 import math
 import os
 import re
@@ -44,7 +46,7 @@ __all__ = [
 ]
 
 
-def fmucontainer_command():
+def fmucontainer_command() -> list:
     """The ``fmucontainer`` command as an argument list.
 
     The console script next to the running interpreter if there is one (a
@@ -66,7 +68,7 @@ def fmucontainer_command():
     )
 
 
-def output_name(key):
+def output_name(key) -> str:
     """The container output that exposes ``key`` = ``"component.variable"``.
 
     ``"plant.beta"`` -> ``"plant_beta"`` (the container itself uses
@@ -86,7 +88,7 @@ def _format(value):
     return str(value)
 
 
-def write_description(system, folder, outputs, name):
+def write_description(system, folder, outputs, name) -> Path:
     """Stage the FMUs and write the ``fmucontainer`` CSV description.
 
     Parameters
@@ -147,7 +149,7 @@ def write_description(system, folder, outputs, name):
     return path
 
 
-def build_container(system, step, out, outputs, timeout=300.0):
+def build_container(system, step, out, outputs, timeout=300.0) -> Path:
     """Build one container FMU from a system.
 
     Parameters

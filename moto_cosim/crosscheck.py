@@ -48,6 +48,8 @@ inputs: such a result lies one step behind the reference, well inside the
 band of :func:`fmpy.util.validate_result`.
 """
 
+from __future__ import annotations
+
 import math
 import os
 import shutil
@@ -289,7 +291,7 @@ _DESCRIPTIONS = {
 }
 
 
-def reference_results(model_descriptions):
+def reference_results(model_descriptions) -> dict:
     """Compute the input signals and reference results of every FMU.
 
     Parameters
@@ -341,7 +343,7 @@ def reference_results(model_descriptions):
 
 
 # -------------------------------------------------------------------- files
-def model_folder(out, name, platform=None):
+def model_folder(out, name, platform=None) -> Path:
     """Folder of one FMU in the cross-check layout under ``out`` (a Path)."""
     if platform is None:
         import fmpy
@@ -416,7 +418,7 @@ def _readme(name, md, inputs, ref):
     return "\n".join(lines)
 
 
-def write_crosscheck(out=None, fmus=None):
+def write_crosscheck(out=None, fmus=None) -> dict:
     """Write the cross-check files of every FMU.
 
     Parameters

@@ -56,11 +56,14 @@ reading notes ``shared/seed/ERRATA.md`` are cited as ERRATA n).
    :func:`moto_cosim.model.forwarding_input` (ERRATA 5, 6).
 """
 
+from __future__ import annotations
+
 import copy
 import functools
 import math
 import warnings
 from dataclasses import dataclass, replace
+from typing import Tuple
 
 import numpy as np
 
@@ -209,7 +212,7 @@ def _place(A, B, poles):
 # ---------------------------------------------------------------- chapter 3
 
 
-def linear_matrices(params=None, dv=0.0):
+def linear_matrices(params=None, dv=0.0) -> Tuple[np.ndarray, np.ndarray]:
     """The linearization (2.5) of the reduced model at the upright equilibrium.
 
     Parameters
@@ -234,7 +237,7 @@ def linear_matrices(params=None, dv=0.0):
     return np.array(A, dtype=float), np.array(B, dtype=float).reshape(_N, 1)
 
 
-def place_state_feedback(params=None, poles=POLES_SET2):
+def place_state_feedback(params=None, poles=POLES_SET2) -> np.ndarray:
     """State-feedback gain by pole placement, chapter 3 convention ``u = -K x``.
 
     Parameters
@@ -256,7 +259,7 @@ def place_state_feedback(params=None, poles=POLES_SET2):
     return _place(A, B, p).reshape(_N)
 
 
-def place_observer(params=None, poles=OBSERVER_POLES_SET2):
+def place_observer(params=None, poles=OBSERVER_POLES_SET2) -> np.ndarray:
     """Full-order observer gain (3.10): the eigenvalues of ``A - Ke C`` are ``poles``.
 
     ``C`` is :data:`C_MEASURED` (beta and alpha are measured). The gain is
@@ -285,7 +288,7 @@ def place_observer(params=None, poles=OBSERVER_POLES_SET2):
 # ---------------------------------------------------------------- chapter 4
 
 
-def uncertainty_matrix(params=None):
+def uncertainty_matrix(params=None) -> np.ndarray:
     """The uncertainty structure H of (4.17), shape (4, 5).
 
     ``H = [dA/dv, dB/dv]`` at the nominal speed: the first-order sensitivity
@@ -312,7 +315,7 @@ def uncertainty_matrix(params=None):
     return np.hstack([(Ap - Am) / (2.0 * dv), (Bp - Bm) / (2.0 * dv)])
 
 
-def lmi_matrix(Q, Y, epsilon, A, B1, H, rho, gamma, bmat=None):
+def lmi_matrix(Q, Y, epsilon, A, B1, H, rho, gamma, bmat=None) -> np.ndarray:
     """The matrix of LMI (4.25), shape (13, 13); the LMI is ``M < 0``.
 
     ::
@@ -444,7 +447,7 @@ def design_hinf(
     uncertainty=None,
     u_max=HINF_U_MAX,
     solver=None,
-):
+) -> "HinfDesign":
     """Robust H-infinity state feedback ``u = +K x`` from LMI (4.25).
 
     Objective. A pure feasibility solve of (4.25) returns whatever feasible
@@ -619,7 +622,7 @@ def _design_hinf(params, rho, gamma, u_max, H_key, solver):
 # ---------------------------------------------------------------- chapter 5
 
 
-def transformed_linearization(params=None):
+def transformed_linearization(params=None) -> tuple:
     """Linearization at the origin of the transformed system (5.29).
 
     In the coordinates ``xi3 = (z2, z1, xi11, xi12) = T(x)`` of
@@ -706,7 +709,7 @@ def design_forwarding(
     lambda2=5.0,
     poles2=(-4, -6, -8),
     poles3=(-2, -4, -6, -8),
-):
+) -> "ForwardingDesign":
     """Gains k2, k3 of the forwarding controller (5.43), section 5.3.3.
 
     The linearization of the transformed system (:func:`transformed_linearization`)
@@ -831,7 +834,7 @@ def _all_designs(params):
     return out
 
 
-def all_designs(params=None):
+def all_designs(params=None) -> dict:
     """Every design of the thesis as one JSON-ready ``dict``.
 
     Keys: ``params`` {p, c, b, v, g}; ``A`` (4 x 4) and ``B`` (4 x 1) of (2.5);

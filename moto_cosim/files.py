@@ -17,6 +17,8 @@ changes; the folders are removed at interpreter exit. The master's FMUs and
 the SSP reader's archives share this one mechanism.
 """
 
+from __future__ import annotations
+
 import atexit
 import contextlib
 import os
@@ -71,7 +73,7 @@ def atomic_file(path, mode="w", **kwargs):
         raise
 
 
-def write_atomic(path, data, **kwargs):
+def write_atomic(path, data, **kwargs) -> Path:
     """Write ``data`` (str or bytes) to ``path`` atomically; return the Path."""
     with atomic_file(path, "wb" if isinstance(data, bytes) else "w", **kwargs) as fh:
         fh.write(data)

@@ -13,6 +13,8 @@ attached to the :class:`moto_cosim.errors.MasterError` of a failure. After
 fmi2Fatal an instance is never touched again, as FMI 2.0 requires.
 """
 
+from __future__ import annotations
+
 import ctypes
 import itertools
 import os
@@ -55,7 +57,7 @@ def _forget(path):
     FMUS.forget(path)
 
 
-def clear_cache():
+def clear_cache() -> None:
     """Remove the extracted FMUs (they are also removed at interpreter exit)."""
     FMUS.clear()
 
@@ -303,7 +305,7 @@ class InstanceCache:
     def _put(self, inst):
         self._idle.setdefault(inst.cache_key, []).append(inst)
 
-    def close(self):
+    def close(self) -> None:
         """Free every idle instance."""
         idle, self._idle = self._idle, {}
         for instances in idle.values():

@@ -27,6 +27,8 @@ libcosim's message; the result keeps every sample up to the last completed
 step.
 """
 
+from __future__ import annotations
+
 import math
 import os
 from dataclasses import dataclass
@@ -134,7 +136,7 @@ def _samples(observer, slave, ref, n):
     return values
 
 
-def simulate(system_path, stop_time=None, step=None, outputs=None, log_level="warning"):
+def simulate(system_path, stop_time=None, step=None, outputs=None, log_level="warning") -> "LibcosimResult":
     """Load an SSP system in libcosim and simulate it with a fixed step.
 
     Parameters

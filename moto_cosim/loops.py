@@ -400,7 +400,7 @@ def connections(observer: bool = False, use_dv: bool = False, use_w: bool = Fals
 def closed_loop_system(name: str, fmus: Mapping[str, object],
                        parameters: Mapping[str, Mapping[str, object]],
                        use_dv: bool = False, use_w: bool = False, use_n: bool = False,
-                       experiment: Optional[object] = None):
+                       experiment: Optional[object] = None) -> object:
     """The co-simulated closed loop (a :class:`moto_cosim.ssp.System`).
 
     Parameters
@@ -437,7 +437,7 @@ def closed_loop_reference(plant: str, law: str, gains: Gains,
                           u_max: Optional[float] = None,
                           xhat0: Optional[Sequence[float]] = None,
                           disturbance: Optional[Mapping[str, object]] = None,
-                          use_dv: bool = False, use_w: bool = False, use_n: bool = False):
+                          use_dv: bool = False, use_w: bool = False, use_n: bool = False) -> object:
     """The same closed loop as a monolithic :class:`moto_cosim.reference.ClosedLoop`.
 
     Parameters

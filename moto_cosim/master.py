@@ -98,6 +98,8 @@ records into preallocated numpy arrays (``benchmarks/bench_master.py``
 prints the per-step cost).
 """
 
+from __future__ import annotations
+
 import ctypes
 import math
 import signal
@@ -162,7 +164,7 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
              parameters=None, adaptive=False, rtol=1e-6, atol=1e-8, min_step=None,
              max_step=None, initial_step=None, error_outputs=None, loop_tolerance=None,
              loop_max_iterations=100, on_error="raise", timeout=None, fmu_logging=True,
-             cache=None):
+             cache=None) -> Result:
     """Co-simulate a system of FMI 2.0 co-simulation FMUs.
 
     Parameters

@@ -8,10 +8,13 @@ loop of :mod:`moto_cosim.reference` (:func:`reference_setup`), which skips
 the reference, with the reason, when an override has no counterpart there.
 """
 
+from __future__ import annotations
+
 import functools
 import math
 import os
 from dataclasses import dataclass
+from typing import Dict
 
 from . import loops, model
 from .errors import ScenarioError
@@ -27,7 +30,7 @@ __all__ = [
 ]
 
 
-def parse_overrides(items):
+def parse_overrides(items) -> Dict[str, Dict[str, float]]:
     """Parse ``COMPONENT.PARAM=VALUE`` strings.
 
     Parameters
@@ -86,7 +89,7 @@ def _fmu_parameter_types(fmu_file, mtime):
     return {v.name: v.type for v in md.modelVariables if v.causality == "parameter"}
 
 
-def validate_overrides(scenario, overrides, fmu_files):
+def validate_overrides(scenario, overrides, fmu_files) -> Dict[str, Dict[str, object]]:
     """Check overrides against the components and FMU parameters of a scenario.
 
     Parameters
@@ -142,7 +145,7 @@ def validate_overrides(scenario, overrides, fmu_files):
     return out
 
 
-def effective_parameters(scenario, overrides=None, files=None):
+def effective_parameters(scenario, overrides=None, files=None) -> Dict[str, Dict[str, object]]:
     """The FMU parameters of a scenario with the overrides applied.
 
     Parameters

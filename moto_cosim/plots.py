@@ -12,6 +12,8 @@ on a :class:`~matplotlib.backends.backend_agg.FigureCanvasAgg`): no pyplot, no
 global backend switch, nothing left open.
 """
 
+from __future__ import annotations
+
 import math
 from pathlib import Path
 
@@ -55,7 +57,7 @@ def _column(traj, name):
     return traj.states[:, model.STATE_NAMES.index(name)]
 
 
-def plot_scenario(path, title, runs, extra=None, dpi=110):
+def plot_scenario(path, title, runs, extra=None, dpi=110) -> Path:
     """Draw the figure of one scenario (or a chapter 5 pair) to ``path``.
 
     Parameters
@@ -139,7 +141,7 @@ def _edges(values):
     return [2 * values[0] - mids[0]] + mids + [2 * values[-1] - mids[-1]]
 
 
-def plot_sweep(rows, path, spec):
+def plot_sweep(rows, path, spec) -> Path:
     """Draw the domain-of-attraction maps of a sweep: one per controller, alpha0 x psi_alpha0.
 
     Each point (grid cell, or dot for a random sample) is coloured by its

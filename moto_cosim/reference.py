@@ -43,6 +43,8 @@ A run ends early, keeping every row computed so far, when the motorcycle falls
 ``state_bound`` in magnitude, or a non-finite value; status ``'diverged'``).
 """
 
+from __future__ import annotations
+
 import math
 from dataclasses import dataclass, field
 
@@ -420,7 +422,7 @@ class Result:
         return len(self.data)
 
 
-def field_names(loop):
+def field_names(loop) -> tuple:
     """Names of the result columns of ``loop``, time first."""
     names = ["time", *model.STATE_NAMES, "u"]
     if loop.has_observer:
@@ -525,7 +527,7 @@ def simulate_continuous(
     max_step=None,
     rate_bound=RATE_BOUND,
     state_bound=STATE_BOUND,
-):
+) -> "Result":
     """Simulate the continuous-time closed loop with ``solve_ivp``.
 
     The control law and the disturbances are evaluated at every time the
@@ -725,7 +727,7 @@ def simulate_sampled(
     observer_substeps=None,
     rate_bound=RATE_BOUND,
     state_bound=STATE_BOUND,
-):
+) -> "Result":
     """Simulate the sampled-data closed loop on the grid ``t_k = t0 + k h``.
 
     At each ``t_k``: the disturbance ``d_k = signals.evaluate(profile, t_k)``;

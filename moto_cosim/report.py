@@ -16,6 +16,8 @@ Nothing in the report is typed by hand except the thesis's printed numbers
 (:data:`THESIS`), which are what we compare against.
 """
 
+from __future__ import annotations
+
 import json
 import math
 import os
@@ -64,7 +66,7 @@ THESIS = {
 }
 
 
-def load_summaries(results_dir):
+def load_summaries(results_dir) -> dict:
     """{scenario name: summary dict} of the runs under ``results_dir``.
 
     Scenarios are returned in the order of the thesis; scenarios without a
@@ -550,7 +552,7 @@ def _corrections_section(summaries, alt):
     return rows
 
 
-def render_report(summaries, results_dir, link_base=None):
+def render_report(summaries, results_dir, link_base=None) -> str:
     """The Markdown text of the report.
 
     Parameters
@@ -639,7 +641,7 @@ def _sweep_section(results_dir, link_base):
     return text.rstrip("\n").split("\n") + [""]
 
 
-def write_report(results_dir="results", out=None):
+def write_report(results_dir="results", out=None) -> Path:
     """Write the report of the runs under ``results_dir``.
 
     Parameters

@@ -8,6 +8,8 @@ statistics. :func:`write_csv` writes it in the style of the FMI cross-check
 files.
 """
 
+from __future__ import annotations
+
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -99,26 +101,26 @@ class Result:
         return self.data[name]
 
     @property
-    def names(self):
+    def names(self) -> list:
         """Field names, 'time' first."""
         return list(self.data.dtype.names)
 
     @property
-    def time(self):
+    def time(self) -> np.ndarray:
         """The time column, s."""
         return self.data["time"]
 
     @property
-    def ok(self):
+    def ok(self) -> bool:
         """True when the run reached its stop time."""
         return self.status == "completed"
 
-    def to_csv(self, path, columns=None, sidecar=True):
+    def to_csv(self, path, columns=None, sidecar=True) -> Path:
         """Write the result as CSV (see :func:`write_csv`)."""
         return write_csv(self, path, columns=columns, sidecar=sidecar)
 
 
-def write_csv(result, path, columns=None, sidecar=True):
+def write_csv(result, path, columns=None, sidecar=True) -> Path:
     """Write a result in the style of the FMI cross-check CSV files.
 
     A header of quoted names (``"time","plant.beta",...``), then one line

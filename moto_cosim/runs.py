@@ -114,7 +114,7 @@ class Trajectory:
         object.__setattr__(self, "u", u)
 
 
-def summarize_trajectory(traj, stop, step=None):
+def summarize_trajectory(traj, stop, step=None) -> dict:
     """Outcome metrics of one run.
 
     Parameters
@@ -162,7 +162,7 @@ def summarize_trajectory(traj, stop, step=None):
     }
 
 
-def compare_trajectories(traj, ref, step):
+def compare_trajectories(traj, ref, step) -> dict:
     """Largest absolute difference of each state between two runs on one grid.
 
     The comparison covers the common span: the samples of ``traj`` whose
@@ -498,7 +498,7 @@ def execute(plan: RunPlan) -> ScenarioRun:
     return run
 
 
-def summarize_run(run):
+def summarize_run(run) -> dict:
     """The ``summary.json`` object of a run.
 
     Keys: ``scenario``, ``title``, ``chapter``, ``case``, ``figures``,
@@ -615,7 +615,7 @@ def _csv_columns(run):
     return cols
 
 
-def write_csv(run, path):
+def write_csv(run, path) -> Dict[str, str]:
     """Write the co-simulation and the references, one row per macro step.
 
     Columns: ``time`` (s), the co-simulation's ``component.variable``
@@ -660,7 +660,7 @@ def _extra_panel(run):
     return None
 
 
-def write_figure(run, path, partner=None):
+def write_figure(run, path, partner=None) -> Path:
     """Draw the scenario's figure (overlaying the ch5 partner run if given)."""
     from . import plots
 
@@ -712,7 +712,7 @@ def _max_error(errors):
     return "%.3g" % max(values) if values else "-"
 
 
-def write_run(run, out_dir, partner=None):
+def write_run(run, out_dir, partner=None) -> Dict[str, Path]:
     """Write ``result.csv``, ``system.ssd``, ``NAME.png`` and ``summary.json``.
 
     Each file is written atomically (:func:`moto_cosim.files.atomic_file`):

@@ -17,6 +17,8 @@ in :mod:`moto_cosim.runs`. This module is the table and the translation of a
 scenario into FMU parameters, connections and the monolithic reference.
 """
 
+from __future__ import annotations
+
 import copy
 import math
 from dataclasses import dataclass
@@ -171,7 +173,7 @@ class Scenario:
             )
 
     @property
-    def components(self):
+    def components(self) -> Tuple[str, ...]:
         """Names of the components of this scenario (tuple of str)."""
         names = ["plant", "controller"]
         if self.observer is not None:
@@ -181,13 +183,13 @@ class Scenario:
         return tuple(names)
 
     @property
-    def xhat0(self):
+    def xhat0(self) -> Optional[Tuple[float, ...]]:
         """Initial estimate x0 - e0 (tuple of 4 floats), or None."""
         if self.observer_error is None:
             return None
         return tuple(a - b for a, b in zip(self.x0, self.observer_error))
 
-    def line(self):
+    def line(self) -> str:
         """One line for ``moto-cosim list``."""
         figs = self.figures[0] if len(self.figures) == 1 else (
             "%s-%s" % (self.figures[0], self.figures[-1])
@@ -524,12 +526,12 @@ def _figure_index():
 FIGURES = _figure_index()
 
 
-def scenario_names():
+def scenario_names() -> List[str]:
     """Names of every scenario, in the order of the thesis (list of str)."""
     return list(SCENARIOS)
 
 
-def get_scenario(name):
+def get_scenario(name) -> "Scenario":
     """Return the :class:`Scenario` called ``name`` (or a figure, ``"fig5.2"``).
 
     Raises
@@ -645,7 +647,7 @@ def connections(scenario) -> List[Tuple[str, str]]:
 # ---------------------------------------------------------------------------
 
 
-def check_grid(stop, step):
+def check_grid(stop, step) -> int:
     """The number of macro steps ``stop / step``; ScenarioError if not whole.
 
     Parameters
@@ -666,7 +668,7 @@ def check_grid(stop, step):
     return n
 
 
-def fmu_files(scenario, fmu_dir=None):
+def fmu_files(scenario, fmu_dir=None) -> Dict[str, object]:
     """{component: FMU path} of a scenario, building missing FMUs.
 
     Parameters
@@ -684,7 +686,7 @@ def fmu_files(scenario, fmu_dir=None):
 
 
 def to_system(scenario, overrides=None, fmu_dir=None, stop=None, step=None,
-              algorithm="sampled", files=None, parameters=None):
+              algorithm="sampled", files=None, parameters=None) -> object:
     """The co-simulation system of a scenario (:class:`moto_cosim.ssp.System`).
 
     Parameters

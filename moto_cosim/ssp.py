@@ -35,6 +35,8 @@ as an annotation of the default experiment (type :data:`ANNOTATION_TYPE`)
 that other tools ignore.
 """
 
+from __future__ import annotations
+
 import copy
 import os
 import urllib.parse
@@ -171,7 +173,7 @@ def _ssv_values(ssv_elem):
     return out
 
 
-def read_system(path, validate=True):
+def read_system(path, validate=True) -> System:
     """Read a system from an SSP 1.0 file.
 
     Parameters
@@ -406,7 +408,7 @@ def _format_value(var, value):
     return str(value)
 
 
-def write_system(system, path, experiment=None):
+def write_system(system, path, experiment=None) -> Path:
     """Save a system as an SSP 1.0 file.
 
     Parameters

@@ -62,6 +62,8 @@ the end the rows are written sorted by ``id`` to ``NAME.csv``, with a summary
 The columns of ``NAME.csv`` and their units are :data:`COLUMNS`.
 """
 
+from __future__ import annotations
+
 import json
 import math
 import os
@@ -117,7 +119,7 @@ OUTCOMES = SWEEP_OUTCOMES
 # points
 
 
-def parse_range(text, name):
+def parse_range(text, name) -> tuple:
     """Parse ``START:STOP:COUNT`` or a single number into a tuple of floats.
 
     Parameters
@@ -158,7 +160,7 @@ def parse_range(text, name):
     return tuple(start + (stop - start) * i / (count - 1) for i in range(count))
 
 
-def make_points(alpha0, psi_alpha0, beta0=(0.0,), psi_beta0=(0.0,), random=None, seed=0):
+def make_points(alpha0, psi_alpha0, beta0=(0.0,), psi_beta0=(0.0,), random=None, seed=0) -> tuple:
     """The initial states of a sweep.
 
     Parameters
@@ -325,11 +327,11 @@ class SweepSpec:
             object.__setattr__(self, key, float(getattr(self, key)))
 
     @property
-    def n_rows(self):
+    def n_rows(self) -> int:
         """Number of runs: controllers x points."""
         return len(self.controllers) * len(self.points)
 
-    def tasks(self):
+    def tasks(self) -> list:
         """All runs as ``(id, controller, point index, x0)``, ordered by id."""
         n = len(self.points)
         return [
@@ -338,7 +340,7 @@ class SweepSpec:
             for pi, p in enumerate(self.points)
         ]
 
-    def identity(self):
+    def identity(self) -> dict:
         """JSON-able dict of everything that determines the rows."""
         return {
             "format": _FORMAT,
@@ -360,7 +362,7 @@ class SweepSpec:
 # controllers and engines (the worker side)
 
 
-def controller_setup(name, params=None):
+def controller_setup(name, params=None) -> dict:
     """The gains of a sweep controller as a JSON-able dict.
 
     Parameters
@@ -395,7 +397,7 @@ _GAINS = {"state-feedback": "pole-set2", "observer": "pole-set2", "hinf": "hinf"
           "forwarding": "forwarding"}
 
 
-def classify(status, final_state, tol):
+def classify(status, final_state, tol) -> str:
     """One of :data:`OUTCOMES` for a run: :func:`moto_cosim.outcomes.sweep_outcome`."""
     return sweep_outcome(status, final_state, tol)
 
@@ -590,7 +592,7 @@ def _close(runner):
         close()
 
 
-def run_point(config, controller, x0):
+def run_point(config, controller, x0) -> dict:
     """Run and classify one closed loop (what a worker does per point).
 
     Parameters
@@ -688,7 +690,7 @@ def _digest(identity):
     return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()
 
 
-def make_worker_config(spec):
+def make_worker_config(spec) -> dict:
     """Everything a worker needs to run the points of ``spec``, JSON-able.
 
     Computed once on the client: the gains of every controller
@@ -736,7 +738,7 @@ def run_sweep(
     progress=True,
     callback=None,
     batch_size=None,
-):
+) -> "SweepResult":
     """Run a sweep, stream its rows to disk and write table, summary and maps.
 
     Parameters

@@ -8,6 +8,8 @@ goes to ``sink`` as it completes. What a worker runs is
 :func:`moto_cosim.sweep._run_batch`.
 """
 
+from __future__ import annotations
+
 import math
 import os
 import sys
@@ -42,7 +44,7 @@ def _run_serial(config, batches, sink):
         sink(_run_batch(config, batch))
 
 
-def start_local_cluster(workers=None):
+def start_local_cluster(workers=None) -> object:
     """Start the Dask cluster of a sweep on this machine.
 
     A ``LocalCluster`` of ``workers`` worker processes (default: one per

@@ -11,6 +11,8 @@ columns and units; :func:`read_rows` reads either file back. The summary
 written from the rows.
 """
 
+from __future__ import annotations
+
 import csv
 import io
 import json
@@ -92,7 +94,7 @@ def _csv_text(rows, header=False):
     return buf.getvalue()
 
 
-def read_rows(path, strict=True):
+def read_rows(path, strict=True) -> list:
     """Read the rows of a sweep CSV (``NAME.csv`` or ``NAME.csv.partial``).
 
     Parameters
@@ -175,7 +177,7 @@ class _PartialFile:
 # summary and maps
 
 
-def summarize(rows, spec):
+def summarize(rows, spec) -> dict:
     """The JSON summary of a sweep: counts and converged fraction per controller.
 
     Parameters
@@ -235,7 +237,7 @@ def summarize(rows, spec):
     }
 
 
-def plot_sweep(rows, path, spec):
+def plot_sweep(rows, path, spec) -> Path:
     """Draw the maps ``NAME.png`` of a sweep: :func:`moto_cosim.plots.plot_sweep`."""
     from . import plots
 

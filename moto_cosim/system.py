@@ -26,6 +26,8 @@ The resolution (:class:`ResolvedSystem`) reads the FMUs' model descriptions
 (:func:`model_description`, cached per file version).
 """
 
+from __future__ import annotations
+
 import math
 import threading
 from dataclasses import dataclass, field
@@ -66,7 +68,7 @@ _MD_CACHE = {}
 _MD_LOCK = threading.Lock()
 
 
-def model_description(path):
+def model_description(path) -> object:
     """Read (and cache) the model description of an FMU.
 
     The cache key is the absolute path with its modification time and size,
@@ -193,12 +195,12 @@ class Connection:
     end_connector: str
 
     @property
-    def start(self):
+    def start(self) -> str:
         """``'component.connector'`` of the source."""
         return "%s.%s" % (self.start_component, self.start_connector)
 
     @property
-    def end(self):
+    def end(self) -> str:
         """``'component.connector'`` of the destination."""
         return "%s.%s" % (self.end_component, self.end_connector)
 
@@ -255,12 +257,12 @@ class System:
         )
 
     @property
-    def parameters(self):
+    def parameters(self) -> dict:
         """Every parameter value, as a new dict 'component.variable' -> value."""
         return {"%s.%s" % (c.name, k): v for c in self.components.values()
                 for k, v in c.parameters.items()}
 
-    def add_component(self, name, fmu_path, parameters=None):
+    def add_component(self, name, fmu_path, parameters=None) -> None:
         """Add an FMU instance.
 
         Parameters
@@ -294,7 +296,7 @@ class System:
         self.components[name] = component
         return component
 
-    def connect(self, start, end):
+    def connect(self, start, end) -> None:
         """Connect output ``start`` to input ``end`` ('component.variable').
 
         Returns
@@ -305,7 +307,7 @@ class System:
         self.connections.append(connection)
         return connection
 
-    def set_parameter(self, name, value):
+    def set_parameter(self, name, value) -> None:
         """Set parameter ``name`` ('component.variable') to ``value``."""
         component, variable = _split(name, "parameter")
         if component not in self.components:
@@ -315,7 +317,7 @@ class System:
             )
         self.components[component].parameters[variable] = value
 
-    def copy(self):
+    def copy(self) -> "System":
         """A copy whose components, parameters and connections can be changed freely."""
         other = System(self.name, Experiment(**vars(self.experiment)))
         for c in self.components.values():
@@ -328,7 +330,7 @@ class System:
         other.source = self.source
         return other
 
-    def resolve(self, parameters=None):
+    def resolve(self, parameters=None) -> "ResolvedSystem":
         """Check the system against its FMUs' model descriptions.
 
         Parameters
@@ -375,16 +377,16 @@ class ResolvedComponent:
     parameters: list
 
     @property
-    def inputs(self):
+    def inputs(self) -> list:
         """Input variables, in model-description order."""
         return [v for v in self.md.modelVariables if v.causality == "input"]
 
     @property
-    def outputs(self):
+    def outputs(self) -> list:
         """Output variables, in model-description order."""
         return [v for v in self.md.modelVariables if v.causality == "output"]
 
-    def dependencies(self, output):
+    def dependencies(self, output) -> list:
         """Names of the inputs ``output`` depends on directly.
 
         From the model description's ModelStructure; an output listed
