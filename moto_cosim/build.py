@@ -9,11 +9,18 @@ of :mod:`moto_cosim.design` computed now, and runs ``pythonfmu build`` on it
 in an isolated interpreter (``python -I``, which cannot see this checkout's
 ``moto_cosim``). The gains become the start values of tunable parameters.
 
+The binary in ``binaries/linux64/`` is the project's own native runtime
+(``runtime="native"``, the default: ``fmu_src/runtime/``, compiled with the
+machine's C compiler by :mod:`moto_cosim.native`), or pythonfmu's stock
+wrapper (``runtime="pythonfmu"``, for comparison). Other platforms
+(``binaries/win64``) keep pythonfmu's binary.
+
 A build is skipped when the FMU is fresh: next to ``<Name>.fmu`` a stamp
 ``<Name>.fmu.json`` holds the SHA-256 of everything the FMU is made of (its
 script, the adapter, the embedded modules, ``design.py`` and this module,
-and the versions of pythonfmu, numpy, scipy, control and cvxpy) and the
-baked defaults. Design time only: numpy/control/cvxpy are imported when a
+the versions of pythonfmu, numpy, scipy, control and cvxpy, the runtime and,
+for the native one, its sources and the recorded Python installation) and
+the baked defaults. Design time only: numpy/control/cvxpy are imported when a
 build is needed, never by the FMUs.
 """
 
@@ -31,6 +38,7 @@ from pathlib import Path
 __all__ = [
     "FMU_NAMES",
     "FMU_SOURCE_DIR",
+    "RUNTIMES",
     "DEFAULT_OUT",
     "BuildError",
     "fmu_defaults",
@@ -42,8 +50,12 @@ __all__ = [
 _PACKAGE_DIR = Path(__file__).resolve().parent
 _REPO = _PACKAGE_DIR.parent
 
-#: Folder of the FMU classes (one file per FMU).
-FMU_SOURCE_DIR = _REPO / "fmu_src"
+#: Folder of the FMU classes (one file per FMU): ``fmu_src/`` of the checkout,
+#: or its copy shipped inside the installed package.
+FMU_SOURCE_DIR = (_PACKAGE_DIR / "fmu_src" if (_PACKAGE_DIR / "fmu_src").is_dir()
+                  else _REPO / "fmu_src")
+#: The binaries an FMU can get: the project's own runtime, pythonfmu's wrapper.
+RUNTIMES = ("native", "pythonfmu")
 #: Default output folder of :func:`build_fmus`.
 DEFAULT_OUT = _REPO / "build" / "fmu"
 #: The FMUs, in build order.
@@ -143,9 +155,20 @@ def _version(dist):
         return "absent"
 
 
-def _source_key(name):
+def _check_runtime(runtime):
+    if runtime not in RUNTIMES:
+        raise ValueError("unknown runtime %r: use one of %s" % (runtime, ", ".join(RUNTIMES)))
+    return runtime
+
+
+def _source_key(name, runtime="native"):
     """SHA-256 of everything FMU ``name`` is built from."""
     digest = hashlib.sha256()
+    digest.update(("runtime=%s;" % runtime).encode())
+    if runtime == "native":
+        from moto_cosim import native
+
+        digest.update(native.runtime_key().encode())
     files = [FMU_SOURCE_DIR / (name + ".py"), FMU_SOURCE_DIR / _BASE_MODULE]
     files += [_PACKAGE_DIR / f for f in _HASHED]
     for path in files:
@@ -162,7 +185,7 @@ def _stamp_path(fmu):
     return fmu.with_name(fmu.name + ".json")
 
 
-def _is_fresh(name, out):
+def _is_fresh(name, out, runtime="native"):
     fmu = out / (name + ".fmu")
     stamp = _stamp_path(fmu)
     if not fmu.is_file() or not stamp.is_file():
@@ -171,7 +194,7 @@ def _is_fresh(name, out):
         data = json.loads(stamp.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return False
-    return data.get("source_key") == _source_key(name)
+    return data.get("source_key") == _source_key(name, runtime)
 
 
 @contextlib.contextmanager
@@ -214,7 +237,7 @@ def _stage(name, defaults, folder):
     return command, dest
 
 
-def build_fmus(out=None, names=None, force=False):
+def build_fmus(out=None, names=None, force=False, runtime="native", verbose=False):
     """Build the FMUs into ``out`` (skipping fresh ones unless ``force``).
 
     Parameters
@@ -225,6 +248,12 @@ def build_fmus(out=None, names=None, force=False):
         FMUs to build (default all of :data:`FMU_NAMES`).
     force : bool
         Rebuild even when the stamp says the FMU is fresh.
+    runtime : {'native', 'pythonfmu'}
+        The binary of ``binaries/linux64/``: the project's own runtime
+        (compiled here with the C compiler ``$CC`` or ``cc``) or pythonfmu's
+        stock wrapper.
+    verbose : bool
+        Print the compiler command.
 
     Returns
     -------
@@ -234,21 +263,37 @@ def build_fmus(out=None, names=None, force=False):
     Raises
     ------
     ValueError
-        For an unknown FMU name (before any work is done).
+        For an unknown FMU name or runtime (before any work is done).
+    moto_cosim.native.NoCompilerError
+        For the native runtime without a C compiler (before any work is done).
     BuildError
         When ``pythonfmu build`` fails; the FMUs built before stay in place.
     """
     names = _check_names(names)
+    runtime = _check_runtime(runtime)
     out = Path(DEFAULT_OUT if out is None else out).resolve()
     paths = {name: out / (name + ".fmu") for name in names}
-    if not force and all(_is_fresh(n, out) for n in names):
+    if not force and all(_is_fresh(n, out, runtime) for n in names):
         return paths
+    if runtime == "native":
+        from moto_cosim import native
+
+        native.compiler()  # no compiler: say so before any work is done
     with _locked(out):
-        stale = [n for n in names if force or not _is_fresh(n, out)]
+        stale = [n for n in names if force or not _is_fresh(n, out, runtime)]
         if not stale:
             return paths
         defaults = fmu_defaults(stale)
         with tempfile.TemporaryDirectory(prefix="moto_cosim_build_") as tmp:
+            binary = None
+            if runtime == "native":
+                binary = Path(tmp) / "runtime.so"
+                try:
+                    native.compile_runtime(binary, verbose=verbose)
+                except native.NoCompilerError:
+                    raise
+                except RuntimeError as exc:
+                    raise BuildError(str(exc)) from None
             jobs = []
             for name in stale:
                 command, dest = _stage(name, defaults[name], Path(tmp) / name)
@@ -262,11 +307,14 @@ def build_fmus(out=None, names=None, force=False):
                 if proc.returncode != 0 or not dest.is_file():
                     failures.append((name, output))
                     continue
-                key = _source_key(name)
+                if binary is not None:
+                    native.install_runtime(dest, binary, name)
+                key = _source_key(name, runtime)
                 os.replace(dest, paths[name])
                 _stamp_path(paths[name]).write_text(
                     json.dumps(
-                        {"fmu": name, "source_key": key, "defaults": defaults[name]},
+                        {"fmu": name, "source_key": key, "runtime": runtime,
+                         "defaults": defaults[name]},
                         indent=1, sort_keys=True,
                     ) + "\n",
                     encoding="utf-8",
@@ -289,15 +337,19 @@ def fmu_path(name, out=None):
 
 
 def cli_build(args):
-    """``moto-cosim build [--out DIR]``: build every FMU, print their paths."""
+    """``moto-cosim build [--out DIR] [--runtime R] [--verbose]``: build every FMU."""
+    from moto_cosim import native
     from moto_cosim.cli import UsageError
 
     out = Path(DEFAULT_OUT if getattr(args, "out", None) is None else args.out)
+    runtime = getattr(args, "runtime", "native")
     if out.exists() and not out.is_dir():
         raise UsageError("--out %s is not a folder" % out)
-    before = {n: _is_fresh(n, out.resolve()) for n in FMU_NAMES}
+    before = {n: _is_fresh(n, out.resolve(), runtime) for n in FMU_NAMES}
     try:
-        paths = build_fmus(out)
+        paths = build_fmus(out, runtime=runtime, verbose=getattr(args, "verbose", False))
+    except native.NoCompilerError as exc:
+        raise UsageError(str(exc)) from None
     except BuildError as exc:
         sys.stderr.write("moto-cosim build: error: %s\n" % exc)
         return 1

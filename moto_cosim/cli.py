@@ -58,6 +58,10 @@ def make_parser():
 
     p = sub.add_parser("build", help="build all FMUs")
     p.add_argument("--out", default=None, help="output folder (default build/fmu)")
+    p.add_argument("--runtime", choices=("native", "pythonfmu"), default="native",
+                   help="binary of binaries/linux64: the project's own runtime, compiled "
+                   "with the C compiler (default), or pythonfmu's stock wrapper")
+    p.add_argument("--verbose", action="store_true", help="print the compiler command")
 
     sub.add_parser("list", help="list the thesis scenarios")
 

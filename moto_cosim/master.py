@@ -186,20 +186,41 @@ class MasterError(RuntimeError):
             message += " (%s)" % detail
         if self.reason:
             message += ": " + self.reason
+            also = _logged_errors(self.log)
+            if also:
+                message += " (the FMU logged: %s)" % " | ".join(also[-2:])
         elif self.log:
             message += "; FMU log: " + " | ".join(
                 " ".join(line.split()) for line in self.log[-5:])
         super().__init__(message)
 
 
-#: How pythonfmu 0.7.0 logs a Python exception of an FMU (then returns fmi2Fatal).
+#: How the native runtime logs a Python exception of an FMU (then returns fmi2Error).
+_NATIVE_EXCEPTION = re.compile(r"\bfmi2\w+ raised ([A-Za-z_][\w.]*(?:: .*)?)$", re.S)
+#: How pythonfmu 0.7.0's wrapper logs one (then returns fmi2Fatal).
 _PY_EXCEPTION = re.compile(
     r"Fatal py exception encountered: \[[^\]]*\] \S+\s+([A-Za-z_][\w.]*)\((.*)\)\s*$", re.S)
+
+
+def _logged_errors(log):
+    """The error messages an FMU logged itself, besides the exception and its traceback."""
+    out = []
+    for line in log:
+        head, _, text = line.partition(": ")
+        if not head.startswith(("[ERROR]", "[FATAL]")) or text.startswith("Traceback"):
+            continue
+        if _NATIVE_EXCEPTION.search(line) or _PY_EXCEPTION.search(line):
+            continue
+        out.append(" ".join(text.split()))
+    return out
 
 
 def _python_exception(log):
     """``'ExceptionType: text'`` of the last Python exception in a pythonfmu FMU's log."""
     for line in reversed(log):
+        match = _NATIVE_EXCEPTION.search(line)
+        if match:
+            return " ".join(match.group(1).split())
         match = _PY_EXCEPTION.search(line)
         if match:
             kind, args = match.groups()

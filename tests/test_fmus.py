@@ -48,8 +48,8 @@ def unzipped(fmus, tmp_path_factory):
     }
 
 
-#: Instances not freed (a test that ends after an fmi2Fatal must not free
-#: them) keep their callbacks here: FMI 2.0 requires the callback functions to
+#: Instances not freed (a test that ends with an instance it must not free)
+#: keep their callbacks here: FMI 2.0 requires the callback functions to
 #: stay valid until fmi2FreeInstance, and for these that is the process's end.
 _LIVE = []
 
@@ -446,7 +446,11 @@ def test_plant_fall_angle_parameter(unzipped):
 def test_plant_divergence_bound_discards(unzipped):
     s = Slave(unzipped, "MotorcyclePlant")
     s.init(alpha0=0.1, psi_alpha_max=0.5)
-    ok = [s.step(k * H, H) for k in range(30)]
+    ok = []
+    for k in range(30):  # FMI 2.0: no fmi2DoStep after a discarded step
+        ok.append(s.step(k * H, H))
+        if not ok[-1]:
+            break
     assert False in ok
     assert s.get("fallen", "diverged") == [False, True]
     assert "psi_alpha_max" in s.text()
@@ -705,9 +709,13 @@ def test_reset_restores_the_start_values(unzipped):
     for k in range(3):
         assert s.step(k * H, H)
     s.fmu.reset()
+    # FMI 2.0: values are read from initialization mode on
+    s.fmu.setupExperiment(startTime=0.0)
+    s.fmu.enterInitializationMode()
     assert s.get("p", "alpha0", "alpha", "substeps", "model") == [
         start(md, "p"), start(md, "alpha0"), 0.0, 4, "reduced"]
-    s.init(alpha0=0.05)
+    s.set(alpha0=0.05)
+    s.fmu.exitInitializationMode()
     for k in range(3):
         assert s.step(k * H, H)
     fresh = Slave(unzipped, "MotorcyclePlant", "fresh")
@@ -826,8 +834,8 @@ def test_bad_parameter_is_an_error_naming_it(unzipped, name, parameter, value):
     s.fmu.enterInitializationMode()
     with pytest.raises(FMICallException) as err:
         s.fmu.exitInitializationMode()
-    # pythonfmu 0.7.0 reports every Python exception as fmi2Fatal (status 4)
-    assert err.value.status >= FMI_ERROR
+    # the native runtime: a Python exception of the FMU is fmi2Error (status 3)
+    assert err.value.status == FMI_ERROR
     errors = [m for st, m in s.log if st >= FMI_ERROR]
     assert errors and "parameter %r" % parameter in errors[-1]
 

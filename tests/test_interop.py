@@ -350,9 +350,14 @@ def test_c_host_with_pythonhome_instead_of_path(c_driver, fmus, tmp_path):
     assert by_home["alpha"][-1] > 0.05  # the upright position is unstable
 
 
-def test_c_host_without_libpython_fails_with_the_missing_symbol(c_driver, fmus, tmp_path):
-    proc, _ = _run_driver(c_driver, fmus["StateFeedbackController"], tmp_path, 0.01, 1, {},
-                          None, ["u"], preload=False)
-    assert proc.returncode == 1
-    assert "undefined symbol: _Py" in proc.stderr
-    assert "LD_PRELOAD" in proc.stderr
+def test_c_host_needs_no_preload(c_driver, fmus, tmp_path):
+    # the native runtime loads the recorded libpython itself
+    h, n = 0.01, 20
+    params = {"alpha0": 0.05}
+    _, preloaded = _run_driver(c_driver, fmus["MotorcyclePlant"], tmp_path, h, n, params, None,
+                               ["alpha"])
+    proc, plain = _run_driver(c_driver, fmus["MotorcyclePlant"], tmp_path, h, n, params, None,
+                              ["alpha"], how="none", preload=False)
+    assert proc.returncode == 0, proc.stderr
+    np.testing.assert_array_equal(plain["alpha"], preloaded["alpha"])
+    assert plain["alpha"][-1] > 0.05

@@ -239,7 +239,7 @@ def test_fmu_error_raises_with_the_partial_result(test_fmus):
         simulate(system, stop_time=1.0, step=0.1)
     exc = info.value
     assert (exc.component, exc.function, exc.status_name) == ("integ", "fmi2DoStep",
-                                                                "fmi2Fatal")
+                                                                "fmi2Error")
     assert exc.time == pytest.approx(0.5)
     assert any("told to fail" in line for line in exc.log)
     assert "integ" in str(exc) and "fmi2DoStep" in str(exc) and "told to fail" in str(exc)

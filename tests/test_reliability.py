@@ -12,9 +12,9 @@ on, raises a Python exception in ``do_step`` (``mode='raise'``), outputs NaN
 (``mode='nan'``) or sends the process a SIGINT, like a user's Ctrl-C
 (``mode='sigint'``). Its output drives the plant's ``w1``.
 
-pythonfmu 0.7.0 turns every Python exception of an FMU into fmi2Fatal
-(status 4), never fmi2Error (fmu_src/README.md); the tests check the status
-the FMUs really return.
+The FMUs run on the project's native runtime (fmu_src/runtime/): a Python
+exception of an FMU is fmi2Error (status 3), its type and message in the log;
+the tests check the status the FMUs really return.
 """
 
 import gc
@@ -33,11 +33,11 @@ import control
 import numpy as np
 import pytest
 
-from moto_cosim import cli, design, master, model, reference, scenarios, ssp
+from moto_cosim import cli, design, master, model, native, reference, scenarios, ssp
 
 STATES = model.STATE_NAMES
 H = 0.01
-FMI_DISCARD, FMI_FATAL = 2, 4
+FMI_DISCARD, FMI_ERROR = 2, 3
 
 PROBE_SOURCE = '''
 """Test FMU of tests/test_reliability.py: a signal source that fails on purpose."""
@@ -98,7 +98,7 @@ def probe_fmu(tmp_path_factory):
         [sys.executable, "-m", "pythonfmu", "build", "-f", "ReliabilityProbe.py", "-d", str(out)],
         cwd=src, check=True, capture_output=True, text=True, timeout=120,
     )
-    return out / "ReliabilityProbe.fmu"
+    return native.use_native_runtime(out / "ReliabilityProbe.fmu")
 
 
 def loop_system(fmus, plant=None, controller=None, probe=None, probe_fmu=None):
@@ -190,7 +190,7 @@ def test_out_of_range_parameter_is_refused_before_the_first_step(fmus, component
     # propagated), before any fmi2DoStep
     assert exc.function in ("fmi2ExitInitializationMode", "fmi2GetReal")
     assert exc.time == 0.0
-    assert exc.status == FMI_FATAL  # pythonfmu 0.7.0: every Python exception
+    assert exc.status == FMI_ERROR  # a Python exception of the FMU: fmi2Error
     assert text in str(exc) and any(text in line for line in exc.log)
     assert len(exc.result) == 0 and exc.result.status == "error"
 
@@ -359,14 +359,14 @@ def test_exception_in_do_step_is_a_master_error_with_the_fmu_message(fmus, probe
         master.simulate(system, stop_time=0.1, step=H, outputs=PLANT_COLUMNS)
     exc = err.value
     assert exc.component == "probe" and exc.function == "fmi2DoStep"
-    assert exc.status == FMI_FATAL
+    assert exc.status == FMI_ERROR
     assert exc.time == pytest.approx(0.03, abs=1e-12)
     # the exception's text, as the FMU logged it
-    assert any("ZeroDivisionError('probe: injected failure at t = 0.03" in line
-               for line in exc.log)
+    assert any("fmi2DoStep raised ZeroDivisionError: probe: injected failure at t = 0.03"
+               in line for line in exc.log)
     text = "ZeroDivisionError: probe: injected failure at t = 0.03"
     assert exc.reason.startswith(text)
-    assert str(exc).startswith("component 'probe': fmi2DoStep returned fmi2Fatal at t = 0.03 s")
+    assert str(exc).startswith("component 'probe': fmi2DoStep returned fmi2Error at t = 0.03 s")
     assert text in str(exc) and "\n" not in str(exc)
     np.testing.assert_allclose(exc.result.time, [0.0, 0.01, 0.02, 0.03], rtol=0, atol=1e-15)
     for c in PLANT_COLUMNS:
@@ -609,7 +609,7 @@ def test_200_runs_free_every_instance_and_temporary_folder(fmus, private_tmp):
             rss_50 = rss_bytes()
     rss_200 = rss_bytes()
     # every FMU instance of the 200 runs was freed (other tests of the session may
-    # have left some: an instance that returned fmi2Fatal is never touched again)
+    # have left some)
     assert live_fmu_instances() == instances
     assert open_fds() == fds  # no file or library handle left open
     assert our_temp_dirs(private_tmp) == dirs  # no new extraction, nothing left behind

@@ -1,5 +1,7 @@
 """Build the master's test FMUs (tests/fmus/*.py) with pythonfmu, once per source version.
 
+They get the project's native runtime (moto_cosim.native), as the FMUs do.
+
 Used by tests/test_master.py and tests/test_ssp.py. The FMUs are built in a
 subprocess so that the test process does not import the FMU modules itself
 (pythonfmu FMUs share the host's interpreter: a module imported by the
@@ -10,6 +12,9 @@ import hashlib
 import subprocess
 import sys
 from pathlib import Path
+
+from moto_cosim import native
+from moto_cosim.native import use_native_runtime
 
 HERE = Path(__file__).resolve().parent
 
@@ -24,6 +29,7 @@ SOURCES = {
 
 def _digest(files, options):
     h = hashlib.sha256(" ".join(options).encode())
+    h.update(native.runtime_key().encode())
     for f in files:
         h.update(f.encode())
         h.update((HERE / f).read_bytes())
@@ -49,5 +55,6 @@ def build(dest):
                  *options, *project],
                 cwd=HERE, check=True, capture_output=True, text=True,
             )
+            use_native_runtime(fmu)
         out[name] = fmu
     return out
