@@ -21,8 +21,9 @@ What the base class adds to pythonfmu's ``Fmi2Slave``:
   :meth:`MotoSlave._configure` checks the rest; a bad value raises
   :class:`FmuParameterError` naming the parameter in
   ``exit_initialization_mode`` (and when a tunable parameter is changed
-  later); pythonfmu 0.7.0's C++ layer maps every Python exception to
-  fmi2Fatal (a status >= fmi2Error), and the message reaches the host's log;
+  later); the native runtime (``fmu_src/runtime/``) returns fmi2Error with
+  the exception's type and message in the host's log (pythonfmu's stock
+  wrapper, ``moto-cosim build --runtime pythonfmu``, returns fmi2Fatal);
 * FMU state get/set/serialize that holds everything that determines the next
   step: all variable values, the time, and the internal state returned by
   :meth:`MotoSlave._internal_state` (JSON; Python's float ``repr`` round-trips
@@ -30,10 +31,11 @@ What the base class adds to pythonfmu's ``Fmi2Slave``:
 * the time: ``setup_experiment`` sets it to the start time and ``do_step``
   to ``current_time + step_size`` as given by the host (never accumulated).
 
-All pythonfmu FMUs in one process share one interpreter, so this module and
-the ``moto_cosim`` package are imported once, by name: FMUs built by one
-``moto-cosim build`` carry identical copies. An FMU that finds an imported
-copy different from its own logs a warning at its first call.
+With the native runtime each FMU imports this module and the embedded
+``moto_cosim`` package from its own ``resources/``, apart from every other FMU
+and from the host. With pythonfmu's stock wrapper all FMUs in one process
+share them, imported once by name from the first FMU loaded; an FMU that then
+runs on a copy different from its own logs a warning at its first call.
 """
 
 import json
@@ -108,16 +110,20 @@ _VARIABILITY = {
 }
 
 
-def _embedded_mismatch(resources, names):
-    """Return the modules whose imported source differs from this FMU's copy."""
+def _embedded_mismatch(resources, used):
+    """The modules this FMU uses whose source differs from its own embedded copy.
+
+    ``used`` holds ``(name, file the module was imported from, path in
+    resources/)``. With the native runtime every FMU imports its own copies
+    and nothing differs; with pythonfmu's stock wrapper FMUs share one
+    interpreter and the first FMU's copies serve all.
+    """
     bad = []
     if not resources or not os.path.isdir(resources):
         return bad
-    for modname, relpath in names:
-        module = sys.modules.get(modname)
+    for modname, theirs, relpath in used:
         mine = os.path.join(resources, relpath)
-        theirs = getattr(module, "__file__", None)
-        if module is None or not theirs or not os.path.isfile(mine):
+        if not theirs or not os.path.isfile(mine):
             continue
         if os.path.abspath(theirs) == os.path.abspath(mine):
             continue
@@ -138,7 +144,8 @@ _MODULE_GLOBALS = []
 def _hold_module_globals(cls):
     """Keep one more reference to the globals dict of ``cls``'s module.
 
-    pythonfmu 0.7.0's native wrapper, at every instantiation, looks the class
+    Needed with pythonfmu's stock wrapper only (``--runtime pythonfmu``), harmless
+    with the native runtime. pythonfmu 0.7.0's wrapper, at every instantiation, looks the class
     up in the FMU module and then releases a *borrowed* reference to the
     module's dict (``Py_DECREF`` of ``PyModule_GetDict``). A module whose
     dict has few references (a class without methods) has it freed after one
@@ -389,9 +396,10 @@ class MotoSlave(Fmi2Slave):
         bad = _embedded_mismatch(
             self.resources,
             (
-                ("moto_cosim_fmu", "moto_cosim_fmu.py"),
-                ("moto_cosim.model", os.path.join("moto_cosim", "model.py")),
-                ("moto_cosim.signals", os.path.join("moto_cosim", "signals.py")),
+                ("moto_cosim_fmu", __file__, "moto_cosim_fmu.py"),
+                ("moto_cosim.model", model.__file__, os.path.join("moto_cosim", "model.py")),
+                ("moto_cosim.signals", signals.__file__,
+                 os.path.join("moto_cosim", "signals.py")),
             ),
         )
         if bad:

@@ -56,8 +56,10 @@ FMU_SOURCE_DIR = (_PACKAGE_DIR / "fmu_src" if (_PACKAGE_DIR / "fmu_src").is_dir(
                   else _REPO / "fmu_src")
 #: The binaries an FMU can get: the project's own runtime, pythonfmu's wrapper.
 RUNTIMES = ("native", "pythonfmu")
-#: Default output folder of :func:`build_fmus`.
-DEFAULT_OUT = _REPO / "build" / "fmu"
+#: Default output folder of :func:`build_fmus`: ``build/fmu`` of the checkout, or,
+#: for an installed package, below the current folder.
+DEFAULT_OUT = (_REPO / "build" / "fmu" if (_REPO / "pyproject.toml").is_file()
+               else Path("build") / "fmu")
 #: The FMUs, in build order.
 FMU_NAMES = (
     "MotorcyclePlant",

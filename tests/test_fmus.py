@@ -735,8 +735,10 @@ def test_plant_rejects_a_non_positive_step(unzipped):
     assert "step size > 0" in s.text()
 
 
-def test_other_embedded_versions_are_reported(unzipped, tmp_path):
-    """All pythonfmu FMUs share one interpreter: a stale copy is logged."""
+def test_another_embedded_version_runs_its_own_copy(unzipped, tmp_path):
+    """The native runtime imports every FMU's modules from its own resources/:
+    an FMU with another version of moto_cosim.model runs that version and has
+    nothing to report (tests/test_runtime.py shows both versions compute)."""
     folder = tmp_path / "stale"
     shutil.copytree(unzipped["StateFeedbackController"][0], folder)
     with open(folder / "resources" / "moto_cosim" / "model.py", "a") as fh:
@@ -744,7 +746,7 @@ def test_other_embedded_versions_are_reported(unzipped, tmp_path):
     s = Slave({"StateFeedbackController": (folder, unzipped["StateFeedbackController"][1])},
               "StateFeedbackController")
     s.init()
-    assert "moto_cosim.model (imported from" in s.text()
+    assert "imported from" not in s.text() and s.log == []
     clean = Slave(unzipped, "StateFeedbackController")
     clean.init()
     assert clean.log == []

@@ -1,11 +1,12 @@
 """Python half of the moto_cosim FMI runtime (standard library only).
 
 The C half (``fmi2.c``, ``pyruntime.c``) compiles this file into each FMU's
-binary and runs it once per loaded binary, in a namespace of its own (it is
-never put in ``sys.modules``, so FMUs built by different versions of the
-runtime do not meet). The C half calls the functions below and, on the hot
-paths (``fmi2GetReal``/``fmi2SetReal``, ``fmi2DoStep``), the callables that
-:func:`instantiate` hands back.
+binary and runs it once per interpreter and runtime version, as the module
+``moto_cosim_fmi_runtime_<id>`` (``id``: a hash of the runtime's sources, so
+FMUs built by different versions of the runtime do not meet; a binary that is
+unloaded and loaded again finds what it loaded before). The C half calls the
+functions below and, on the hot paths (``fmi2GetReal``/``fmi2SetReal``,
+``fmi2DoStep``), the callables that :func:`instantiate` hands back.
 
 What this half does:
 
