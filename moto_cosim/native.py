@@ -51,8 +51,8 @@ def _source_dir() -> Path:
 #: Folder of the runtime's sources.
 RUNTIME_DIR = _source_dir() / "runtime"
 #: The files the runtime is made of (C sources and its Python half).
-RUNTIME_SOURCES = ("fmi2.c", "pyruntime.c", "pyruntime.h", "runtime.py")
-_C_FILES = ("fmi2.c", "pyruntime.c")
+RUNTIME_SOURCES = ("fmi2.c", "slave.c", "slave.h", "pyruntime.c", "pyruntime.h", "runtime.py")
+_C_FILES = ("fmi2.c", "slave.c", "pyruntime.c")
 #: Compiler flags (C99, every warning an error, only the fmi2 functions exported).
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden",
           "-Wall", "-Wextra", "-Werror", "-Wl,-z,defs")

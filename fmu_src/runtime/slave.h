@@ -1,0 +1,132 @@
+/*
+ * slave.h - one instance of a pythonfmu slave, independent of the FMI version.
+ *
+ * The FMI API layers (fmi2.c, fmi3.c) own the state machine and the types of
+ * their version; everything that talks to the Python slave object is here:
+ * creating it (runtime.instantiate), calling its methods, the fast paths for
+ * Real values, logging what it queued, turning an exception into an error
+ * status with the exception's text in the log, and its saved states.
+ *
+ * Statuses are the values FMI 2.0 and 3.0 share: 0 OK, 1 Warning, 2 Discard,
+ * 3 Error, 4 Fatal. Every function that returns ST_ERROR has logged why and
+ * has put the instance into its API layer's error state (error_state).
+ */
+#ifndef MOTO_SLAVE_H
+#define MOTO_SLAVE_H
+
+#include <stddef.h>
+
+#include "pyruntime.h"
+
+enum { ST_OK = 0, ST_WARNING = 1, ST_DISCARD = 2, ST_ERROR = 3, ST_FATAL = 4 };
+
+/* Variable types of runtime.py's tables. */
+enum { T_REAL = 0, T_INTEGER = 1, T_BOOLEAN = 2, T_STRING = 3 };
+
+/* The slave methods runtime.py hands over, in the order of runtime.METHODS. */
+enum {
+    M_SETUP_EXPERIMENT, M_ENTER_INIT, M_EXIT_INIT, M_DO_STEP, M_TERMINATE,
+    M_GET_INTEGER, M_GET_REAL, M_GET_BOOLEAN, M_GET_STRING,
+    M_SET_INTEGER, M_SET_REAL, M_SET_BOOLEAN, M_SET_STRING,
+    M_GET_STATE, M_SET_STATE, M_STATE_TO_BYTES, M_STATE_FROM_BYTES,
+    N_METHODS
+};
+
+#define SLAVE_MAX_CATEGORIES 32
+
+typedef struct Slave Slave;
+
+/* How the API layer passes a message to its host. */
+typedef void (*SlaveSink)(Slave *s, int status, const char *category, const char *text);
+
+struct Slave {
+    unsigned magic;
+    char *name;
+    SlaveSink sink;
+    void *host;   /* the API layer's callbacks */
+    int state;    /* the API layer's state */
+    int error_state;
+    double time;  /* end of the last successful step */
+    int logging_on;
+    int n_categories; /* 0: every category */
+    char *categories[SLAVE_MAX_CATEGORIES];
+    int warned;   /* a warning was logged during the current call */
+    /* from runtime.instantiate: (slave, log_queue, kinds, getters, setters, methods) */
+    PyObject *handles;
+    PyObject *object, *queue;
+    Py_ssize_t n_vars;
+    signed char *kind;
+    PyObject **getter; /* NULL when the class overrides get_real */
+    PyObject **setter; /* NULL when the class overrides set_real */
+    PyObject *method[N_METHODS];
+    char **strings;   /* the values of the last string get, valid until the next */
+    size_t n_strings;
+};
+
+/* A saved state: the slave's (what _get_fmu_state returned) and the API's. */
+typedef struct {
+    unsigned magic;
+    int state;
+    double time;
+    PyObject *value;
+    PyObject *bytes; /* its serialization, once asked for */
+} SlaveState;
+
+/* Allocate an instance (not yet a slave); NULL when out of memory. */
+Slave *slave_new(const char *name, SlaveSink sink, void *host, int logging_on, int state,
+                 int error_state);
+/* Start Python and create the slave object; 0, or -1 with the reason logged
+ * (interpreter: status Fatal; the slave: status Error). */
+int slave_create(Slave *s, const char *function, const char *location, int visible,
+                 const char *guid);
+/* Free the slave object and the instance. */
+void slave_free(Slave *s);
+/* The instance behind a host's pointer, or NULL. */
+Slave *slave_check(void *p);
+
+/* Logging. Errors and warnings always reach the host, the rest only with
+ * logging on and (if categories were given) in an enabled category. */
+void slave_emit(Slave *s, int status, const char *category, const char *text);
+void slave_emitf(Slave *s, int status, const char *category, const char *fmt, ...);
+int slave_set_logging(Slave *s, int on, size_t n, const char *const categories[]);
+/* Refuse a call: log the message as an error, enter the error state. */
+int slave_refuse(Slave *s, const char *fmt, ...);
+/* Log "<function> called in state <state>"; the state stays. */
+int slave_illegal(Slave *s, const char *function, const char *state);
+
+/* Calls of slave methods. */
+int slave_setup(Slave *s, const char *function, double start, int has_stop, double stop,
+                int has_tolerance, double tolerance);
+int slave_call(Slave *s, int method, const char *function);
+/* do_step: ST_OK (or ST_WARNING) when done, ST_DISCARD when the slave
+ * returned False, ST_ERROR on an exception. */
+int slave_do_step(Slave *s, const char *function, double t, double h);
+int slave_reset(Slave *s, const char *function);
+
+/* Values; `kind` checks every value reference first. */
+int slave_get_real(Slave *s, const char *function, const unsigned vr[], size_t n, double v[]);
+int slave_set_real(Slave *s, const char *function, const unsigned vr[], size_t n,
+                   const double v[]);
+int slave_get_int(Slave *s, const char *function, const unsigned vr[], size_t n, int v[]);
+int slave_set_int(Slave *s, const char *function, const unsigned vr[], size_t n, const int v[]);
+int slave_get_bool(Slave *s, const char *function, const unsigned vr[], size_t n, int v[]);
+int slave_set_bool(Slave *s, const char *function, const unsigned vr[], size_t n, const int v[]);
+int slave_get_string(Slave *s, const char *function, const unsigned vr[], size_t n,
+                     const char *v[]);
+int slave_set_string(Slave *s, const char *function, const unsigned vr[], size_t n,
+                     const char *const v[]);
+/* The type of value reference vr, or -1. */
+int slave_kind(const Slave *s, unsigned vr);
+
+/* Saved states: *state is reused when it is one of ours. */
+int slave_get_state(Slave *s, const char *function, void **state);
+int slave_set_state(Slave *s, const char *function, void *state);
+int slave_free_state(Slave *s, const char *function, void **state);
+int slave_state_size(Slave *s, const char *function, void *state, size_t *size);
+int slave_serialize(Slave *s, const char *function, void *state, unsigned char *buf,
+                    size_t size);
+/* valid: the API states (bit flags) a serialized state may hold. */
+int slave_deserialize(Slave *s, const char *function, const unsigned char *buf, size_t size,
+                      int valid, void **state);
+
+#endif
