@@ -25,9 +25,15 @@
  * fmi2ExitInitializationMode and after every fmi2DoStep. Exit status 0 on
  * success, 1 on an FMI error (message on stderr), 2 on a usage error.
  *
- * A pythonfmu FMU needs the Python C-API in the process: run this program
- * with LD_PRELOAD=<prefix>/lib/libpython3.X.so and the wanted python3 first
- * on PATH (or PYTHONHOME set), see the README.
+ * The moto_cosim FMUs carry their own native runtime: in a process without
+ * Python (this one) the FMU binary loads the shared libpython recorded when
+ * it was built and starts the interpreter itself, so this program runs them
+ * with an empty environment (env -i): no LD_PRELOAD, PATH, PYTHONHOME or
+ * PYTHONPATH. MOTO_COSIM_LIBPYTHON (and MOTO_COSIM_PYTHONHOME) name another
+ * Python installation. Only an FMU built with pythonfmu's stock wrapper
+ * ('moto-cosim build --runtime pythonfmu') still needs
+ * LD_PRELOAD=<prefix>/lib/libpython3.X.so and the wanted python3 first on
+ * PATH (or PYTHONHOME set).
  */
 #include <dlfcn.h>
 #include <errno.h>
@@ -176,8 +182,8 @@ int main(int argc, char **argv)
         const char *why = dlerror();
         fprintf(stderr, "fmu_driver: error: dlopen failed: %s\n", why);
         if (strstr(why, "undefined symbol: _Py") || strstr(why, "undefined symbol: Py"))
-            fprintf(stderr, "fmu_driver: hint: a pythonfmu FMU needs the Python C-API: "
-                            "run with LD_PRELOAD=<prefix>/lib/libpython3.X.so\n");
+            fprintf(stderr, "fmu_driver: hint: an FMU with pythonfmu's stock wrapper needs "
+                            "the Python C-API: run with LD_PRELOAD=<prefix>/lib/libpython3.X.so\n");
         return 1;
     }
     {
@@ -201,9 +207,8 @@ int main(int argc, char **argv)
 
         c = instantiate(name, fmi2CoSimulation, guid, resources, &callbacks, fmi2False, fmi2False);
         if (!c) {
-            fprintf(stderr, "fmu_driver: error: fmi2Instantiate returned NULL (a pythonfmu FMU: "
-                            "is the first python3 on PATH, or PYTHONHOME, the installation "
-                            "of the preloaded libpython?)\n");
+            fprintf(stderr, "fmu_driver: error: fmi2Instantiate returned NULL (the FMU's "
+                            "log above says why)\n");
             return 1;
         }
         CHECK(setup(c, fmi2False, 0.0, t0, fmi2True, t0 + steps * h), "fmi2SetupExperiment");
