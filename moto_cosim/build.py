@@ -44,6 +44,8 @@ __all__ = [
     "fmu_defaults",
     "build_fmus",
     "fmu_path",
+    "DEFAULT_OUT3",
+    "build_fmus3",
     "cli_build",
 ]
 
@@ -60,6 +62,8 @@ RUNTIMES = ("native", "pythonfmu")
 #: for an installed package, below the current folder.
 DEFAULT_OUT = (_REPO / "build" / "fmu" if (_REPO / "pyproject.toml").is_file()
                else Path("build") / "fmu")
+#: Default output folder of :func:`build_fmus3` (the FMI 3.0 FMUs).
+DEFAULT_OUT3 = DEFAULT_OUT.with_name("fmu3")
 #: The FMUs, in build order.
 FMU_NAMES = (
     "MotorcyclePlant",
@@ -338,23 +342,110 @@ def fmu_path(name, out=None):
     return build_fmus(out, [name])[name]
 
 
+def _fmi3_key(fmu2):
+    from moto_cosim import fmi3, native
+
+    digest = hashlib.sha256(Path(fmu2).read_bytes())
+    digest.update(native.runtime_key().encode())
+    digest.update(Path(fmi3.__file__).read_bytes())
+    return digest.hexdigest()
+
+
+def build_fmus3(out=None, names=None, force=False, verbose=False, source=None):
+    """Build the FMI 3.0 co-simulation FMUs into ``out`` (default :data:`DEFAULT_OUT3`).
+
+    Each is made from the FMI 2.0 build of the same class (:func:`build_fmus`
+    into ``source``: by default :data:`DEFAULT_OUT` for the default ``out``,
+    else ``out/.fmi2``) by :func:`moto_cosim.fmi3.to_fmi3`, with the native
+    runtime compiled for FMI 3.0. Fresh FMUs (stamp ``<Name>.fmu.json``) are
+    not rebuilt unless ``force``.
+
+    Returns
+    -------
+    dict
+        FMU name -> Path of ``<out>/<name>.fmu``.
+    """
+    from moto_cosim import fmi3, native
+
+    names = _check_names(names)
+    out = Path(DEFAULT_OUT3 if out is None else out).resolve()
+    if source is None:
+        source = DEFAULT_OUT if out == Path(DEFAULT_OUT3).resolve() else out / ".fmi2"
+    fmu2 = build_fmus(source, names, force=force, verbose=verbose)
+    paths = {name: out / (name + ".fmu") for name in names}
+
+    def fresh(name):
+        stamp = _stamp_path(paths[name])
+        try:
+            data = json.loads(stamp.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return False
+        return paths[name].is_file() and data.get("source_key") == _fmi3_key(fmu2[name])
+
+    stale = [n for n in names if force or not fresh(n)]
+    if not stale:
+        return paths
+    with _locked(out), tempfile.TemporaryDirectory(prefix="moto_cosim_build3_") as tmp:
+        try:
+            binary = native.compile_runtime(Path(tmp) / "runtime3.so", verbose=verbose, fmi=3)
+        except native.NoCompilerError:
+            raise
+        except RuntimeError as exc:
+            raise BuildError(str(exc)) from None
+        for name in stale:
+            fmi3.to_fmi3(fmu2[name], paths[name], binary)
+            _stamp_path(paths[name]).write_text(json.dumps(
+                {"fmu": name, "fmi": 3, "source_key": _fmi3_key(fmu2[name]),
+                 "runtime": "native"}, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    return paths
+
+
+def _fmi_versions(text):
+    versions = []
+    for part in str(text).split(","):
+        part = part.strip()
+        if part not in ("2", "3"):
+            raise ValueError("--fmi %s: give 2, 3 or 2,3" % text)
+        if int(part) not in versions:
+            versions.append(int(part))
+    return versions
+
+
 def cli_build(args):
-    """``moto-cosim build [--out DIR] [--runtime R] [--verbose]``: build every FMU."""
+    """``moto-cosim build [--out DIR] [--fmi 2|3|2,3] [--runtime R] [--verbose]``."""
     from moto_cosim import native
     from moto_cosim.cli import UsageError
 
-    out = Path(DEFAULT_OUT if getattr(args, "out", None) is None else args.out)
     runtime = getattr(args, "runtime", "native")
-    if out.exists() and not out.is_dir():
-        raise UsageError("--out %s is not a folder" % out)
-    before = {n: _is_fresh(n, out.resolve(), runtime) for n in FMU_NAMES}
+    verbose = getattr(args, "verbose", False)
     try:
-        paths = build_fmus(out, runtime=runtime, verbose=getattr(args, "verbose", False))
+        versions = _fmi_versions(getattr(args, "fmi", "2"))
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if 3 in versions and runtime != "native":
+        raise UsageError("--fmi 3: the FMI 3.0 FMUs have the native runtime only "
+                         "(drop --runtime %s)" % runtime)
+    given = getattr(args, "out", None)
+    out2 = Path(DEFAULT_OUT if given is None else given)
+    if given is None:
+        out3 = Path(DEFAULT_OUT3)
+    else:
+        out3 = Path(given) if versions == [3] else Path(str(given).rstrip("/") + "3")
+    for out in ([out2] if 2 in versions else []) + ([out3] if 3 in versions else []):
+        if out.exists() and not out.is_dir():
+            raise UsageError("--out %s is not a folder" % out)
+    try:
+        if 2 in versions:
+            before = {n: _is_fresh(n, out2.resolve(), runtime) for n in FMU_NAMES}
+            paths = build_fmus(out2, runtime=runtime, verbose=verbose)
+            for name, path in paths.items():
+                print("%s  %s" % (path, "up to date" if before[name] else "built"))
+        if 3 in versions:
+            for name, path in build_fmus3(out3, verbose=verbose).items():
+                print("%s  FMI 3.0" % path)
     except native.NoCompilerError as exc:
         raise UsageError(str(exc)) from None
     except BuildError as exc:
         sys.stderr.write("moto-cosim build: error: %s\n" % exc)
         return 1
-    for name, path in paths.items():
-        print("%s  %s" % (path, "up to date" if before[name] else "built"))
     return 0

@@ -62,6 +62,8 @@ def make_parser():
                    help="binary of binaries/linux64: the project's own runtime, compiled "
                    "with the C compiler (default), or pythonfmu's stock wrapper")
     p.add_argument("--verbose", action="store_true", help="print the compiler command")
+    p.add_argument("--fmi", default="2", metavar="VERSIONS",
+                   help="FMI version(s): 2 (default, build/fmu), 3 (build/fmu3) or 2,3")
 
     sub.add_parser("list", help="list the thesis scenarios")
 

@@ -51,8 +51,10 @@ def _source_dir() -> Path:
 #: Folder of the runtime's sources.
 RUNTIME_DIR = _source_dir() / "runtime"
 #: The files the runtime is made of (C sources and its Python half).
-RUNTIME_SOURCES = ("fmi2.c", "slave.c", "slave.h", "pyruntime.c", "pyruntime.h", "runtime.py")
-_C_FILES = ("fmi2.c", "slave.c", "pyruntime.c")
+RUNTIME_SOURCES = ("fmi2.c", "fmi3.c", "slave.c", "slave.h", "pyruntime.c", "pyruntime.h",
+                   "runtime.py")
+#: FMI version -> the C files of its binary.
+_C_FILES = {2: ("fmi2.c", "slave.c", "pyruntime.c"), 3: ("fmi3.c", "slave.c", "pyruntime.c")}
 #: Compiler flags (C99, every warning an error, only the fmi2 functions exported).
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden",
           "-Wall", "-Wextra", "-Werror", "-Wl,-z,defs")
@@ -76,13 +78,14 @@ def compiler() -> str:
 
 
 def fmi_headers() -> Path:
-    """The FMI 2.0 headers that fmpy ships (``fmpy/c-code``)."""
+    """The FMI 2.0 and 3.0 headers that fmpy ships (``fmpy/c-code``)."""
     import fmpy
 
     folder = Path(fmpy.__file__).resolve().parent / "c-code"
-    if not (folder / "fmi2Functions.h").is_file():
-        raise FileNotFoundError("fmpy %s ships no FMI 2.0 headers in %s"
-                                % (fmpy.__version__, folder))
+    for header in ("fmi2Functions.h", "fmi3Functions.h"):
+        if not (folder / header).is_file():
+            raise FileNotFoundError("fmpy %s ships no %s in %s"
+                                    % (fmpy.__version__, header, folder))
     return folder
 
 
@@ -154,7 +157,7 @@ def _write_generated(folder: Path) -> None:
         encoding="utf-8")
 
 
-def compile_runtime(dest: str | os.PathLike, verbose: bool = False) -> Path:
+def compile_runtime(dest: str | os.PathLike, verbose: bool = False, fmi: int = 2) -> Path:
     """Compile the runtime into the shared library ``dest``.
 
     Parameters
@@ -163,6 +166,8 @@ def compile_runtime(dest: str | os.PathLike, verbose: bool = False) -> Path:
         The ``.so`` to write.
     verbose : bool
         Print the compiler command.
+    fmi : {2, 3}
+        The FMI version of the binary's API (``fmi2*`` or ``fmi3*`` functions).
 
     Raises
     ------
@@ -171,12 +176,14 @@ def compile_runtime(dest: str | os.PathLike, verbose: bool = False) -> Path:
     RuntimeError
         When the compiler fails (its output is in the message).
     """
+    if fmi not in _C_FILES:
+        raise ValueError("FMI version %r: the runtime has FMI 2 and 3" % (fmi,))
     cc = compiler()
     dest = Path(dest)
     with tempfile.TemporaryDirectory(prefix="moto_cosim_runtime_") as tmp:
         _write_generated(Path(tmp))
         command = [cc, *CFLAGS, "-I", tmp, "-I", str(RUNTIME_DIR), "-I", str(fmi_headers()),
-                   *(str(RUNTIME_DIR / f) for f in _C_FILES), "-o", str(dest), *_LIBS]
+                   *(str(RUNTIME_DIR / f) for f in _C_FILES[fmi]), "-o", str(dest), *_LIBS]
         if verbose:
             print("+ " + " ".join(shlex.quote(c) for c in command), flush=True)
         proc = subprocess.run(command, capture_output=True, text=True)

@@ -175,7 +175,8 @@ def _slave_class(module):
 
 
 def _model_guid(unzipped):
-    """The ``guid`` of ``modelDescription.xml`` next to ``resources/`` (None if absent)."""
+    """The ``guid`` (FMI 2.0) or ``instantiationToken`` (FMI 3.0) of the
+    ``modelDescription.xml`` next to ``resources/`` (None if absent)."""
     path = os.path.join(unzipped, "modelDescription.xml")
     if not os.path.isfile(path):
         return None
@@ -184,7 +185,7 @@ def _model_guid(unzipped):
     try:
         with open(path, "rb") as fh:  # closed at once, not when the parser is collected
             for _, element in iterparse(fh, events=("start",)):
-                return element.get("guid")
+                return element.get("guid") or element.get("instantiationToken")
     except Exception as exc:
         raise RuntimeLoadError("%s: cannot read the model description: %s" % (path, exc))
     return None

@@ -1,0 +1,675 @@
+/*
+ * fmi3.c - the FMI 3.0 co-simulation interface of the moto_cosim FMUs.
+ *
+ * The same pythonfmu slave classes as for FMI 2.0 (fmu_src/<Name>.py), the
+ * same core (slave.c); this layer has FMI 3.0's types, functions and state
+ * machine (co-simulation without event mode):
+ *
+ *   Instantiated -fmi3EnterInitializationMode-> InitializationMode
+ *   -fmi3ExitInitializationMode-> StepMode -fmi3Terminate-> Terminated;
+ *   any -fmi3Reset-> Instantiated; an exception -> Error
+ *
+ * Variables: Real is Float64, Integer Int32, Boolean Boolean, String String;
+ * the independent variable `time` (the value reference after the slave's
+ * last one) reads the current communication point.
+ *
+ * A step that the slave cannot take (do_step returned False: the motorcycle
+ * fell or diverged) returns fmi3OK with terminateSimulation = true and
+ * lastSuccessfulTime = the step's start: the outputs keep the values of that
+ * communication point, and the importer is asked to end the run (and call
+ * fmi3Terminate). Not fmi3Discard: FMI 3.0 leaves the output arguments of a
+ * call that returns fmi3Discard undefined, so terminateSimulation could not
+ * be delivered with it, and a discarded step invites a retry with a shorter
+ * step, which makes no sense after a fall (see fmu_src/README.md).
+ */
+#define _POSIX_C_SOURCE 200809L
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi3Functions.h"
+#include "slave.h"
+
+typedef enum {
+    Instantiated = 1 << 0,
+    ConfigurationMode = 1 << 1,
+    InitializationMode = 1 << 2,
+    EventMode = 1 << 3,
+    StepMode = 1 << 4,
+    StepDiscarded = 1 << 5,
+    ReconfigurationMode = 1 << 6,
+    IntermediateUpdateMode = 1 << 7,
+    Terminated = 1 << 8,
+    Error = 1 << 9
+} State;
+
+static const char *state_name(int s)
+{
+    switch (s) {
+    case Instantiated: return "Instantiated";
+    case ConfigurationMode: return "ConfigurationMode";
+    case InitializationMode: return "InitializationMode";
+    case EventMode: return "EventMode";
+    case StepMode: return "StepMode";
+    case StepDiscarded: return "StepDiscarded";
+    case ReconfigurationMode: return "ReconfigurationMode";
+    case IntermediateUpdateMode: return "IntermediateUpdateMode";
+    case Terminated: return "Terminated";
+    case Error: return "Error";
+    }
+    return "?";
+}
+
+#define M_ANY (Instantiated | ConfigurationMode | InitializationMode | EventMode | StepMode | \
+               StepDiscarded | ReconfigurationMode | IntermediateUpdateMode | Terminated | Error)
+#define M_GET (InitializationMode | EventMode | StepMode | StepDiscarded | Terminated | Error)
+#define M_SET (Instantiated | InitializationMode | EventMode | StepMode)
+#define M_STATE (Instantiated | InitializationMode | EventMode | StepMode | StepDiscarded | \
+                 Terminated | Error)
+
+typedef struct {
+    fmi3InstanceEnvironment env;
+    fmi3LogMessageCallback log;
+} Host;
+
+static void sink(Slave *s, int status, const char *category, const char *text)
+{
+    const Host *h = (const Host *)s->host;
+    if (h->log) h->log(h->env, (fmi3Status)status, category, text);
+}
+
+static Slave *enter(fmi3Instance instance, const char *function, int mask)
+{
+    Slave *s = slave_check(instance);
+    if (!s) return NULL;
+    if (!(s->state & mask)) {
+        slave_illegal(s, function, state_name(s->state));
+        return NULL;
+    }
+    return s;
+}
+
+#define ENTER(function, mask)                            \
+    Slave *s = enter(instance, #function, mask);         \
+    if (!s) return fmi3Error
+
+/* The time variable's value reference: right after the slave's variables. */
+static unsigned time_vr(const Slave *s)
+{
+    return (unsigned)s->n_vars;
+}
+
+/* ------------------------------------------------------- common functions */
+
+const char *fmi3GetVersion(void) { return fmi3Version; }
+
+fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn,
+                               size_t nCategories, const fmi3String categories[])
+{
+    ENTER(fmi3SetDebugLogging, M_ANY);
+    return (fmi3Status)slave_set_logging(s, loggingOn, nCategories, categories);
+}
+
+fmi3Instance fmi3InstantiateCoSimulation(
+    fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
+    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
+    fmi3Boolean earlyReturnAllowed, const fmi3ValueReference requiredIntermediateVariables[],
+    size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
+    fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate)
+{
+    Host *host = (Host *)malloc(sizeof *host);
+    Slave *s;
+    (void)earlyReturnAllowed; (void)requiredIntermediateVariables;
+    (void)nRequiredIntermediateVariables; (void)intermediateUpdate;
+    if (!host) return NULL;
+    host->env = instanceEnvironment;
+    host->log = logMessage;
+    s = slave_new(instanceName, sink, host, loggingOn, Instantiated, Error);
+    if (!s) {
+        free(host);
+        return NULL;
+    }
+    if (!instanceName || !instanceName[0]) {
+        slave_emit(s, fmi3Error, "logStatusError",
+                   "fmi3InstantiateCoSimulation: no instance name given");
+    } else if (eventModeUsed) {
+        slave_emit(s, fmi3Error, "logStatusError",
+                   "fmi3InstantiateCoSimulation: this FMU has no event mode (hasEventMode is "
+                   "false): instantiate it with eventModeUsed = false");
+    } else if (slave_create(s, "fmi3InstantiateCoSimulation", resourcePath, visible,
+                            instantiationToken) == 0) {
+        return s;
+    }
+    slave_free(s);
+    free(host);
+    return NULL;
+}
+
+fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
+                                          fmi3String instantiationToken,
+                                          fmi3String resourcePath, fmi3Boolean visible,
+                                          fmi3Boolean loggingOn,
+                                          fmi3InstanceEnvironment instanceEnvironment,
+                                          fmi3LogMessageCallback logMessage)
+{
+    (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible;
+    (void)loggingOn;
+    if (logMessage)
+        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                   "fmi3InstantiateModelExchange: this FMU implements co-simulation only");
+    return NULL;
+}
+
+fmi3Instance fmi3InstantiateScheduledExecution(
+    fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
+    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
+    fmi3LogMessageCallback logMessage, fmi3ClockUpdateCallback clockUpdate,
+    fmi3LockPreemptionCallback lockPreemption, fmi3UnlockPreemptionCallback unlockPreemption)
+{
+    (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible;
+    (void)loggingOn; (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
+    if (logMessage)
+        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                   "fmi3InstantiateScheduledExecution: this FMU implements co-simulation only");
+    return NULL;
+}
+
+void fmi3FreeInstance(fmi3Instance instance)
+{
+    Slave *s = slave_check(instance);
+    void *host;
+    if (!s) return;
+    host = s->host;
+    slave_free(s);
+    free(host);
+}
+
+fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined,
+                                       fmi3Float64 tolerance, fmi3Float64 startTime,
+                                       fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
+{
+    int status;
+    ENTER(fmi3EnterInitializationMode, Instantiated);
+    status = slave_setup(s, "fmi3EnterInitializationMode", startTime, stopTimeDefined, stopTime,
+                         toleranceDefined, tolerance);
+    if (status <= fmi3Warning) {
+        int second = slave_call(s, M_ENTER_INIT, "fmi3EnterInitializationMode");
+        if (second > status) status = second;
+    }
+    if (status <= fmi3Warning) s->state = InitializationMode;
+    return (fmi3Status)status;
+}
+
+static fmi3Status plain(Slave *s, int method, const char *function, int next)
+{
+    int status = slave_call(s, method, function);
+    if (status <= fmi3Warning) s->state = next;
+    return (fmi3Status)status;
+}
+
+fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
+{
+    ENTER(fmi3ExitInitializationMode, InitializationMode);
+    return plain(s, M_EXIT_INIT, "fmi3ExitInitializationMode", StepMode);
+}
+
+fmi3Status fmi3Terminate(fmi3Instance instance)
+{
+    ENTER(fmi3Terminate, EventMode | StepMode | StepDiscarded);
+    return plain(s, M_TERMINATE, "fmi3Terminate", Terminated);
+}
+
+fmi3Status fmi3Reset(fmi3Instance instance)
+{
+    int status;
+    ENTER(fmi3Reset, M_ANY);
+    status = slave_reset(s, "fmi3Reset");
+    if (status <= fmi3Warning) s->state = Instantiated;
+    return (fmi3Status)status;
+}
+
+/* Not available in this FMU: log why, return fmi3Error (the state stays). */
+static fmi3Status absent(fmi3Instance instance, const char *function, const char *why)
+{
+    Slave *s = slave_check(instance);
+    if (s) slave_emitf(s, fmi3Error, "logStatusError", "%s: %s", function, why);
+    return fmi3Error;
+}
+
+fmi3Status fmi3EnterEventMode(fmi3Instance instance)
+{
+    return absent(instance, "fmi3EnterEventMode", "this FMU has no event mode");
+}
+
+/* ------------------------------------------------------------------ values */
+
+static int scalars(Slave *s, const char *function, size_t nvr, size_t nValues)
+{
+    if (nvr == nValues) return 1;
+    slave_refuse(s, "%s: %lu values for %lu value references: this FMU has scalar "
+                 "variables only", function, (unsigned long)nValues, (unsigned long)nvr);
+    return 0;
+}
+
+fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                          fmi3Float64 values[], size_t nValues)
+{
+    size_t i;
+    int status = fmi3OK;
+    ENTER(fmi3GetFloat64, M_GET);
+    if (!scalars(s, "fmi3GetFloat64", nvr, nValues)) return fmi3Error;
+    for (i = 0; i < nvr && vr[i] != time_vr(s); i++) {
+    }
+    if (i == nvr) return (fmi3Status)slave_get_real(s, "fmi3GetFloat64", vr, nvr, values);
+    for (i = 0; i < nvr && status <= fmi3Warning; i++) {
+        int one;
+        if (vr[i] == time_vr(s)) {
+            values[i] = s->time;
+            continue;
+        }
+        one = slave_get_real(s, "fmi3GetFloat64", &vr[i], 1, &values[i]);
+        if (one > status) status = one;
+    }
+    return (fmi3Status)status;
+}
+
+fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                          const fmi3Float64 values[], size_t nValues)
+{
+    size_t i;
+    ENTER(fmi3SetFloat64, M_SET);
+    if (!scalars(s, "fmi3SetFloat64", nvr, nValues)) return fmi3Error;
+    for (i = 0; i < nvr; i++)
+        if (vr[i] == time_vr(s))
+            return (fmi3Status)slave_refuse(s, "fmi3SetFloat64: the independent variable "
+                                            "'time' cannot be set");
+    return (fmi3Status)slave_set_real(s, "fmi3SetFloat64", vr, nvr, values);
+}
+
+fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                        fmi3Int32 values[], size_t nValues)
+{
+    ENTER(fmi3GetInt32, M_GET);
+    if (!scalars(s, "fmi3GetInt32", nvr, nValues)) return fmi3Error;
+    return (fmi3Status)slave_get_int(s, "fmi3GetInt32", vr, nvr, (int *)values);
+}
+
+fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                        const fmi3Int32 values[], size_t nValues)
+{
+    ENTER(fmi3SetInt32, M_SET);
+    if (!scalars(s, "fmi3SetInt32", nvr, nValues)) return fmi3Error;
+    return (fmi3Status)slave_set_int(s, "fmi3SetInt32", vr, nvr, (const int *)values);
+}
+
+fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                          fmi3Boolean values[], size_t nValues)
+{
+    int *tmp, status;
+    size_t i;
+    ENTER(fmi3GetBoolean, M_GET);
+    if (!scalars(s, "fmi3GetBoolean", nvr, nValues)) return fmi3Error;
+    tmp = (int *)calloc(nvr + 1, sizeof(int));
+    if (!tmp) return (fmi3Status)slave_refuse(s, "fmi3GetBoolean: out of memory");
+    status = slave_get_bool(s, "fmi3GetBoolean", vr, nvr, tmp);
+    for (i = 0; status <= fmi3Warning && i < nvr; i++) values[i] = tmp[i] != 0;
+    free(tmp);
+    return (fmi3Status)status;
+}
+
+fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                          const fmi3Boolean values[], size_t nValues)
+{
+    int *tmp, status;
+    size_t i;
+    ENTER(fmi3SetBoolean, M_SET);
+    if (!scalars(s, "fmi3SetBoolean", nvr, nValues)) return fmi3Error;
+    tmp = (int *)calloc(nvr + 1, sizeof(int));
+    if (!tmp) return (fmi3Status)slave_refuse(s, "fmi3SetBoolean: out of memory");
+    for (i = 0; i < nvr; i++) tmp[i] = values[i] ? 1 : 0;
+    status = slave_set_bool(s, "fmi3SetBoolean", vr, nvr, tmp);
+    free(tmp);
+    return (fmi3Status)status;
+}
+
+fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                         fmi3String values[], size_t nValues)
+{
+    ENTER(fmi3GetString, M_GET);
+    if (!scalars(s, "fmi3GetString", nvr, nValues)) return fmi3Error;
+    return (fmi3Status)slave_get_string(s, "fmi3GetString", vr, nvr, values);
+}
+
+fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                         const fmi3String values[], size_t nValues)
+{
+    ENTER(fmi3SetString, M_SET);
+    if (!scalars(s, "fmi3SetString", nvr, nValues)) return fmi3Error;
+    return (fmi3Status)slave_set_string(s, "fmi3SetString", vr, nvr, values);
+}
+
+/* Types this FMU has no variable of. */
+#define NO_TYPE(Name, Type)                                                              \
+    fmi3Status fmi3Get##Name(fmi3Instance instance, const fmi3ValueReference vr[],      \
+                             size_t nvr, Type values[], size_t nValues)                  \
+    {                                                                                    \
+        (void)vr; (void)nvr; (void)values; (void)nValues;                                \
+        return absent(instance, "fmi3Get" #Name, "this FMU has no " #Name " variable");  \
+    }                                                                                    \
+    fmi3Status fmi3Set##Name(fmi3Instance instance, const fmi3ValueReference vr[],      \
+                             size_t nvr, const Type values[], size_t nValues)            \
+    {                                                                                    \
+        (void)vr; (void)nvr; (void)values; (void)nValues;                                \
+        return absent(instance, "fmi3Set" #Name, "this FMU has no " #Name " variable");  \
+    }
+
+NO_TYPE(Float32, fmi3Float32)
+NO_TYPE(Int8, fmi3Int8)
+NO_TYPE(UInt8, fmi3UInt8)
+NO_TYPE(Int16, fmi3Int16)
+NO_TYPE(UInt16, fmi3UInt16)
+NO_TYPE(UInt32, fmi3UInt32)
+NO_TYPE(Int64, fmi3Int64)
+NO_TYPE(UInt64, fmi3UInt64)
+
+fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                         size_t valueSizes[], fmi3Binary values[], size_t nValues)
+{
+    (void)vr; (void)nvr; (void)valueSizes; (void)values; (void)nValues;
+    return absent(instance, "fmi3GetBinary", "this FMU has no Binary variable");
+}
+
+fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                         const size_t valueSizes[], const fmi3Binary values[], size_t nValues)
+{
+    (void)vr; (void)nvr; (void)valueSizes; (void)values; (void)nValues;
+    return absent(instance, "fmi3SetBinary", "this FMU has no Binary variable");
+}
+
+fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                        fmi3Clock values[])
+{
+    (void)vr; (void)nvr; (void)values;
+    return absent(instance, "fmi3GetClock", "this FMU has no clock");
+}
+
+fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                        const fmi3Clock values[])
+{
+    (void)vr; (void)nvr; (void)values;
+    return absent(instance, "fmi3SetClock", "this FMU has no clock");
+}
+
+/* ----------------------------------------------------- dependencies, state */
+
+fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance,
+                                               fmi3ValueReference valueReference,
+                                               size_t *nDependencies)
+{
+    (void)valueReference; (void)nDependencies;
+    return absent(instance, "fmi3GetNumberOfVariableDependencies",
+                  "not provided: the dependencies are in the model description's "
+                  "ModelStructure");
+}
+
+fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent,
+                                       size_t elementIndicesOfDependent[],
+                                       fmi3ValueReference independents[],
+                                       size_t elementIndicesOfIndependents[],
+                                       fmi3DependencyKind dependencyKinds[],
+                                       size_t nDependencies)
+{
+    (void)dependent; (void)elementIndicesOfDependent; (void)independents;
+    (void)elementIndicesOfIndependents; (void)dependencyKinds; (void)nDependencies;
+    return absent(instance, "fmi3GetVariableDependencies",
+                  "not provided: the dependencies are in the model description's "
+                  "ModelStructure");
+}
+
+fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
+{
+    ENTER(fmi3GetFMUState, M_STATE);
+    return (fmi3Status)slave_get_state(s, "fmi3GetFMUState", FMUState);
+}
+
+fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState)
+{
+    ENTER(fmi3SetFMUState, M_STATE);
+    return (fmi3Status)slave_set_state(s, "fmi3SetFMUState", FMUState);
+}
+
+fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
+{
+    ENTER(fmi3FreeFMUState, M_STATE);
+    return (fmi3Status)slave_free_state(s, "fmi3FreeFMUState", FMUState);
+}
+
+fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState,
+                                      size_t *size)
+{
+    ENTER(fmi3SerializedFMUStateSize, M_STATE);
+    return (fmi3Status)slave_state_size(s, "fmi3SerializedFMUStateSize", FMUState, size);
+}
+
+fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
+                                 fmi3Byte serializedState[], size_t size)
+{
+    ENTER(fmi3SerializeFMUState, M_STATE);
+    return (fmi3Status)slave_serialize(s, "fmi3SerializeFMUState", FMUState, serializedState,
+                                       size);
+}
+
+fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[],
+                                   size_t size, fmi3FMUState *FMUState)
+{
+    ENTER(fmi3DeserializeFMUState, M_STATE);
+    return (fmi3Status)slave_deserialize(s, "fmi3DeserializeFMUState", serializedState, size,
+                                         M_STATE, FMUState);
+}
+
+/* --------------------------------------------- what this FMU does not have */
+
+fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
+                                        const fmi3ValueReference unknowns[], size_t nUnknowns,
+                                        const fmi3ValueReference knowns[], size_t nKnowns,
+                                        const fmi3Float64 seed[], size_t nSeed,
+                                        fmi3Float64 sensitivity[], size_t nSensitivity)
+{
+    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;
+    (void)sensitivity; (void)nSensitivity;
+    return absent(instance, "fmi3GetDirectionalDerivative",
+                  "not provided (providesDirectionalDerivatives is false)");
+}
+
+fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],
+                                    size_t nUnknowns, const fmi3ValueReference knowns[],
+                                    size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
+                                    fmi3Float64 sensitivity[], size_t nSensitivity)
+{
+    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;
+    (void)sensitivity; (void)nSensitivity;
+    return absent(instance, "fmi3GetAdjointDerivative",
+                  "not provided (providesAdjointDerivatives is false)");
+}
+
+fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance)
+{
+    return absent(instance, "fmi3EnterConfigurationMode", "this FMU has no structural parameter");
+}
+
+fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance)
+{
+    return absent(instance, "fmi3ExitConfigurationMode", "this FMU has no structural parameter");
+}
+
+fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
+                                  size_t nvr, fmi3Float64 intervals[],
+                                  fmi3IntervalQualifier qualifiers[])
+{
+    (void)vr; (void)nvr; (void)intervals; (void)qualifiers;
+    return absent(instance, "fmi3GetIntervalDecimal", "this FMU has no clock");
+}
+
+fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[],
+                                   size_t nvr, fmi3UInt64 counters[], fmi3UInt64 resolutions[],
+                                   fmi3IntervalQualifier qualifiers[])
+{
+    (void)vr; (void)nvr; (void)counters; (void)resolutions; (void)qualifiers;
+    return absent(instance, "fmi3GetIntervalFraction", "this FMU has no clock");
+}
+
+fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                               fmi3Float64 shifts[])
+{
+    (void)vr; (void)nvr; (void)shifts;
+    return absent(instance, "fmi3GetShiftDecimal", "this FMU has no clock");
+}
+
+fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[],
+                                size_t nvr, fmi3UInt64 counters[], fmi3UInt64 resolutions[])
+{
+    (void)vr; (void)nvr; (void)counters; (void)resolutions;
+    return absent(instance, "fmi3GetShiftFraction", "this FMU has no clock");
+}
+
+fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
+                                  size_t nvr, const fmi3Float64 intervals[])
+{
+    (void)vr; (void)nvr; (void)intervals;
+    return absent(instance, "fmi3SetIntervalDecimal", "this FMU has no clock");
+}
+
+fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[],
+                                   size_t nvr, const fmi3UInt64 counters[],
+                                   const fmi3UInt64 resolutions[])
+{
+    (void)vr; (void)nvr; (void)counters; (void)resolutions;
+    return absent(instance, "fmi3SetIntervalFraction", "this FMU has no clock");
+}
+
+fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                               const fmi3Float64 shifts[])
+{
+    (void)vr; (void)nvr; (void)shifts;
+    return absent(instance, "fmi3SetShiftDecimal", "this FMU has no clock");
+}
+
+fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[],
+                                size_t nvr, const fmi3UInt64 counters[],
+                                const fmi3UInt64 resolutions[])
+{
+    (void)vr; (void)nvr; (void)counters; (void)resolutions;
+    return absent(instance, "fmi3SetShiftFraction", "this FMU has no clock");
+}
+
+fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance)
+{
+    return absent(instance, "fmi3EvaluateDiscreteStates", "this FMU has no event mode");
+}
+
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
+                                    fmi3Boolean *terminateSimulation,
+                                    fmi3Boolean *nominalsOfContinuousStatesChanged,
+                                    fmi3Boolean *valuesOfContinuousStatesChanged,
+                                    fmi3Boolean *nextEventTimeDefined,
+                                    fmi3Float64 *nextEventTime)
+{
+    (void)discreteStatesNeedUpdate; (void)terminateSimulation;
+    (void)nominalsOfContinuousStatesChanged; (void)valuesOfContinuousStatesChanged;
+    (void)nextEventTimeDefined; (void)nextEventTime;
+    return absent(instance, "fmi3UpdateDiscreteStates", "this FMU has no event mode");
+}
+
+#define ME_ONLY(call, ...)                                                         \
+    {                                                                              \
+        __VA_ARGS__;                                                               \
+        return absent(instance, call, "a model-exchange function: this FMU "       \
+                      "implements co-simulation only");                            \
+    }
+
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
+    ME_ONLY("fmi3EnterContinuousTimeMode", (void)0)
+
+fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
+                                       fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi3Boolean *enterEventMode,
+                                       fmi3Boolean *terminateSimulation)
+    ME_ONLY("fmi3CompletedIntegratorStep", (void)noSetFMUStatePriorToCurrentPoint;
+            (void)enterEventMode; (void)terminateSimulation)
+
+fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)
+    ME_ONLY("fmi3SetTime", (void)time)
+
+fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
+                                   size_t nContinuousStates)
+    ME_ONLY("fmi3SetContinuousStates", (void)continuousStates; (void)nContinuousStates)
+
+fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
+                                             size_t nContinuousStates)
+    ME_ONLY("fmi3GetContinuousStateDerivatives", (void)derivatives; (void)nContinuousStates)
+
+fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
+                                  size_t nEventIndicators)
+    ME_ONLY("fmi3GetEventIndicators", (void)eventIndicators; (void)nEventIndicators)
+
+fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
+                                   size_t nContinuousStates)
+    ME_ONLY("fmi3GetContinuousStates", (void)continuousStates; (void)nContinuousStates)
+
+fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
+                                             size_t nContinuousStates)
+    ME_ONLY("fmi3GetNominalsOfContinuousStates", (void)nominals; (void)nContinuousStates)
+
+fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators)
+    ME_ONLY("fmi3GetNumberOfEventIndicators", (void)nEventIndicators)
+
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates)
+    ME_ONLY("fmi3GetNumberOfContinuousStates", (void)nContinuousStates)
+
+fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
+                                      fmi3Float64 activationTime)
+{
+    (void)clockReference; (void)activationTime;
+    return absent(instance, "fmi3ActivateModelPartition",
+                  "a scheduled-execution function: this FMU implements co-simulation only");
+}
+
+/* ---------------------------------------------------------- co-simulation */
+
+fmi3Status fmi3EnterStepMode(fmi3Instance instance)
+{
+    return absent(instance, "fmi3EnterStepMode",
+                  "this FMU has no event mode: it is in step mode after initialization");
+}
+
+fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference vr[],
+                                    size_t nvr, const fmi3Int32 orders[], fmi3Float64 values[],
+                                    size_t nValues)
+{
+    (void)vr; (void)nvr; (void)orders; (void)values; (void)nValues;
+    return absent(instance, "fmi3GetOutputDerivatives",
+                  "not provided (maxOutputDerivativeOrder is 0)");
+}
+
+fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint,
+                      fmi3Float64 communicationStepSize,
+                      fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                      fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
+                      fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime)
+{
+    int status;
+    ENTER(fmi3DoStep, StepMode);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (!eventHandlingNeeded || !terminateSimulation || !earlyReturn || !lastSuccessfulTime)
+        return (fmi3Status)slave_refuse(s, "fmi3DoStep: NULL output argument");
+    status = slave_do_step(s, "fmi3DoStep", currentCommunicationPoint, communicationStepSize);
+    *eventHandlingNeeded = fmi3False;
+    *earlyReturn = fmi3False;
+    *terminateSimulation = fmi3False;
+    *lastSuccessfulTime = s->time;
+    if (status == fmi3Discard) { /* the slave cannot go on: ask the importer to stop */
+        *terminateSimulation = fmi3True;
+        *lastSuccessfulTime = currentCommunicationPoint;
+        status = fmi3OK;
+    }
+    return (fmi3Status)status;
+}
