@@ -1,0 +1,190 @@
+"""The FMI 3.0 co-simulation FMUs (moto-cosim build --fmi 3): one class, two standards.
+
+Each FMI 3.0 FMU is made from the FMI 2.0 build of the same class
+(moto_cosim.fmi3); these tests check it against that FMI 2.0 FMU: the model
+description carries the same variables and structure, fmpy validates and
+runs it, and it computes the same numbers bit for bit.
+"""
+
+import zipfile
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi3 import FMU3Slave
+from fmpy.validation import validate_fmu
+
+from moto_cosim import build, fmi3
+
+NAMES = build.FMU_NAMES
+
+
+@pytest.fixture(scope="module")
+def fmus3(fmus):
+    return build.build_fmus3()
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fmpy_validates_every_fmi3_fmu(fmus3, name):
+    assert validate_fmu(str(fmus3[name])) == []
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_same_variables_units_starts_and_structure(fmus, fmus3, name):
+    md2 = read_model_description(str(fmus[name]))
+    md3 = read_model_description(str(fmus3[name]))
+    assert md3.fmiVersion == "3.0" and md3.coSimulation.modelIdentifier == name
+    assert md3.coSimulation.canGetAndSetFMUstate and md3.coSimulation.canSerializeFMUstate  # fmpy names
+    types = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
+    by_name = {v.name: v for v in md3.modelVariables}
+    time = by_name.pop("time")
+    assert time.causality == "independent"
+    assert time.valueReference == max(v.valueReference for v in md2.modelVariables) + 1
+    assert len(by_name) == len(md2.modelVariables)
+    for v2 in md2.modelVariables:
+        v3 = by_name[v2.name]
+        assert (v3.type, v3.valueReference, v3.causality, v3.variability, v3.initial,
+                v3.unit, v3.description) == (
+            types[v2.type], v2.valueReference, v2.causality, v2.variability, v2.initial,
+            v2.unit, v2.description)
+        assert str(v3.start) == str(v2.start)
+    deps2 = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md2.outputs}
+    deps3 = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md3.outputs}
+    assert deps3 == deps2 and deps2
+    init2 = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md2.initialUnknowns}
+    init3 = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md3.initialUnknowns}
+    assert init3 == init2
+
+
+@pytest.mark.parametrize("name, starts, inputs", [
+    ("MotorcyclePlant", {"alpha0": 0.05, "psi_alpha0": -0.1}, None),
+    ("Disturbance", {"profile": "sine", "amplitude": 0.3, "frequency": 0.5}, None),
+    ("StateFeedbackController", {}, {"alpha": lambda t: 0.2 * np.sin(3 * t),
+                                     "psi_alpha": lambda t: 0.6 * np.cos(3 * t)}),
+    ("ForwardingController", {}, {"alpha": lambda t: 0.2 * np.sin(3 * t),
+                                  "psi_beta": lambda t: 0.05 * np.cos(t)}),
+    ("LuenbergerObserver", {}, {"u": lambda t: 0.3 * np.sin(2 * t),
+                                "y2": lambda t: 0.1 * t}),
+    ("HinfController", {}, {"beta": lambda t: 0.1 * np.cos(t)}),
+])
+def test_fmpy_runs_each_and_it_equals_the_fmi2_fmu(fmus, fmus3, name, starts, inputs):
+    h, n = 0.01, 100
+    signals = None
+    if inputs:
+        t = np.arange(n + 1) * h
+        signals = np.zeros(n + 1, dtype=[("time", "f8")] + [(k, "f8") for k in inputs])
+        signals["time"] = t
+        for k, f in inputs.items():
+            signals[k] = f(t)
+    r2 = simulate_fmu(str(fmus[name]), stop_time=n * h, output_interval=h, step_size=h,
+                      start_values=starts, input=signals)
+    r3 = simulate_fmu(str(fmus3[name]), stop_time=n * h, output_interval=h, step_size=h,
+                      start_values=starts, input=signals)
+    assert len(r2) == len(r3) == n + 1
+    for column in r2.dtype.names:
+        np.testing.assert_array_equal(r3[column], r2[column], err_msg=column)
+    moving = [c for c in r2.dtype.names if c != "time" and r2[c].dtype.kind == "f"
+              and np.ptp(r2[c]) > 0]
+    assert moving  # the outputs moved
+
+
+class Instance3:
+    """One FMI 3.0 instance through fmpy, with its log."""
+
+    def __init__(self, path):
+        self.md = read_model_description(str(path))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.log = []
+        self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=extract(str(path)),
+                             modelIdentifier=self.md.coSimulation.modelIdentifier,
+                             instanceName="inst")
+        self.fmu.instantiate(loggingOn=True, logMessage=self._log)
+
+    def _log(self, env, status, category, message):
+        self.log.append((status, message.decode()))
+
+    def text(self):
+        return "\n".join(m for _, m in self.log)
+
+    def init(self, **values):
+        self.fmu.enterInitializationMode(startTime=0.0)
+        for k, v in values.items():
+            self.fmu.setFloat64([self.vr[k]], [v])
+        self.fmu.exitInitializationMode()
+
+    def get(self, *names):
+        return self.fmu.getFloat64([self.vr[n] for n in names])
+
+
+def test_fallen_plant_asks_the_importer_to_terminate(fmus3):
+    s = Instance3(fmus3["MotorcyclePlant"])
+    s.init(alpha0=1.2)
+    k, terminate = 0, False
+    while not terminate:
+        before = s.get("alpha")
+        _, terminate, early, last = s.fmu.doStep(k * 0.01, 0.01)
+        k += 1
+    assert not early
+    assert last == pytest.approx((k - 1) * 0.01, abs=1e-12)  # the step's start
+    assert s.get("alpha") == before  # the outputs keep the last communication point
+    assert s.fmu.getBoolean([s.vr["fallen"]]) == [True]
+    assert "fell at t" in s.text()
+    s.fmu.terminate()
+    s.fmu.freeInstance()
+
+
+def test_fmi3_error_status_and_state_machine(fmus3):
+    s = Instance3(fmus3["MotorcyclePlant"])
+    with pytest.raises(FMICallException) as err:
+        s.fmu.doStep(0.0, 0.01)
+    assert err.value.status == 3
+    assert "fmi3DoStep called in state Instantiated" in s.text()
+    s.fmu.enterInitializationMode(startTime=0.0)
+    s.fmu.setFloat64([s.vr["p"]], [-0.6])
+    with pytest.raises(FMICallException) as err:
+        s.fmu.exitInitializationMode()
+    assert err.value.status == 3
+    assert "fmi3ExitInitializationMode raised FmuParameterError: MotorcyclePlant 'inst': " \
+           "parameter 'p' must be > 0, got -0.6" in s.text()
+    s.fmu.reset()
+    s.init(alpha0=0.1)
+    s.fmu.doStep(0.0, 0.01)
+    assert s.get("time") == [0.01]  # the independent variable
+    s.fmu.terminate()
+    s.fmu.freeInstance()
+
+
+def test_fmi3_state_save_restore_and_serialize_repeat_a_step(fmus3):
+    s = Instance3(fmus3["MotorcyclePlant"])
+    s.init(alpha0=0.2, psi_alpha0=-0.3)
+    s.fmu.setFloat64([s.vr["u"]], [0.4])
+    s.fmu.doStep(0.0, 0.01)
+    state = s.fmu.getFMUState()
+    data = s.fmu.serializeFMUState(state)
+    s.fmu.doStep(0.01, 0.01)
+    first = s.get("beta", "psi_beta", "alpha", "psi_alpha")
+    s.fmu.setFMUState(state)
+    s.fmu.doStep(0.01, 0.01)
+    assert s.get("beta", "psi_beta", "alpha", "psi_alpha") == first
+    copy = s.fmu.deserializeFMUState(data)
+    s.fmu.setFMUState(copy)
+    s.fmu.doStep(0.01, 0.01)
+    assert s.get("beta", "psi_beta", "alpha", "psi_alpha") == first
+    s.fmu.freeFMUState(copy)
+    s.fmu.freeFMUState(state)
+    s.fmu.terminate()
+    s.fmu.freeInstance()
+
+
+def test_fmi3_fmu_layout(fmus3):
+    with zipfile.ZipFile(fmus3["MotorcyclePlant"]) as z:
+        names = set(z.namelist())
+    assert "binaries/x86_64-linux/MotorcyclePlant.so" in names
+    assert "resources/MotorcyclePlant.py" in names and "resources/defaults.json" in names
+    assert not any(n.startswith("binaries/linux64") for n in names)
+
+
+def test_model_description_refuses_what_is_not_fmi2_cs():
+    with pytest.raises(ValueError, match="not an FMI 2.0 co-simulation"):
+        fmi3.model_description(b'<fmiModelDescription fmiVersion="3.0"/>')
