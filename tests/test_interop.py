@@ -14,6 +14,8 @@
   (``env -i``), with another Python first on PATH, in Debian's Python
   (``MOTO_COSIM_LIBPYTHON``), under valgrind and with ``PYTHONMALLOC=debug``:
   it gives what fmpy gives, and a missing libpython is reported by name;
+* Debian's own ``python3`` (another Python installation, through ctypes,
+  ``tests/c_host/ctypes_host.py``) runs the FMUs in its interpreter;
 * a Python host instantiates, steps and frees every FMU three times with
   ``PYTHONMALLOC=debug``; two plant instances stepped from two threads give
   what they give one after the other;
@@ -403,6 +405,28 @@ def test_c_host_runs_the_fmu_in_debian_python(c_driver, fmus, tmp_path, name, pa
     proc = _check_c_host(c_driver, fmus, tmp_path, name, parameters, funcs, outputs, env=env)
     assert "file=%s " % DEBIAN_LIBPYTHON in proc.stderr
     assert "/usr/lib/python3.11/lib-dynload/" in proc.stderr  # its extension modules
+    recorded = native.python_installation()["libpython"]
+    assert recorded and "file=%s " % recorded not in proc.stderr
+
+
+CTYPES_HOST = C_HOST / "ctypes_host.py"
+
+
+@pytest.mark.parametrize("name, parameters, funcs, outputs", C_HOST_CASES)
+def test_python_host_of_another_installation(fmus, tmp_path, name, parameters, funcs,
+                                             outputs):
+    # Debian's /usr/bin/python3 (3.11.2, no fmpy or numpy) as the host:
+    # tests/c_host/ctypes_host.py (fmu_driver.c's command line, ctypes only),
+    # env -i. The FMU runs in that interpreter: the recorded libpython is not
+    # loaded (LD_DEBUG=files lists what the dynamic loader opened).
+    from moto_cosim import native
+
+    if not DEBIAN_PYTHON.is_file():
+        pytest.skip("no Debian Python at %s (apt-get install python3)" % DEBIAN_PYTHON)
+    proc = _check_c_host(CTYPES_HOST, fmus, tmp_path, name, parameters, funcs, outputs,
+                         env={"LD_DEBUG": "files"}, prefix=[str(DEBIAN_PYTHON)])
+    version = [line for line in proc.stderr.splitlines() if line.startswith("ctypes_host:")]
+    assert version and version[0] != "ctypes_host: Python " + sys.version.split()[0], version
     recorded = native.python_installation()["libpython"]
     assert recorded and "file=%s " % recorded not in proc.stderr
 
