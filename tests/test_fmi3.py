@@ -188,3 +188,73 @@ def test_fmi3_fmu_layout(fmus3):
 def test_model_description_refuses_what_is_not_fmi2_cs():
     with pytest.raises(ValueError, match="not an FMI 2.0 co-simulation"):
         fmi3.model_description(b'<fmiModelDescription fmiVersion="3.0"/>')
+
+
+# --------------------------------------------------------------- a C host
+DRIVER3 = __import__("pathlib").Path(__file__).resolve().parent / "c_host" / "fmu3_driver.c"
+
+
+@pytest.fixture(scope="module")
+def c_driver3(tmp_path_factory):
+    """tests/c_host/fmu3_driver.c compiled, or a skip naming what is missing."""
+    import shutil
+    import subprocess
+    import sys
+
+    import fmpy
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the C host uses dlopen as on Linux")
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler (cc or gcc) on PATH to build tests/c_host/fmu3_driver.c")
+    headers = __import__("pathlib").Path(fmpy.__file__).parent / "c-code"
+    exe = tmp_path_factory.mktemp("c_host3") / "fmu3_driver"
+    proc = subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-I",
+                           str(headers), str(DRIVER3), "-o", str(exe), "-ldl"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    return exe
+
+
+@pytest.mark.parametrize("name, parameters, funcs, outputs", [
+    ("MotorcyclePlant", {"alpha0": 0.02, "psi_alpha0": -0.05},
+     {"u": lambda t: 0.3 * np.sin(3.0 * t), "w4": lambda t: 0.1 * np.cos(2.0 * t)},
+     ["beta", "psi_beta", "alpha", "psi_alpha", "x"]),
+    ("StateFeedbackController", {"K3": 60.0},
+     {"alpha": lambda t: 0.2 * np.sin(3 * t), "psi_alpha": lambda t: 0.6 * np.cos(3 * t)},
+     ["u"]),
+])
+def test_c_host_under_env_i_gives_what_fmpy_gives(c_driver3, fmus3, tmp_path, name,
+                                                  parameters, funcs, outputs):
+    import subprocess
+
+    h, n = 0.01, 50
+    md = read_model_description(str(fmus3[name]))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    folder = str(extract(str(fmus3[name]), unzipdir=str(tmp_path / "u")))
+    t = np.arange(n + 1) * h
+    signals = np.zeros(n + 1, dtype=[("time", "f8")] + [(k, "f8") for k in funcs])
+    signals["time"] = t
+    for k, f in funcs.items():
+        signals[k] = f(t)
+    rows = ["time," + ",".join(funcs)] + [",".join(repr(float(x)) for x in row)
+                                          for row in signals[["time"] + list(funcs)]]
+    (tmp_path / "in.csv").write_text("\n".join(rows) + "\n")
+    args = [str(c_driver3), "--binary", "%s/binaries/x86_64-linux/%s.so" % (folder, name),
+            "--resources", folder + "/resources/", "--token", md.instantiationToken,
+            "--step", repr(h), "--steps", str(n), "--inputs", str(tmp_path / "in.csv"),
+            ",".join(str(vr[k]) for k in funcs),
+            "--outputs", ",".join(str(vr[o]) for o in outputs)]
+    for key, value in parameters.items():
+        args += ["--real", "%d=%r" % (vr[key], float(value))]
+    proc = subprocess.run(["env", "-i"] + args, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    table = np.loadtxt(proc.stdout.splitlines(), delimiter=",", skiprows=1, ndmin=2)
+    ref = simulate_fmu(str(fmus3[name]), stop_time=n * h, step_size=h, output_interval=h,
+                       start_values=parameters, input=signals, output=outputs)
+    assert len(table) == len(ref) == n + 1
+    for i, key in enumerate(outputs):
+        np.testing.assert_allclose(table[:, i + 1], ref[key], rtol=1e-12, atol=1e-15,
+                                   err_msg=key)
+        assert np.ptp(ref[key]) > 0
