@@ -30,6 +30,8 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
+from moto_cosim import native
+
 __all__ = ["BINARY_DIR", "model_description", "to_fmi3"]
 
 #: The platform folder of FMI 3.0 binaries on 64-bit Linux.
@@ -163,11 +165,7 @@ def to_fmi3(fmu2: str | os.PathLike, dest: str | os.PathLike,
             for item in src.infolist():
                 if item.filename.startswith("resources/"):
                     out.writestr(item, src.read(item.filename))
-            info = zipfile.ZipInfo("%s/%s.so" % (BINARY_DIR, identifier),
-                                   date_time=(2026, 1, 1, 0, 0, 0))
-            info.external_attr = 0o755 << 16
-            info.compress_type = zipfile.ZIP_DEFLATED
-            out.writestr(info, payload)
+            native.write_binary(out, "%s/%s.so" % (BINARY_DIR, identifier), payload)
         os.replace(tmp, dest)
     except BaseException:
         os.unlink(tmp)

@@ -38,6 +38,7 @@ __all__ = [
     "compile_runtime",
     "install_runtime",
     "use_native_runtime",
+    "write_binary",
 ]
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
@@ -193,6 +194,14 @@ def compile_runtime(dest: str | os.PathLike, verbose: bool = False, fmi: int = 2
     return dest
 
 
+def write_binary(archive: zipfile.ZipFile, member: str, payload: bytes) -> None:
+    """Write a shared library into an FMU archive (executable, fixed date)."""
+    info = zipfile.ZipInfo(member, date_time=(2026, 1, 1, 0, 0, 0))
+    info.external_attr = 0o755 << 16
+    info.compress_type = zipfile.ZIP_DEFLATED
+    archive.writestr(info, payload)
+
+
 def install_runtime(fmu: str | os.PathLike, binary: str | os.PathLike,
                     model_identifier: str | None = None) -> None:
     """Replace ``binaries/linux64/<modelIdentifier>.so`` of ``fmu`` by ``binary``.
@@ -212,10 +221,7 @@ def install_runtime(fmu: str | os.PathLike, binary: str | os.PathLike,
             for item in src.infolist():
                 if item.filename != member:
                     out.writestr(item, src.read(item.filename))
-            info = zipfile.ZipInfo(member, date_time=(2026, 1, 1, 0, 0, 0))
-            info.external_attr = 0o755 << 16
-            info.compress_type = zipfile.ZIP_DEFLATED
-            out.writestr(info, payload)
+            write_binary(out, member, payload)
         os.replace(tmp, fmu)
     except BaseException:
         os.unlink(tmp)
