@@ -34,6 +34,12 @@ static int started = 0;
 static char start_failure[1024] = "";
 static PyObject *runtime_ns = NULL; /* runtime.py's globals, kept forever */
 static PyObject *(*dict_get)(PyObject *, const char *) = NULL;
+static PyObject *(*call_objargs)(PyObject *, ...) = NULL;
+
+static PyObject *call_one_arg(PyObject *callable, PyObject *arg)
+{
+    return call_objargs(callable, arg, (PyObject *)NULL);
+}
 static wchar_t *home_w = NULL;      /* given to Py_SetPythonHome: must live on */
 static wchar_t *program_w = NULL;
 
@@ -83,6 +89,16 @@ static int resolve_api(void *lib, const char *where)
     RESOLVE(GILState_Ensure, "PyGILState_Ensure");
     RESOLVE(GILState_Release, "PyGILState_Release");
     RESOLVE(CallObject, "PyObject_CallObject");
+    RESOLVE(CallNoArgs, "PyObject_CallNoArgs");
+    {   /* PyObject_CallFunctionObjArgs(callable, arg, NULL): vectorcall, no tuple */
+        void_fn f_ = lookup(lib, "PyObject_CallFunctionObjArgs");
+        if (!f_) {
+            fail("the Python library %s has no function PyObject_CallFunctionObjArgs", where);
+            return -1;
+        }
+        memcpy(&call_objargs, &f_, sizeof f_);
+        py.CallOneArg = call_one_arg;
+    }
     RESOLVE(GetAttrString, "PyObject_GetAttrString");
     RESOLVE(Object_Str, "PyObject_Str");
     RESOLVE(IsTrue, "PyObject_IsTrue");

@@ -27,6 +27,8 @@ typedef struct {
     int (*GILState_Ensure)(void);
     void (*GILState_Release)(int);
     PyObject *(*CallObject)(PyObject *callable, PyObject *args);
+    PyObject *(*CallNoArgs)(PyObject *callable);
+    PyObject *(*CallOneArg)(PyObject *callable, PyObject *arg); /* no tuple */
     PyObject *(*GetAttrString)(PyObject *, const char *);
     PyObject *(*Object_Str)(PyObject *);
     int (*IsTrue)(PyObject *);

@@ -482,7 +482,7 @@ int slave_get_real(Slave *s, const char *function, const unsigned vr[], size_t n
     gil = pyr_enter();
     if (s->getter) {
         for (i = 0; i < n; i++) {
-            PyObject *r = py.CallObject(s->getter[vr[i]], NULL);
+            PyObject *r = py.CallNoArgs(s->getter[vr[i]]);
             double d;
             if (!r) break;
             d = py.Float_AsDouble(r);
@@ -523,7 +523,10 @@ int slave_set_real(Slave *s, const char *function, const unsigned vr[], size_t n
     gil = pyr_enter();
     if (s->setter) {
         for (i = 0; i < n; i++) {
-            PyObject *r = call_with(s->setter[vr[i]], single(py.Float_FromDouble(v[i])));
+            PyObject *x = py.Float_FromDouble(v[i]), *r;
+            if (!x) break;
+            r = py.CallOneArg(s->setter[vr[i]], x);
+            py.DecRef(x);
             if (!r) break;
             py.DecRef(r);
         }
