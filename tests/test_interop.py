@@ -661,31 +661,64 @@ def test_ecos_command_gives_the_master_jacobi_trajectories(ecos_case, tmp_path):
     assert text["controller.u"][:-1] == expected_u[:-1]
 
 
-def test_ecos_engine_in_a_c_host_gives_the_master_jacobi_trajectories(ecos_case, tmp_path):
-    """The same engine (libecosc.so) in a C program, values at full precision.
-
-    tests/c_host/ecos_driver.c dlopens libecosc.so and calls its C API (the
-    functions ecospy calls). env -i plus LD_LIBRARY_PATH for libtbb.so.12.
-    """
-    binaries, tbb_dir = _ecos_installation()
-    folder, _, ours = ecos_case
-    _, h, stop = ECOS_CASE
-    n = int(round(stop / h))
-    exe = tmp_path / "ecos_driver"
-    build = subprocess.run([_compiler(), "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror",
+@pytest.fixture(scope="module")
+def ecos_driver(tmp_path_factory):
+    """tests/c_host/ecos_driver.c, compiled."""
+    exe = tmp_path_factory.mktemp("ecos_driver") / "ecos_driver"
+    build = subprocess.run([_compiler(), "-std=c99", "-O2", "-g", "-Wall", "-Wextra", "-Werror",
                             str(ECOS_DRIVER_SOURCE), "-o", str(exe), "-ldl"],
                            capture_output=True, text=True)
     assert build.returncode == 0, build.stderr
+    return exe
+
+
+def _run_ecos_driver(ecos_driver, folder, h, n, env=None, prefix=(), timeout=120):
+    binaries, tbb_dir = _ecos_installation()
     names = ["%s::%s" % tuple(key.split(".")) for key in OUTPUTS]
-    proc = subprocess.run([str(exe), str(binaries / "libecosc.so"), str(folder), repr(h),
-                           str(n), ECOS_PARAMETER_SET, *names],
-                          capture_output=True, text=True, timeout=120,
-                          env={"LD_LIBRARY_PATH": str(tbb_dir)})
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+    proc = subprocess.run([*prefix, str(ecos_driver), str(binaries / "libecosc.so"), str(folder),
+                           repr(h), str(n), ECOS_PARAMETER_SET, *names],
+                          capture_output=True, text=True, timeout=timeout,
+                          env=dict(env or {}, LD_LIBRARY_PATH=str(tbb_dir)))
+    assert proc.returncode == 0, (proc.stdout + proc.stderr)[-5000:]
     table = np.loadtxt(proc.stdout.splitlines(), delimiter=",", skiprows=1, ndmin=2)
     ecos = {"time": table[:, 0]}
     ecos.update({key: table[:, i + 1] for i, key in enumerate(OUTPUTS)})
+    return proc, ecos
+
+
+def test_ecos_engine_in_a_c_host_gives_the_master_jacobi_trajectories(ecos_case, ecos_driver):
+    """The same engine (libecosc.so) in a C program, values at full precision.
+
+    tests/c_host/ecos_driver.c dlopens libecosc.so and calls its C API (the
+    functions ecospy calls); ecos's fixed-step algorithm steps the FMUs in
+    parallel (tbb threads). env -i plus LD_LIBRARY_PATH for libtbb.so.12.
+    """
+    folder, _, ours = ecos_case
+    _, h, stop = ECOS_CASE
+    n = int(round(stop / h))
+    _, ecos = _run_ecos_driver(ecos_driver, folder, h, n)
     _ecos_against_master(ecos, ours, n, tolerance=SAME)
+
+
+def test_ecos_engine_in_a_c_host_under_valgrind(ecos_case, ecos_driver):
+    # the multi-threaded C++ host through its exit, 20 steps, as
+    # test_c_host_under_valgrind: no memcheck error (libpython's own
+    # uninitialised-value reports suppressed), the master's numbers
+    folder, _, ours = ecos_case
+    _, h, _ = ECOS_CASE
+    n = 20
+    prefix = [_valgrind(), "--error-exitcode=99", "--errors-for-leak-kinds=none",
+              "--suppressions=%s" % VALGRIND_SUPPRESSIONS]
+    proc, ecos = _run_ecos_driver(ecos_driver, folder, h, n, env={"PYTHONMALLOC": "malloc"},
+                                  prefix=prefix, timeout=180)
+    for what in ("Invalid read", "Invalid write", "Invalid free", "Mismatched free"):
+        assert what not in proc.stderr, proc.stderr[-5000:]
+    assert "ERROR SUMMARY: 0 errors" in proc.stderr, proc.stderr[-5000:]
+    for key in PLANT_STATES:
+        np.testing.assert_allclose(ecos[key], ours.data[key][:n + 1], rtol=0, atol=SAME,
+                                   err_msg=key)
+    np.testing.assert_allclose(ecos["controller.u"][:n], ours.data["controller.u"][1:n + 1],
+                               rtol=0, atol=SAME)
 
 
 #: ecospy's Python API in a Python process (the FMUs use its interpreter).
