@@ -32,6 +32,15 @@ FMUs in the loop (2: plant + controller; 3: + disturbance; 4: + observer, the
 controller acting on the estimate), and the cost of one fmi2DoStep of each
 FMU.
 
+Issue 11: ``ratio_master_vs_monolithic`` is the master (``sampled``) on the
+3-FMU loop above divided by ``reference.simulate_sampled`` of the same loop
+(same step, stop time, 4 substeps), from the interleaved medians above (FMUs
+of ``build/fmu``: the native runtime); ``ratio_master_vs_monolithic_pythonfmu``
+the same with the stock pythonfmu wrapper's FMUs (``build/fmu-pythonfmu``,
+measured in a subprocess, its exit code printed). The per-call costs of both
+runtimes (``native.get_real_4_us``, ``pythonfmu.set_real_4_us``, ...) come
+from ``bench_runtime.py`` (``--no-runtimes`` skips the stock ratio and them).
+
 Usage (from the repository root)::
 
     PYTHONPATH=. python benchmarks/bench_master.py            # table
@@ -296,6 +305,73 @@ def dostep_costs(unpacked, n=2000):
     return out
 
 
+# ------------------------------------------- runtimes, master vs monolithic
+
+
+def stock_fmu_files():
+    """The benchmark's FMUs built with pythonfmu's stock wrapper (built if missing)."""
+    import bench_runtime
+
+    files = bench_runtime.fmu_files("pythonfmu")
+    return {n: files[n] for n in fmu_files()}
+
+
+def runtime_call_costs(quick=False):
+    """Per-call cost of both runtimes (:func:`bench_runtime.per_call_costs`), us.
+
+    Returns runtime -> dict of ``get_real_4_us``, ``set_real_4_us``,
+    ``do_step_controller_us`` (medians over three alternating subprocesses per
+    runtime) and ``exit_code`` (the first non-zero one).
+    """
+    import bench_runtime
+
+    calls, repeats, rounds = (5000, 5, 1) if quick else (20000, 7, 3)
+    costs = bench_runtime.per_call_rounds(bench_runtime.RUNTIMES, calls, repeats, rounds,
+                                          floor=False)
+    return {runtime: {k: r.get(k) for k in ("get_real_4_us", "set_real_4_us",
+                                            "do_step_controller_us", "exit_code")}
+            for runtime, r in costs.items()}
+
+
+def master_vs_monolithic(system, loop, stop, repeats):
+    """Master (``sampled``, plant states recorded) / ``reference.simulate_sampled``.
+
+    The same loop, step, stop time and substeps; wall times of ``repeats``
+    interleaved runs of each after a warm-up run. Returns a dict with the
+    medians ``master_s``, ``monolithic_s``, their ``ratio`` and the final
+    state deviation.
+    """
+    legs = {"master": lambda: run_master(system, stop, "sampled"),
+            "monolithic": lambda: run_sampled(loop, stop)}
+    for fn in legs.values():
+        fn()
+    times, finals = _interleaved(legs, repeats)
+    m, r = median(times["master"]), median(times["monolithic"])
+    dev = float(np.max(np.abs(np.array(finals["master"]) - np.array(finals["monolithic"]))))
+    return {"master_s": m, "monolithic_s": r, "ratio": m / r, "runs_s": times,
+            "final_state_deviation": dev}
+
+
+def _stock_ratio_worker(stop, repeats):
+    """``--stock-ratio-worker``: :func:`master_vs_monolithic` on the stock FMUs, as JSON."""
+    K, Ke = gains()
+    out = master_vs_monolithic(make_system(3, stock_fmu_files(), K, Ke), make_loop(K),
+                               stop, repeats)
+    sys.stdout.write(json.dumps(out) + "\n")
+    sys.stdout.flush()
+    return 0
+
+
+def stock_master_vs_monolithic(stop, repeats):
+    """:func:`master_vs_monolithic` with the stock-wrapper FMUs, in a subprocess
+    (that wrapper can crash at exit; ``exit_code`` says how it ended)."""
+    from common import run_json_subprocess
+
+    return run_json_subprocess(
+        [sys.executable, str(Path(__file__).resolve()), "--stock-ratio-worker",
+         "--repeats", str(repeats)] + (["--quick"] if stop < 20.0 else []), timeout=1800)
+
+
 # ------------------------------------------------------------------ driver
 
 
@@ -317,10 +393,15 @@ def main(argv=None):
     parser.add_argument("--json", action="store_true", help="print one JSON object at the end")
     parser.add_argument("--repeats", type=int, default=5, help="runs per leg (>= 5 for the record)")
     parser.add_argument("--no-scaling", action="store_true", help="skip the growth measurements")
+    parser.add_argument("--no-runtimes", action="store_true",
+                        help="skip the per-call costs and the ratio of the stock runtime")
+    parser.add_argument("--stock-ratio-worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.repeats < 1:
         parser.error("--repeats must be >= 1")
     stop = 2.0 if args.quick else 20.0
+    if args.stock_ratio_worker:
+        return _stock_ratio_worker(stop, args.repeats)
     steps = int(round(stop / STEP))
 
     fmus = fmu_files()
@@ -424,6 +505,33 @@ def _measure(args, stop, steps, fmus, K, Ke, system3, loop, unpacked, tmp):
             print("  %d FMUs: master %10s (%6.1f us/step)   libcosim %10s (%6.1f us/step)"
                   % (n, fmt_s(tm), tm / steps * 1e6, fmt_s(tl), tl / steps * 1e6))
 
+    # issue 11: the master against the monolithic reference, and the two runtimes
+    ratio_mono = med["master_sampled"] / med["monolithic_sampled"]
+    print("\nratio master (sampled) / monolithic (simulate_sampled), 3 FMUs = %.3f  "
+          "(target <= 2.0: %s)" % (ratio_mono, "met" if ratio_mono <= 2.0 else "not met"))
+    extra = {"ratio_master_vs_monolithic": ratio_mono}
+    if not args.no_runtimes:
+        stock = stock_master_vs_monolithic(stop, args.repeats)
+        extra["ratio_master_vs_monolithic_pythonfmu"] = stock.get("ratio")
+        extra["master_vs_monolithic_pythonfmu"] = stock
+        print("  the same with the stock pythonfmu wrapper: %s / %s = %s (exit code %s)" % (
+            fmt_s(stock.get("master_s")), fmt_s(stock.get("monolithic_s")),
+            "-" if stock.get("ratio") is None else "%.3f" % stock["ratio"],
+            stock["exit_code"]))
+        costs_rt = runtime_call_costs(args.quick)
+        print("per call (raw entry points; bench_runtime.py):  %12s %12s"
+              % tuple(costs_rt))
+        for key, label in (("get_real_4_us", "fmi2GetReal, plant, 4 values"),
+                           ("set_real_4_us", "fmi2SetReal, plant, 4 values"),
+                           ("do_step_controller_us", "fmi2DoStep, StateFeedbackController")):
+            print("  %-44s %s" % (label, " ".join(
+                "%9.2f us" % c[key] if c.get(key) is not None else "%12s" % "-"
+                for c in costs_rt.values())))
+            for runtime, c in costs_rt.items():
+                extra["%s.%s" % (runtime, key)] = c.get(key)
+        for runtime, c in costs_rt.items():
+            extra["%s.calls_exit_code" % runtime] = c.get("exit_code")
+
     if args.json:
         out = {
             "system": "plant + state-feedback (set 2) + disturbance (%s)" % PROFILE,
@@ -455,6 +563,7 @@ def _measure(args, stop, steps, fmus, K, Ke, system3, loop, unpacked, tmp):
             "machine": machine(),
             "cpu": machine()["cpu"],
         }
+        out.update(extra)
         print(json.dumps(out, indent=1))
     return 0
 
