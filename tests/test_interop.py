@@ -387,6 +387,17 @@ def test_c_host_reports_a_missing_libpython(c_driver, fmus, tmp_path):
     assert proc.stdout == ""
 
 
+@pytest.mark.parametrize("variable", ["PYTHONHOME", "MOTO_COSIM_PYTHONHOME"])
+def test_c_host_reports_a_home_without_standard_library(c_driver, fmus, tmp_path, variable):
+    # checked before the interpreter starts (Py_InitializeEx would end the host)
+    proc, data = _run_driver(c_driver, fmus["MotorcyclePlant"], tmp_path, 0.01, 5, {}, None,
+                             ["alpha"], env={variable: "/nonexistent"})
+    assert proc.returncode == 1 and data is None, proc.stderr
+    assert "no Python standard library at /nonexistent/lib/python3." in proc.stderr
+    assert "MOTO_COSIM_PYTHONHOME" in proc.stderr and "logStatusFatal" in proc.stderr
+    assert "Fatal Python error" not in proc.stderr and "returned NULL" in proc.stderr
+
+
 def _debian_python_env():
     if not DEBIAN_LIBPYTHON.is_file():
         pytest.skip("no Debian libpython (%s): apt-get install libpython3.11" % DEBIAN_LIBPYTHON)

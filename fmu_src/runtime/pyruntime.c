@@ -64,6 +64,15 @@ static void_fn lookup(void *lib, const char *name)
     return p ? f : NULL;
 }
 
+/* snprintf whose truncation is intended (a path too long simply fails the probe). */
+static void format(char *buf, size_t size, const char *fmt, ...)
+{
+    va_list args;
+    va_start(args, fmt);
+    vsnprintf(buf, size, fmt, args);
+    va_end(args);
+}
+
 static int file_exists(const char *path)
 {
     struct stat st;
@@ -174,27 +183,44 @@ static int start_interpreter(void *lib, const char *libpath, int recorded)
     f = lookup(lib, "Py_SetProgramName");
     memcpy(&set_program, &f, sizeof f);
 
-    if (!home && !getenv("PYTHONHOME") && recorded) {
+    const char *env_home = getenv("PYTHONHOME");
+    char env_prefix[4096];
+    int from_env = 0;
+    if (!home && env_home && env_home[0]) {
+        /* the user's PYTHONHOME ("prefix[:exec_prefix]"): Python reads it itself,
+         * but it is checked like the others */
+        format(env_prefix, sizeof env_prefix, "%.*s", (int)strcspn(env_home, ":"), env_home);
+        home = env_prefix;
+        from_env = 1;
+    }
+    if (!home && recorded) {
         home = MOTO_PYTHONHOME;
         program = MOTO_PYTHON_EXE;
     }
-    /* Py_InitializeEx aborts the process when it finds no standard library:
+    /* Py_InitializeEx ends the process when it finds no standard library:
      * look for it first and fail the instantiation instead. */
     if (home) {
         const char *v = version();
         size_t n = strcspn(v, ".");
         size_t m = n + 1 + strspn(v + n + 1, "0123456789");
-        if (recorded && !getenv("MOTO_COSIM_PYTHONHOME"))
-            snprintf(stdlib_dir, sizeof stdlib_dir, "%s", MOTO_PYTHON_STDLIB);
+        if (recorded && !getenv("MOTO_COSIM_PYTHONHOME") && !from_env)
+            format(stdlib_dir, sizeof stdlib_dir, "%s", MOTO_PYTHON_STDLIB);
         else
-            snprintf(stdlib_dir, sizeof stdlib_dir, "%s/lib/python%.*s", home, (int)m, v);
-        snprintf(probe, sizeof probe, "%s/encodings/__init__.py", stdlib_dir);
+            format(stdlib_dir, sizeof stdlib_dir, "%s/lib/python%.*s", home, (int)m, v);
+        format(probe, sizeof probe, "%s/encodings/__init__.py", stdlib_dir);
         if (!file_exists(probe)) {
-            fail("no Python standard library at %s (Python home %s): set "
+            fail(from_env ?
+                 "no Python standard library at %s (PYTHONHOME=%s): unset PYTHONHOME, or "
+                 "set MOTO_COSIM_PYTHONHOME to the sys.base_prefix of the Python "
+                 "installation of the libpython" :
+                 "no Python standard library at %s (Python home %s): set "
                  "MOTO_COSIM_PYTHONHOME to the sys.base_prefix of the Python "
-                 "installation of MOTO_COSIM_LIBPYTHON", stdlib_dir, home);
+                 "installation of MOTO_COSIM_LIBPYTHON", stdlib_dir, from_env ? env_home : home);
             return -1;
         }
+        if (from_env) home = NULL; /* Python takes it from the environment */
+    }
+    if (home) {
         if (set_home) {
             home_w = decode(home, NULL);
             if (home_w) set_home(home_w);
