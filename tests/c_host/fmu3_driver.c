@@ -25,16 +25,11 @@
  * status 0 on success, 1 on an FMI error (message on stderr), 2 on a usage
  * error.
  */
-#include <dlfcn.h>
-#include <errno.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
+#define DRIVER "fmu3_driver"
+#include <stdarg.h>
 
 #include "fmi3FunctionTypes.h"
-
-#define MAX_VARS 64
-#define MAX_LINE 65536
+#include "driver_common.h"
 
 static void log_message(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category,
                         fmi3String message)
@@ -42,71 +37,6 @@ static void log_message(fmi3InstanceEnvironment env, fmi3Status status, fmi3Stri
     (void)env;
     fprintf(stderr, "[%s] (status %d): %s\n", category ? category : "", (int)status,
             message ? message : "");
-}
-
-static void usage(const char *message)
-{
-    fprintf(stderr, "fmu3_driver: error: %s\n", message);
-    exit(2);
-}
-
-static size_t parse_vrs(const char *text, fmi3ValueReference *vrs)
-{
-    size_t n = 0;
-    const char *p = text;
-    while (*p) {
-        char *end;
-        unsigned long v;
-        if (n == MAX_VARS) usage("too many value references");
-        errno = 0;
-        v = strtoul(p, &end, 10);
-        if (end == p || errno) usage("bad value reference list");
-        vrs[n++] = (fmi3ValueReference)v;
-        p = end;
-        if (*p == ',') p++;
-        else if (*p) usage("bad value reference list");
-    }
-    return n;
-}
-
-static void *symbol(void *lib, const char *name)
-{
-    void *f = dlsym(lib, name);
-    if (!f) {
-        fprintf(stderr, "fmu3_driver: error: symbol %s not found: %s\n", name, dlerror());
-        exit(1);
-    }
-    return f;
-}
-
-#define CHECK(call, what)                                                   \
-    do {                                                                    \
-        fmi3Status s_ = (call);                                             \
-        if (s_ > fmi3Warning) {                                             \
-            fprintf(stderr, "fmu3_driver: error: %s returned status %d\n",  \
-                    what, (int)s_);                                         \
-            exit(1);                                                        \
-        }                                                                   \
-    } while (0)
-
-static int read_row(FILE *f, size_t m, fmi3Float64 *values)
-{
-    static char line[MAX_LINE];
-    char *p, *end;
-    size_t i;
-    if (!fgets(line, sizeof line, f)) return 0;
-    p = line;
-    strtod(p, &end);
-    if (end == p) usage("input file: a row does not start with a number");
-    p = end;
-    for (i = 0; i < m; i++) {
-        if (*p != ',') usage("input file: too few columns");
-        p++;
-        values[i] = strtod(p, &end);
-        if (end == p) usage("input file: not a number");
-        p = end;
-    }
-    return 1;
 }
 
 int main(int argc, char **argv)

@@ -35,17 +35,11 @@
  * LD_PRELOAD=<prefix>/lib/libpython3.X.so and the wanted python3 first on
  * PATH (or PYTHONHOME set).
  */
-#include <dlfcn.h>
-#include <errno.h>
+#define DRIVER "fmu_driver"
 #include <stdarg.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
 
 #include "fmi2FunctionTypes.h"
-
-#define MAX_VARS 64
-#define MAX_LINE 65536
+#include "driver_common.h"
 
 static void logger(fmi2ComponentEnvironment env, fmi2String instance,
                    fmi2Status status, fmi2String category, fmi2String message, ...)
@@ -58,73 +52,6 @@ static void logger(fmi2ComponentEnvironment env, fmi2String instance,
     vfprintf(stderr, message, args);
     va_end(args);
     fputc('\n', stderr);
-}
-
-static void usage(const char *message)
-{
-    fprintf(stderr, "fmu_driver: error: %s\n", message);
-    exit(2);
-}
-
-/* Parse "1,2,3" into vrs; returns the count. */
-static size_t parse_vrs(const char *text, fmi2ValueReference *vrs)
-{
-    size_t n = 0;
-    const char *p = text;
-    while (*p) {
-        char *end;
-        unsigned long v;
-        if (n == MAX_VARS) usage("too many value references");
-        errno = 0;
-        v = strtoul(p, &end, 10);
-        if (end == p || errno) usage("bad value reference list");
-        vrs[n++] = (fmi2ValueReference)v;
-        p = end;
-        if (*p == ',') p++;
-        else if (*p) usage("bad value reference list");
-    }
-    return n;
-}
-
-static void *symbol(void *lib, const char *name)
-{
-    void *f = dlsym(lib, name);
-    if (!f) {
-        fprintf(stderr, "fmu_driver: error: symbol %s not found: %s\n", name, dlerror());
-        exit(1);
-    }
-    return f;
-}
-
-#define CHECK(call, what)                                                   \
-    do {                                                                    \
-        fmi2Status s_ = (call);                                             \
-        if (s_ > fmi2Warning) {                                             \
-            fprintf(stderr, "fmu_driver: error: %s returned status %d\n",   \
-                    what, (int)s_);                                         \
-            exit(1);                                                        \
-        }                                                                   \
-    } while (0)
-
-/* Read row k of the input file into values (m numbers after the time). */
-static int read_row(FILE *f, size_t m, fmi2Real *values)
-{
-    static char line[MAX_LINE];
-    char *p, *end;
-    size_t i;
-    if (!fgets(line, sizeof line, f)) return 0;
-    p = line;
-    strtod(p, &end); /* time: ignored, the driver's grid is t0 + k*h */
-    if (end == p) usage("input file: a row does not start with a number");
-    p = end;
-    for (i = 0; i < m; i++) {
-        if (*p != ',') usage("input file: too few columns");
-        p++;
-        values[i] = strtod(p, &end);
-        if (end == p) usage("input file: not a number");
-        p = end;
-    }
-    return 1;
 }
 
 int main(int argc, char **argv)
