@@ -200,7 +200,17 @@ def _is_fresh(name, out, runtime="native"):
         data = json.loads(stamp.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return False
-    return data.get("source_key") == _source_key(name, runtime)
+    # the FMU file itself must be the one the stamp describes: a truncated,
+    # corrupt or replaced FMU is rebuilt, not trusted
+    return (data.get("source_key") == _source_key(name, runtime)
+            and data.get("fmu_sha256") == _file_digest(fmu))
+
+
+def _file_digest(path):
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return None
 
 
 @contextlib.contextmanager
@@ -320,6 +330,7 @@ def build_fmus(out=None, names=None, force=False, runtime="native", verbose=Fals
                 _stamp_path(paths[name]).write_text(
                     json.dumps(
                         {"fmu": name, "source_key": key, "runtime": runtime,
+                         "fmu_sha256": _file_digest(paths[name]),
                          "defaults": defaults[name]},
                         indent=1, sort_keys=True,
                     ) + "\n",
@@ -380,7 +391,8 @@ def build_fmus3(out=None, names=None, force=False, verbose=False, source=None):
             data = json.loads(stamp.read_text(encoding="utf-8"))
         except (OSError, ValueError):
             return False
-        return paths[name].is_file() and data.get("source_key") == _fmi3_key(fmu2[name])
+        return (data.get("source_key") == _fmi3_key(fmu2[name])
+                and data.get("fmu_sha256") == _file_digest(paths[name]))
 
     stale = [n for n in names if force or not fresh(n)]
     if not stale:
@@ -396,7 +408,8 @@ def build_fmus3(out=None, names=None, force=False, verbose=False, source=None):
             fmi3.to_fmi3(fmu2[name], paths[name], binary)
             _stamp_path(paths[name]).write_text(json.dumps(
                 {"fmu": name, "fmi": 3, "source_key": _fmi3_key(fmu2[name]),
-                 "runtime": "native"}, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+                 "fmu_sha256": _file_digest(paths[name]), "runtime": "native"},
+                indent=1, sort_keys=True) + "\n", encoding="utf-8")
     return paths
 
 

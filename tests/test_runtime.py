@@ -700,3 +700,21 @@ def test_installed_from_a_wheel_it_builds_and_runs_a_scenario(tmp_path):
     data = np.genfromtxt(work / "results" / "ch3-state-feedback-set1" / "result.csv",
                          delimiter=",", names=True)
     assert data["time"][-1] == pytest.approx(1.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("damage", ["truncate", "replace"])
+def test_a_damaged_fmu_is_rebuilt_not_trusted(tmp_path, damage):
+    paths = build.build_fmus(tmp_path, ["StateFeedbackController"])
+    fmu = paths["StateFeedbackController"]
+    good = fmu.read_bytes()
+    if damage == "truncate":
+        fmu.write_bytes(good[:1000])
+    else:  # another FMU under this name
+        other = build.build_fmus(tmp_path / "other", ["HinfController"])["HinfController"]
+        fmu.write_bytes(other.read_bytes())
+    assert not build._is_fresh("StateFeedbackController", tmp_path)
+    build.build_fmus(tmp_path, ["StateFeedbackController"])
+    with zipfile.ZipFile(fmu) as z:  # a whole, valid FMU again
+        assert z.testzip() is None
+        assert b'modelName="StateFeedbackController"' in z.read("modelDescription.xml")
+    assert build._is_fresh("StateFeedbackController", tmp_path)
