@@ -44,6 +44,7 @@ import ctypes
 import gc
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -152,6 +153,7 @@ def memory_worker(path, variant, cycles, warmup, checkpoints=10):
     after = rss_bytes()
     if kept is not None:
         kept.freeLibrary()
+    shutil.rmtree(u.dir, ignore_errors=True)
     half = points[len(points) // 2]
     late = (after - half) / (cycles - (len(points) // 2) * every)
     return {"bytes_per_cycle": (after - before) / cycles, "bytes_per_cycle_late": late,
@@ -360,6 +362,8 @@ def calls_worker(plant_path, controller_path, calls, repeats, floor=True):
         fmu.freeInstance()
     if tmp is not None:
         tmp.cleanup()
+    for u in (P, C):
+        shutil.rmtree(u.dir, ignore_errors=True)
     return out
 
 
