@@ -199,9 +199,17 @@ class MotorcyclePlant(base.MotoSlave):
             z = [s[2], s[3], s[5], s[6], s[0], s[1]]
             idx = (0, 1, 2, 3)
         dt = step_size / n
+        # the tests of _problem, on the hot path: all finite (a finite sum) and
+        # within the bounds; anything else goes through _problem itself
+        isfinite = math.isfinite
+        i_pb, i_a, i_pa = idx[1], idx[2], idx[3]
+        fall, pb_max, pa_max = val["fall_angle"], val["psi_beta_max"], val["psi_alpha_max"]
         for i in range(n):
             t_i = current_time + i * dt
             z = model.rk4_step(f, t_i, z, dt)
+            if (isfinite(sum(z)) and abs(z[i_a]) < fall and abs(z[i_pb]) <= pb_max
+                    and abs(z[i_pa]) <= pa_max):
+                continue
             problem = self._problem([z[k] for k in idx], z)
             if problem is not None:
                 self._discard(problem, current_time, step_size, t_i + dt,
