@@ -15,6 +15,7 @@ MODELS = {"reduced": "(2.2)", "full": "(2.1)", "linear": "(2.5)"}
 _STATE_UNITS = dict(zip(model.STATE_NAMES, model.STATE_UNITS))
 #: position of (beta, psi_beta, alpha, psi_alpha) in the stored state
 #: (x, y, beta, psi_beta, v, alpha, psi_alpha) = model.FULL_STATE_NAMES
+_STEP_INPUTS = ("u", "w1", "w2", "w3", "w4")
 _IN_FULL = tuple(model.FULL_STATE_NAMES.index(n) for n in model.STATE_NAMES)
 _W_UNITS = ("rad/s", "1/(m.s)", "rad/s", "rad/s2")
 
@@ -175,8 +176,8 @@ class MotorcyclePlant(base.MotoSlave):
         val = self._values
         kind = val["model"]
         n = val["substeps"]
-        u = self._input_value("u")
-        w = [self._input_value("w%d" % (i + 1)) for i in range(4)]
+        u, w1, w2, w3, w4 = self._input_values(_STEP_INPUTS)
+        w = [w1, w2, w3, w4]
         s = self._s
         if kind == "full":
             tau = self._input_value("tau")

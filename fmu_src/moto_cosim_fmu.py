@@ -360,6 +360,15 @@ class MotoSlave(Fmi2Slave):
                 % (type(self).__name__, self.instance_name, current_time, step_size)
             )
 
+    def _input_values(self, names):
+        """The values of inputs ``names``; :class:`FmuInputError` if one is not finite."""
+        val = self._values
+        values = [val[n] for n in names]
+        if not math.isfinite(sum(values)):  # rare: find the one that is not finite
+            for n in names:
+                self._input_value(n)
+        return values
+
     def _input_value(self, name):
         """The value of input ``name``; :class:`FmuInputError` if not finite."""
         value = self._values[name]
