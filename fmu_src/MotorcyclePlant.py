@@ -15,6 +15,7 @@ MODELS = {"reduced": "(2.2)", "full": "(2.1)", "linear": "(2.5)"}
 _STATE_UNITS = dict(zip(model.STATE_NAMES, model.STATE_UNITS))
 #: position of (beta, psi_beta, alpha, psi_alpha) in the stored state
 #: (x, y, beta, psi_beta, v, alpha, psi_alpha) = model.FULL_STATE_NAMES
+_STEP_INPUTS = ("u", "w1", "w2", "w3", "w4")
 _IN_FULL = tuple(model.FULL_STATE_NAMES.index(n) for n in model.STATE_NAMES)
 _W_UNITS = ("rad/s", "1/(m.s)", "rad/s", "rad/s2")
 
@@ -175,8 +176,8 @@ class MotorcyclePlant(base.MotoSlave):
         val = self._values
         kind = val["model"]
         n = val["substeps"]
-        u = self._input_value("u")
-        w = [self._input_value("w%d" % (i + 1)) for i in range(4)]
+        u, w1, w2, w3, w4 = self._input_values(_STEP_INPUTS)
+        w = [w1, w2, w3, w4]
         s = self._s
         if kind == "full":
             tau = self._input_value("tau")
@@ -199,9 +200,17 @@ class MotorcyclePlant(base.MotoSlave):
             z = [s[2], s[3], s[5], s[6], s[0], s[1]]
             idx = (0, 1, 2, 3)
         dt = step_size / n
+        # the tests of _problem, on the hot path: all finite (a finite sum) and
+        # within the bounds; anything else goes through _problem itself
+        isfinite = math.isfinite
+        i_pb, i_a, i_pa = idx[1], idx[2], idx[3]
+        fall, pb_max, pa_max = val["fall_angle"], val["psi_beta_max"], val["psi_alpha_max"]
         for i in range(n):
             t_i = current_time + i * dt
             z = model.rk4_step(f, t_i, z, dt)
+            if (isfinite(sum(z)) and abs(z[i_a]) < fall and abs(z[i_pb]) <= pb_max
+                    and abs(z[i_pa]) <= pa_max):
+                continue
             problem = self._problem([z[k] for k in idx], z)
             if problem is not None:
                 self._discard(problem, current_time, step_size, t_i + dt,

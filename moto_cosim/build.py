@@ -9,11 +9,18 @@ of :mod:`moto_cosim.design` computed now, and runs ``pythonfmu build`` on it
 in an isolated interpreter (``python -I``, which cannot see this checkout's
 ``moto_cosim``). The gains become the start values of tunable parameters.
 
+The binary in ``binaries/linux64/`` is the project's own native runtime
+(``runtime="native"``, the default: ``fmu_src/runtime/``, compiled with the
+machine's C compiler by :mod:`moto_cosim.native`), or pythonfmu's stock
+wrapper (``runtime="pythonfmu"``, for comparison). Other platforms
+(``binaries/win64``) keep pythonfmu's binary.
+
 A build is skipped when the FMU is fresh: next to ``<Name>.fmu`` a stamp
 ``<Name>.fmu.json`` holds the SHA-256 of everything the FMU is made of (its
 script, the adapter, the embedded modules, ``design.py`` and this module,
-and the versions of pythonfmu, numpy, scipy, control and cvxpy) and the
-baked defaults. Design time only: numpy/control/cvxpy are imported when a
+the versions of pythonfmu, numpy, scipy, control and cvxpy, the runtime and,
+for the native one, its sources and the recorded Python installation) and
+the baked defaults. Design time only: numpy/control/cvxpy are imported when a
 build is needed, never by the FMUs.
 """
 
@@ -33,20 +40,31 @@ from moto_cosim.errors import BuildError
 __all__ = [
     "FMU_NAMES",
     "FMU_SOURCE_DIR",
+    "RUNTIMES",
     "DEFAULT_OUT",
     "BuildError",
     "fmu_defaults",
     "build_fmus",
     "fmu_path",
+    "DEFAULT_OUT3",
+    "build_fmus3",
 ]
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
 _REPO = _PACKAGE_DIR.parent
 
-#: Folder of the FMU classes (one file per FMU).
-FMU_SOURCE_DIR = _REPO / "fmu_src"
-#: Default output folder of :func:`build_fmus`.
-DEFAULT_OUT = _REPO / "build" / "fmu"
+#: Folder of the FMU classes (one file per FMU): ``fmu_src/`` of the checkout,
+#: or its copy shipped inside the installed package.
+FMU_SOURCE_DIR = (_PACKAGE_DIR / "fmu_src" if (_PACKAGE_DIR / "fmu_src").is_dir()
+                  else _REPO / "fmu_src")
+#: The binaries an FMU can get: the project's own runtime, pythonfmu's wrapper.
+RUNTIMES = ("native", "pythonfmu")
+#: Default output folder of :func:`build_fmus`: ``build/fmu`` of the checkout, or,
+#: for an installed package, below the current folder.
+DEFAULT_OUT = (_REPO / "build" / "fmu" if (_REPO / "pyproject.toml").is_file()
+               else Path("build") / "fmu")
+#: Default output folder of :func:`build_fmus3` (the FMI 3.0 FMUs).
+DEFAULT_OUT3 = DEFAULT_OUT.with_name("fmu3")
 #: The FMUs, in build order.
 FMU_NAMES = (
     "MotorcyclePlant",
@@ -107,9 +125,20 @@ def _version(dist):
         return "absent"
 
 
-def _source_key(name):
+def _check_runtime(runtime):
+    if runtime not in RUNTIMES:
+        raise ValueError("unknown runtime %r: use one of %s" % (runtime, ", ".join(RUNTIMES)))
+    return runtime
+
+
+def _source_key(name, runtime="native"):
     """SHA-256 of everything FMU ``name`` is built from."""
     digest = hashlib.sha256()
+    digest.update(("runtime=%s;" % runtime).encode())
+    if runtime == "native":
+        from moto_cosim import native
+
+        digest.update(native.runtime_key().encode())
     files = [FMU_SOURCE_DIR / (name + ".py"), FMU_SOURCE_DIR / _BASE_MODULE]
     files += [_PACKAGE_DIR / f for f in _HASHED]
     for path in files:
@@ -126,7 +155,7 @@ def _stamp_path(fmu):
     return fmu.with_name(fmu.name + ".json")
 
 
-def _is_fresh(name, out):
+def _is_fresh(name, out, runtime="native"):
     fmu = out / (name + ".fmu")
     stamp = _stamp_path(fmu)
     if not fmu.is_file() or not stamp.is_file():
@@ -135,7 +164,17 @@ def _is_fresh(name, out):
         data = json.loads(stamp.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return False
-    return data.get("source_key") == _source_key(name)
+    # the FMU file itself must be the one the stamp describes: a truncated,
+    # corrupt or replaced FMU is rebuilt, not trusted
+    return (data.get("source_key") == _source_key(name, runtime)
+            and data.get("fmu_sha256") == _file_digest(fmu))
+
+
+def _file_digest(path):
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return None
 
 
 @contextlib.contextmanager
@@ -178,7 +217,7 @@ def _stage(name, defaults, folder):
     return command, dest
 
 
-def build_fmus(out=None, names=None, force=False):
+def build_fmus(out=None, names=None, force=False, runtime="native", verbose=False):
     """Build the FMUs into ``out`` (skipping fresh ones unless ``force``).
 
     Parameters
@@ -189,6 +228,12 @@ def build_fmus(out=None, names=None, force=False):
         FMUs to build (default all of :data:`FMU_NAMES`).
     force : bool
         Rebuild even when the stamp says the FMU is fresh.
+    runtime : {'native', 'pythonfmu'}
+        The binary of ``binaries/linux64/``: the project's own runtime
+        (compiled here with the C compiler ``$CC`` or ``cc``) or pythonfmu's
+        stock wrapper.
+    verbose : bool
+        Print the compiler command.
 
     Returns
     -------
@@ -198,21 +243,37 @@ def build_fmus(out=None, names=None, force=False):
     Raises
     ------
     ValueError
-        For an unknown FMU name (before any work is done).
+        For an unknown FMU name or runtime (before any work is done).
+    moto_cosim.native.NoCompilerError
+        For the native runtime without a C compiler (before any work is done).
     BuildError
         When ``pythonfmu build`` fails; the FMUs built before stay in place.
     """
     names = _check_names(names)
+    runtime = _check_runtime(runtime)
     out = Path(DEFAULT_OUT if out is None else out).resolve()
     paths = {name: out / (name + ".fmu") for name in names}
-    if not force and all(_is_fresh(n, out) for n in names):
+    if not force and all(_is_fresh(n, out, runtime) for n in names):
         return paths
+    if runtime == "native":
+        from moto_cosim import native
+
+        native.compiler()  # no compiler: say so before any work is done
     with _locked(out):
-        stale = [n for n in names if force or not _is_fresh(n, out)]
+        stale = [n for n in names if force or not _is_fresh(n, out, runtime)]
         if not stale:
             return paths
         defaults = fmu_defaults(stale)
         with tempfile.TemporaryDirectory(prefix="moto_cosim_build_") as tmp:
+            binary = None
+            if runtime == "native":
+                binary = Path(tmp) / "runtime.so"
+                try:
+                    native.compile_runtime(binary, verbose=verbose)
+                except native.NoCompilerError:
+                    raise
+                except RuntimeError as exc:
+                    raise BuildError(str(exc)) from None
             jobs = []
             for name in stale:
                 command, dest = _stage(name, defaults[name], Path(tmp) / name)
@@ -226,11 +287,15 @@ def build_fmus(out=None, names=None, force=False):
                 if proc.returncode != 0 or not dest.is_file():
                     failures.append((name, output))
                     continue
-                key = _source_key(name)
+                if binary is not None:
+                    native.install_runtime(dest, binary, name)
+                key = _source_key(name, runtime)
                 os.replace(dest, paths[name])
                 _stamp_path(paths[name]).write_text(
                     json.dumps(
-                        {"fmu": name, "source_key": key, "defaults": defaults[name]},
+                        {"fmu": name, "source_key": key, "runtime": runtime,
+                         "fmu_sha256": _file_digest(paths[name]),
+                         "defaults": defaults[name]},
                         indent=1, sort_keys=True,
                     ) + "\n",
                     encoding="utf-8",
@@ -250,3 +315,64 @@ def fmu_path(name, out=None):
     Builds the FMU first if it is missing or stale.
     """
     return build_fmus(out, [name])[name]
+
+
+def _fmi3_key(fmu2):
+    from moto_cosim import fmi3, native
+
+    digest = hashlib.sha256(Path(fmu2).read_bytes())
+    digest.update(native.runtime_key().encode())
+    digest.update(Path(fmi3.__file__).read_bytes())
+    return digest.hexdigest()
+
+
+def build_fmus3(out=None, names=None, force=False, verbose=False, source=None):
+    """Build the FMI 3.0 co-simulation FMUs into ``out`` (default :data:`DEFAULT_OUT3`).
+
+    Each is made from the FMI 2.0 build of the same class (:func:`build_fmus`
+    into ``source``: by default :data:`DEFAULT_OUT` for the default ``out``,
+    else ``out/.fmi2``) by :func:`moto_cosim.fmi3.to_fmi3`, with the native
+    runtime compiled for FMI 3.0. Fresh FMUs (stamp ``<Name>.fmu.json``) are
+    not rebuilt unless ``force``.
+
+    Returns
+    -------
+    dict
+        FMU name -> Path of ``<out>/<name>.fmu``.
+    """
+    from moto_cosim import fmi3, native
+
+    names = _check_names(names)
+    out = Path(DEFAULT_OUT3 if out is None else out).resolve()
+    if source is None:
+        source = DEFAULT_OUT if out == Path(DEFAULT_OUT3).resolve() else out / ".fmi2"
+    fmu2 = build_fmus(source, names, force=force, verbose=verbose)
+    paths = {name: out / (name + ".fmu") for name in names}
+
+    def fresh(name):
+        stamp = _stamp_path(paths[name])
+        try:
+            data = json.loads(stamp.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return False
+        return (data.get("source_key") == _fmi3_key(fmu2[name])
+                and data.get("fmu_sha256") == _file_digest(paths[name]))
+
+    stale = [n for n in names if force or not fresh(n)]
+    if not stale:
+        return paths
+    with _locked(out), tempfile.TemporaryDirectory(prefix="moto_cosim_build3_") as tmp:
+        try:
+            binary = native.compile_runtime(Path(tmp) / "runtime3.so", verbose=verbose, fmi=3)
+        except native.NoCompilerError:
+            raise
+        except RuntimeError as exc:
+            raise BuildError(str(exc)) from None
+        for name in stale:
+            fmi3.to_fmi3(fmu2[name], paths[name], binary)
+            _stamp_path(paths[name]).write_text(json.dumps(
+                {"fmu": name, "fmi": 3, "source_key": _fmi3_key(fmu2[name]),
+                 "fmu_sha256": _file_digest(paths[name]), "runtime": "native"},
+                indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    return paths
+

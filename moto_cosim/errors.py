@@ -16,7 +16,7 @@ from __future__ import annotations
 import ast
 import re
 from dataclasses import dataclass
-from typing import Any, Iterable, Optional, Sequence, Union
+from typing import Any, Iterable, List, Optional, Sequence, Union
 
 __all__ = [
     "MotoCosimError",
@@ -32,6 +32,7 @@ __all__ = [
     "ScenarioError",
     "SweepError",
     "BuildError",
+    "NoCompilerError",
     "CrosscheckError",
     "ContainerError",
     "LibcosimError",
@@ -84,6 +85,10 @@ class LibcosimError(MotoCosimError, ValueError):
 
 class BuildError(MotoCosimError, RuntimeError):
     """``pythonfmu build`` failed for an FMU (the message holds its output)."""
+
+
+class NoCompilerError(BuildError):
+    """No C compiler to build the FMUs' native runtime with (the message names both ways out)."""
 
 
 @dataclass(frozen=True)
@@ -157,21 +162,42 @@ class AlgebraicLoopError(SystemDefinitionError):
         super().__init__(text)
 
 
-_STATUS_NAMES = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
+_STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
 
-def _status_name(status: int) -> str:
-    return _STATUS_NAMES[status] if 0 <= status < len(_STATUS_NAMES) else "status %d" % status
+def _status_name(status: int, fmi: str = "fmi2") -> str:
+    """``'fmi2Error'`` (or ``'fmi3Error'`` with ``fmi='fmi3'``) for a status code."""
+    if 0 <= status < len(_STATUS_NAMES) and not (fmi == "fmi3" and status == 5):
+        return fmi + _STATUS_NAMES[status]
+    return "status %d" % status
 
 
-#: How pythonfmu 0.7.0 logs a Python exception of an FMU (then returns fmi2Fatal).
+#: How the native runtime logs a Python exception of an FMU (then returns fmi2Error).
+_NATIVE_EXCEPTION = re.compile(r"\bfmi[23]\w+ raised ([A-Za-z_][\w.]*(?:: .*)?)$", re.S)
+#: How pythonfmu 0.7.0's stock wrapper logs one (then returns fmi2Fatal).
 _PY_EXCEPTION = re.compile(
     r"Fatal py exception encountered: \[[^\]]*\] \S+\s+([A-Za-z_][\w.]*)\((.*)\)\s*$", re.S)
+
+
+def _logged_errors(log: Sequence[str]) -> List[str]:
+    """The error messages an FMU logged itself, besides the exception and its traceback."""
+    out = []
+    for line in log:
+        head, _, text = line.partition(": ")
+        if not head.startswith(("[ERROR]", "[FATAL]")) or text.startswith("Traceback"):
+            continue
+        if _NATIVE_EXCEPTION.search(line) or _PY_EXCEPTION.search(line):
+            continue
+        out.append(" ".join(text.split()))
+    return out
 
 
 def _python_exception(log: Sequence[str]) -> Optional[str]:
     """``'ExceptionType: text'`` of the last Python exception in a pythonfmu FMU's log."""
     for line in reversed(log):
+        match = _NATIVE_EXCEPTION.search(line)
+        if match:
+            return " ".join(match.group(1).split())
         match = _PY_EXCEPTION.search(line)
         if match:
             kind, args = match.groups()
@@ -214,7 +240,7 @@ class MasterError(MotoCosimError, RuntimeError):
         self.component = component
         self.function = function
         self.status = status
-        self.status_name = _status_name(status)
+        self.status_name = _status_name(status, "fmi3" if function.startswith("fmi3") else "fmi2")
         self.time = time
         self.log = list(log)
         self.result = None
@@ -226,6 +252,9 @@ class MasterError(MotoCosimError, RuntimeError):
             message += " (%s)" % detail
         if self.reason:
             message += ": " + self.reason
+            also = _logged_errors(self.log)
+            if also:
+                message += " (the FMU logged: %s)" % " | ".join(also[-2:])
         elif self.log:
             message += "; FMU log: " + " | ".join(
                 " ".join(line.split()) for line in self.log[-5:])

@@ -1,0 +1,414 @@
+/*
+ * fmi2.c - the FMI 2.0 co-simulation interface of the moto_cosim FMUs.
+ *
+ * Every FMU of moto_cosim is a pythonfmu slave class (fmu_src/<Name>.py);
+ * this file is the binary that FMI 2.0 hosts load
+ * (binaries/linux64/<Name>.so). It checks every call against the FMI 2.0
+ * co-simulation state machine and hands it to slave.c, which calls the
+ * slave's method and maps the outcome to a status:
+ *
+ *   the method returned             fmi2OK (fmi2Warning if it logged a warning)
+ *   do_step returned False          fmi2Discard, state StepFailed
+ *   the method raised an exception  fmi2Error, state Error; the exception's
+ *                                   type and message are logged (always)
+ *   a call the state forbids        fmi2Error, logged "<function> called in
+ *                                   state <State>"; the state does not change
+ *   no interpreter                  fmi2Instantiate returns NULL (logged with
+ *                                   fmi2Fatal)
+ */
+#define _POSIX_C_SOURCE 200809L
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "slave.h"
+
+/* ------------------------------------------------------------------ states */
+
+typedef enum {
+    Instantiated = 1 << 0,
+    InitializationMode = 1 << 1,
+    StepComplete = 1 << 2,
+    StepInProgress = 1 << 3,
+    StepFailed = 1 << 4,
+    StepCanceled = 1 << 5,
+    Terminated = 1 << 6,
+    Error = 1 << 7,
+    Fatal = 1 << 8
+} State;
+
+static const char *state_name(int s)
+{
+    switch (s) {
+    case Instantiated: return "Instantiated";
+    case InitializationMode: return "InitializationMode";
+    case StepComplete: return "StepComplete";
+    case StepInProgress: return "StepInProgress";
+    case StepFailed: return "StepFailed";
+    case StepCanceled: return "StepCanceled";
+    case Terminated: return "Terminated";
+    case Error: return "Error";
+    case Fatal: return "Fatal";
+    }
+    return "?";
+}
+
+/* The FMI 2.0 co-simulation calling sequence (section 4.2.4 of the standard):
+ * in which states each function may be called. */
+#define M_ALIVE (Instantiated | InitializationMode | StepComplete | StepInProgress | \
+                 StepFailed | StepCanceled | Terminated | Error)
+#define M_LIFE (Instantiated | InitializationMode | StepComplete | StepFailed | \
+                StepCanceled | Terminated | Error)
+#define M_GET (InitializationMode | StepComplete | StepFailed | StepCanceled | \
+               Terminated | Error)
+#define M_SET (Instantiated | InitializationMode | StepComplete)
+
+#define M_fmi2SetDebugLogging M_ALIVE
+#define M_fmi2FreeInstance M_LIFE
+#define M_fmi2SetupExperiment Instantiated
+#define M_fmi2EnterInitializationMode Instantiated
+#define M_fmi2ExitInitializationMode InitializationMode
+#define M_fmi2Terminate (StepComplete | StepFailed)
+#define M_fmi2Reset M_LIFE
+#define M_fmi2GetReal M_GET
+#define M_fmi2GetInteger M_GET
+#define M_fmi2GetBoolean M_GET
+#define M_fmi2GetString M_GET
+#define M_fmi2SetReal M_SET
+#define M_fmi2SetInteger M_SET
+#define M_fmi2SetBoolean M_SET
+#define M_fmi2SetString M_SET
+#define M_fmi2GetFMUstate M_LIFE
+#define M_fmi2SetFMUstate M_LIFE
+#define M_fmi2FreeFMUstate M_LIFE
+#define M_fmi2SerializedFMUstateSize M_LIFE
+#define M_fmi2SerializeFMUstate M_LIFE
+#define M_fmi2DeSerializeFMUstate M_LIFE
+#define M_fmi2GetDirectionalDerivative M_GET
+#define M_fmi2SetRealInputDerivatives M_SET
+#define M_fmi2GetRealOutputDerivatives (StepComplete | StepFailed | StepCanceled | \
+                                        Terminated | Error)
+#define M_fmi2DoStep StepComplete
+#define M_fmi2CancelStep StepInProgress
+#define M_fmi2GetStatus (StepComplete | StepInProgress | StepFailed | Terminated)
+#define M_fmi2GetRealStatus M_fmi2GetStatus
+#define M_fmi2GetIntegerStatus M_fmi2GetStatus
+#define M_fmi2GetBooleanStatus M_fmi2GetStatus
+#define M_fmi2GetStringStatus M_fmi2GetStatus
+
+/* The host's logger (variadic in FMI 2.0: the text is passed as "%s"). */
+static void sink(Slave *s, int status, const char *category, const char *text)
+{
+    const fmi2CallbackFunctions *cb = (const fmi2CallbackFunctions *)s->host;
+    if (cb->logger)
+        cb->logger(cb->componentEnvironment, s->name, (fmi2Status)status, category, "%s", text);
+}
+
+/* The instance, if the state allows `function`; else NULL (logged). */
+static Slave *enter(fmi2Component c, const char *function, int mask)
+{
+    Slave *s = slave_check(c);
+    if (!s) return NULL;
+    if (!(s->state & mask)) {
+        slave_illegal(s, function, state_name(s->state));
+        return NULL;
+    }
+    return s;
+}
+
+#define ENTER(function)                                  \
+    Slave *s = enter(c, #function, M_##function);        \
+    if (!s) return fmi2Error
+
+/* ------------------------------------------------ inquiry, logging, life */
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[])
+{
+    ENTER(fmi2SetDebugLogging);
+    return (fmi2Status)slave_set_logging(s, loggingOn, nCategories, categories);
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn)
+{
+    fmi2CallbackFunctions *cb;
+    Slave *s;
+    if (!functions) return NULL;
+    cb = (fmi2CallbackFunctions *)malloc(sizeof *cb);
+    if (!cb) return NULL;
+    *cb = *functions;
+    s = slave_new(instanceName, sink, cb, loggingOn, Instantiated, Error);
+    if (!s) {
+        free(cb);
+        return NULL;
+    }
+    if (!instanceName || !instanceName[0]) {
+        slave_emit(s, fmi2Error, "logStatusError", "fmi2Instantiate: no instance name given");
+    } else if (fmuType != fmi2CoSimulation) {
+        slave_emit(s, fmi2Error, "logStatusError",
+                   "fmi2Instantiate: this FMU implements co-simulation only (fmi2CoSimulation)");
+    } else if (slave_create(s, "fmi2Instantiate", fmuResourceLocation, visible, fmuGUID) == 0) {
+        return s;
+    }
+    slave_free(s);
+    free(cb);
+    return NULL;
+}
+
+void fmi2FreeInstance(fmi2Component c)
+{
+    Slave *s = enter(c, "fmi2FreeInstance", M_fmi2FreeInstance);
+    void *cb;
+    if (!s) return;
+    cb = s->host;
+    slave_free(s);
+    free(cb);
+}
+
+/* ------------------------------------------- initialization, termination */
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
+                               fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+{
+    ENTER(fmi2SetupExperiment);
+    return (fmi2Status)slave_setup(s, "fmi2SetupExperiment", startTime, stopTimeDefined,
+                                   stopTime, toleranceDefined, tolerance);
+}
+
+/* A call of a method without arguments that moves to state `next`. */
+static fmi2Status plain(Slave *s, int method, const char *function, int next)
+{
+    int status = slave_call(s, method, function);
+    if (status <= fmi2Warning) s->state = next;
+    return (fmi2Status)status;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c)
+{
+    ENTER(fmi2EnterInitializationMode);
+    return plain(s, M_ENTER_INIT, "fmi2EnterInitializationMode", InitializationMode);
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+{
+    ENTER(fmi2ExitInitializationMode);
+    return plain(s, M_EXIT_INIT, "fmi2ExitInitializationMode", StepComplete);
+}
+
+fmi2Status fmi2Terminate(fmi2Component c)
+{
+    ENTER(fmi2Terminate);
+    return plain(s, M_TERMINATE, "fmi2Terminate", Terminated);
+}
+
+fmi2Status fmi2Reset(fmi2Component c)
+{
+    int status;
+    ENTER(fmi2Reset);
+    status = slave_reset(s, "fmi2Reset");
+    if (status <= fmi2Warning) s->state = Instantiated;
+    return (fmi2Status)status;
+}
+
+/* ------------------------------------------------------ values: get / set */
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[])
+{
+    ENTER(fmi2GetReal);
+    return (fmi2Status)slave_get_real(s, "fmi2GetReal", vr, nvr, value);
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[])
+{
+    ENTER(fmi2SetReal);
+    return (fmi2Status)slave_set_real(s, "fmi2SetReal", vr, nvr, value);
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Integer value[])
+{
+    ENTER(fmi2GetInteger);
+    return (fmi2Status)slave_get_int(s, "fmi2GetInteger", vr, nvr, value);
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Integer value[])
+{
+    ENTER(fmi2SetInteger);
+    return (fmi2Status)slave_set_int(s, "fmi2SetInteger", vr, nvr, value);
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Boolean value[])
+{
+    ENTER(fmi2GetBoolean);
+    return (fmi2Status)slave_get_bool(s, "fmi2GetBoolean", vr, nvr, value);
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Boolean value[])
+{
+    ENTER(fmi2SetBoolean);
+    return (fmi2Status)slave_set_bool(s, "fmi2SetBoolean", vr, nvr, value);
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2String value[])
+{
+    ENTER(fmi2GetString);
+    return (fmi2Status)slave_get_string(s, "fmi2GetString", vr, nvr, value);
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2String value[])
+{
+    ENTER(fmi2SetString);
+    return (fmi2Status)slave_set_string(s, "fmi2SetString", vr, nvr, value);
+}
+
+/* ------------------------------------------------------------- FMU state */
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+{
+    ENTER(fmi2GetFMUstate);
+    return (fmi2Status)slave_get_state(s, "fmi2GetFMUstate", FMUstate);
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
+{
+    ENTER(fmi2SetFMUstate);
+    return (fmi2Status)slave_set_state(s, "fmi2SetFMUstate", FMUstate);
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+{
+    ENTER(fmi2FreeFMUstate);
+    return (fmi2Status)slave_free_state(s, "fmi2FreeFMUstate", FMUstate);
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
+{
+    ENTER(fmi2SerializedFMUstateSize);
+    return (fmi2Status)slave_state_size(s, "fmi2SerializedFMUstateSize", FMUstate, size);
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
+                                 fmi2Byte serializedState[], size_t size)
+{
+    ENTER(fmi2SerializeFMUstate);
+    return (fmi2Status)slave_serialize(s, "fmi2SerializeFMUstate", FMUstate,
+                                       (unsigned char *)serializedState, size);
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
+                                   size_t size, fmi2FMUstate *FMUstate)
+{
+    ENTER(fmi2DeSerializeFMUstate);
+    return (fmi2Status)slave_deserialize(s, "fmi2DeSerializeFMUstate",
+                                         (const unsigned char *)serializedState, size,
+                                         M_ALIVE, FMUstate);
+}
+
+/* ------------------------------------------ derivatives (not provided) */
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[],
+                                        size_t nKnown, const fmi2Real dvKnown[],
+                                        fmi2Real dvUnknown[])
+{
+    ENTER(fmi2GetDirectionalDerivative);
+    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown;
+    (void)dvKnown; (void)dvUnknown;
+    return (fmi2Status)slave_refuse(s, "fmi2GetDirectionalDerivative: not provided by this "
+                                    "FMU (providesDirectionalDerivative is false)");
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                       size_t nvr, const fmi2Integer order[],
+                                       const fmi2Real value[])
+{
+    ENTER(fmi2SetRealInputDerivatives);
+    (void)vr; (void)nvr; (void)order; (void)value;
+    return (fmi2Status)slave_refuse(s, "fmi2SetRealInputDerivatives: not supported by this "
+                                    "FMU (canInterpolateInputs is false)");
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                        size_t nvr, const fmi2Integer order[],
+                                        fmi2Real value[])
+{
+    ENTER(fmi2GetRealOutputDerivatives);
+    (void)vr; (void)nvr; (void)order; (void)value;
+    return (fmi2Status)slave_refuse(s, "fmi2GetRealOutputDerivatives: not supported by this "
+                                    "FMU (maxOutputDerivativeOrder is 0)");
+}
+
+/* ------------------------------------------------------------------ steps */
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
+{
+    int status;
+    ENTER(fmi2DoStep);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    status = slave_do_step(s, "fmi2DoStep", currentCommunicationPoint, communicationStepSize);
+    if (status == fmi2Discard) s->state = StepFailed;
+    return (fmi2Status)status;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c)
+{
+    ENTER(fmi2CancelStep);
+    /* unreachable: fmi2DoStep returns only when the step is done */
+    return (fmi2Status)slave_refuse(s, "fmi2CancelStep: no step is in progress");
+}
+
+/* Statuses of asynchronous steps: this FMU's steps are synchronous. */
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Status *value)
+{
+    ENTER(fmi2GetStatus);
+    (void)kind; (void)value; (void)s;
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Real *value)
+{
+    ENTER(fmi2GetRealStatus);
+    if (kind != fmi2LastSuccessfulTime || !value) return fmi2Discard;
+    *value = s->time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Integer *value)
+{
+    ENTER(fmi2GetIntegerStatus);
+    (void)kind; (void)value; (void)s;
+    return fmi2Discard;
+}
+
+/* fmi2Terminated: after a discarded step the slave cannot go on (short of
+ * fmi2SetFMUstate): it asks the master to end the simulation. */
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Boolean *value)
+{
+    ENTER(fmi2GetBooleanStatus);
+    if (kind != fmi2Terminated || !value) return fmi2Discard;
+    *value = s->state == StepFailed ? fmi2True : fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind kind, fmi2String *value)
+{
+    ENTER(fmi2GetStringStatus);
+    (void)kind; (void)value; (void)s;
+    return fmi2Discard;
+}
