@@ -3,7 +3,7 @@
 :class:`_Run` holds everything prepared for a run of a resolved system
 (:class:`moto_cosim.system.ResolvedSystem`): its dependency graph
 (:func:`moto_cosim.graph.analyse`), the recorded columns, the instances
-(:mod:`moto_cosim.fmi`), the transfers of values along the connections
+(:mod:`moto_cosim.instances`), the transfers of values along the connections
 (:class:`_Transfer`: one raw get + set per source, destination and type, in
 dependency order; fixed-point iteration of algebraic loops), the
 preallocated records, and the FMU states for a rollback. The loops of the
@@ -15,8 +15,8 @@ import ctypes
 import numpy as np
 
 from moto_cosim.errors import AlgebraicLoopError
-from moto_cosim.fmi import _TYPES, _buffer, _Instance, _Stop, _vr_array
 from moto_cosim.graph import analyse
+from moto_cosim.instances import _TYPES, _buffer, _Instance, _Stop, _vr_array
 from moto_cosim.result import Column
 
 __all__ = []

@@ -1,7 +1,7 @@
 """The co-simulation master: runs a :class:`moto_cosim.system.System` of FMI 2.0 FMUs.
 
 The master is four modules, one per concern: the FMI instance layer
-(:mod:`moto_cosim.fmi`: extraction, raw entry points, instances and their
+(:mod:`moto_cosim.instances`: extraction, raw entry points, instances and their
 cache), the dependency graph (:mod:`moto_cosim.graph`), the result
 (:mod:`moto_cosim.result`) and, here, the loop. fmpy is the FMI layer
 (``fmpy.extract``, ``fmpy.read_model_description``,
@@ -110,7 +110,7 @@ import numpy as np
 
 from moto_cosim.coupling import _move, _Run  # noqa: F401 - _Run: tests patch it
 from moto_cosim.errors import AlgebraicLoopError, MasterError, SystemDefinitionError
-from moto_cosim.fmi import (  # noqa: F401 - _EXTRACTED, _LOG_SINKS, _Instance: tests
+from moto_cosim.instances import (  # noqa: F401 - _EXTRACTED, _LOG_SINKS, _Instance: tests
     _EXTRACTED,
     _LOG_SINKS,
     _TYPES,
