@@ -676,8 +676,10 @@ def test_installed_from_a_wheel_it_builds_and_runs_a_scenario(tmp_path):
                                 "print(sysconfig.get_paths()['purelib'])"],
                                capture_output=True, text=True, check=True).stdout.strip())
     (site / "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    # --ignore-installed: this environment's own (editable) moto_cosim, visible through
+    # deps.pth, is neither taken for the wheel nor touched
     proc = subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install",
-                           "-q", "--no-deps", str(wheel)],
+                           "-q", "--no-deps", "--ignore-installed", str(wheel)],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     work = tmp_path / "work"
