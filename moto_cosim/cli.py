@@ -96,6 +96,8 @@ def make_parser() -> argparse.ArgumentParser:
         help="coupling scheme (default sampled)",
     )
     p.add_argument("--stop", type=_positive_float, help="stop time, s")
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                   help="run the FMI 2.0 FMUs (default) or their FMI 3.0 versions")
     p.add_argument(
         "--set",
         action="append",
@@ -375,13 +377,15 @@ def cli_run(args: argparse.Namespace) -> int:
         plans = []
         for name in names:
             plan = runs.plan_run(name, step=args.step, stop=args.stop,
-                                 algorithm=args.algorithm, overrides=overrides)
+                                 algorithm=args.algorithm, overrides=overrides,
+                                 fmi=getattr(args, "fmi", 2))
             partner = None
             if plan.scenario.partner is not None:
                 partner = runs.plan_run(
                     plan.scenario.partner, step=plan.step, stop=plan.stop,
                     algorithm=args.algorithm,
-                    overrides=runs.partner_overrides(plan.overrides, plan.scenario.partner))
+                    overrides=runs.partner_overrides(plan.overrides, plan.scenario.partner),
+                    fmi=getattr(args, "fmi", 2))
             plans.append((plan, partner))
     except ScenarioError as exc:
         raise UsageError(str(exc)) from None

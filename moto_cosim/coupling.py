@@ -101,7 +101,12 @@ class _Run:
             self.instances.append(None)
             inst = None if cache is None else cache._take(rc, log_on)
             if inst is None:
-                inst = _Instance(i, rc, log_on)
+                if rc.md.fmiVersion.startswith("3"):
+                    from moto_cosim.instances3 import _Instance3
+
+                    inst = _Instance3(i, rc, log_on)
+                else:
+                    inst = _Instance(i, rc, log_on)
                 inst.cache_key = None if cache is None else cache._key(rc, log_on)
             else:
                 inst.reuse(i, rc)

@@ -236,7 +236,7 @@ class MasterError(MotoCosimError, RuntimeError):
 
     def __init__(self, component: str, function: str, status: int,
                  log: Iterable[str] = (), time: Optional[float] = None,
-                 detail: Optional[str] = None) -> None:
+                 detail: Optional[str] = None, status_text: Optional[str] = None) -> None:
         self.component = component
         self.function = function
         self.status = status
@@ -247,7 +247,7 @@ class MasterError(MotoCosimError, RuntimeError):
         self.reason = _python_exception(self.log)
         when = "" if time is None else " at t = %.12g s" % time
         message = "component %r: %s returned %s%s" % (
-            component, function, self.status_name, when)
+            component, function, status_text or self.status_name, when)
         if detail:
             message += " (%s)" % detail
         if self.reason:

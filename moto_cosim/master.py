@@ -331,7 +331,7 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
                 message += " (algebraic loop solved in <= %d iterations)" % run.loop_iterations
         except _Stop as stop_exc:
             failure = stop_exc.error
-            if failure.status == 2 and failure.function == "fmi2DoStep":
+            if failure.status == 2 and failure.function in ("fmi2DoStep", "fmi3DoStep"):
                 status = stop_exc.outcome or _discard_outcome(run)
                 last = run.time_rec[run.nrows - 1] if run.nrows else t0
                 message = "%s: %s; the result ends at t = %.12g s" % (

@@ -293,7 +293,8 @@ class RunPlan:
 def plan_run(scenario, step: Optional[float] = None, stop: Optional[float] = None,
              algorithm: str = "sampled",
              overrides: Union[None, Mapping, Iterable[str]] = None,
-             fmu_dir=None, references: Sequence[str] = REFERENCES) -> RunPlan:
+             fmu_dir=None, references: Sequence[str] = REFERENCES,
+             fmi: int = 2) -> RunPlan:
     """Validate a run (see :func:`run_scenario` for the parameters).
 
     Raises
@@ -318,7 +319,9 @@ def plan_run(scenario, step: Optional[float] = None, stop: Optional[float] = Non
         overrides = {}
     elif not isinstance(overrides, dict):
         overrides = parse_overrides(overrides)
-    files = fmu_files(s, fmu_dir)
+    if fmi not in (2, 3):
+        raise ScenarioError("FMI version %r: use 2 or 3" % (fmi,))
+    files = fmu_files(s, fmu_dir, fmi)
     overrides = validate_overrides(s, overrides, files)
     gains = _gains(s, files)
     parameters = effective_parameters(s, overrides, files)
@@ -395,7 +398,8 @@ class ScenarioRun:
 def run_scenario(scenario, step: Optional[float] = None, stop: Optional[float] = None,
                  algorithm: str = "sampled",
                  overrides: Union[None, Mapping, Iterable[str]] = None,
-                 fmu_dir=None, references: Sequence[str] = REFERENCES) -> ScenarioRun:
+                 fmu_dir=None, references: Sequence[str] = REFERENCES,
+                 fmi: int = 2) -> ScenarioRun:
     """Co-simulate a scenario and run its monolithic references.
 
     Parameters
@@ -416,6 +420,9 @@ def run_scenario(scenario, step: Optional[float] = None, stop: Optional[float] =
     references : tuple of str
         Which references to run: ``'continuous'`` (solve_ivp on the grid
         t0 + k h) and/or ``'sampled'`` (the discrete-equivalent loop).
+    fmi : {2, 3}
+        Run the FMI 2.0 FMUs (``build/fmu``) or their FMI 3.0 versions
+        (``build/fmu3``); the results are the same, bit for bit.
 
     Returns
     -------
@@ -437,7 +444,8 @@ def run_scenario(scenario, step: Optional[float] = None, stop: Optional[float] =
     everything computed so far is kept, the references that did not run
     are None.
     """
-    return execute(plan_run(scenario, step, stop, algorithm, overrides, fmu_dir, references))
+    return execute(plan_run(scenario, step, stop, algorithm, overrides, fmu_dir, references,
+                            fmi))
 
 
 def execute(plan: RunPlan) -> ScenarioRun:

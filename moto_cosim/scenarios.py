@@ -668,21 +668,28 @@ def check_grid(stop, step) -> int:
     return n
 
 
-def fmu_files(scenario, fmu_dir=None) -> Dict[str, object]:
+def fmu_files(scenario, fmu_dir=None, fmi: int = 2) -> Dict[str, object]:
     """{component: FMU path} of a scenario, building missing FMUs.
 
     Parameters
     ----------
     scenario : Scenario or str
     fmu_dir : str or Path or None
-        Folder of the FMUs (default :data:`moto_cosim.build.DEFAULT_OUT`).
+        Folder of the FMUs (default :data:`moto_cosim.build.DEFAULT_OUT`, for
+        ``fmi=3`` :data:`moto_cosim.build.DEFAULT_OUT3`).
+    fmi : {2, 3}
+        The FMI version of the FMUs.
     """
     from . import build
 
     s = get_scenario(scenario)
-    return {
-        comp: build.fmu_path(cls, out=fmu_dir) for comp, cls in fmu_names(s).items()
-    }
+    names = fmu_names(s)
+    if fmi == 3:
+        paths = build.build_fmus3(fmu_dir, sorted(set(names.values())))
+        return {comp: paths[cls] for comp, cls in names.items()}
+    if fmi != 2:
+        raise ScenarioError("FMI version %r: use 2 or 3" % (fmi,))
+    return {comp: build.fmu_path(cls, out=fmu_dir) for comp, cls in names.items()}
 
 
 def to_system(scenario, overrides=None, fmu_dir=None, stop=None, step=None,

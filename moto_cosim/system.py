@@ -72,7 +72,10 @@ def model_description(path) -> object:
     """Read (and cache) the model description of an FMU.
 
     The cache key is the absolute path with its modification time and size,
-    so a rebuilt FMU is read again.
+    so a rebuilt FMU is read again. The variables of an FMI 3.0 FMU carry the
+    FMI 2.0 type names (Float64 -> Real, Int32 -> Integer): the master, the
+    SSP files and the results use one vocabulary; ``md.fmiVersion`` tells the
+    interface (:mod:`moto_cosim.instances3`).
 
     Parameters
     ----------
@@ -92,9 +95,16 @@ def model_description(path) -> object:
         md = _MD_CACHE.get(key)
     if md is None:
         md = read_model_description(str(path))
+        if md.fmiVersion.startswith("3"):
+            for v in md.modelVariables:  # one vocabulary of types for the master
+                v.type = _FMI3_TYPES.get(v.type, v.type)
         with _MD_LOCK:
             _MD_CACHE[key] = md
     return md
+
+
+#: FMI 3.0 types -> the FMI 2.0 names the master and the SSP files use.
+_FMI3_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "String": "String"}
 
 
 # ---------------------------------------------------------------------------
@@ -487,9 +497,9 @@ def _resolve(system, overrides):
             problems.append(Problem(name, None, "component %r: cannot read the model "
                                     "description of %s: %s" % (name, comp.source, exc)))
             continue
-        if md.fmiVersion != "2.0":
-            problems.append(Problem(name, None, "component %r: %s is FMI %s; only FMI 2.0 "
-                                    "is supported" % (name, comp.source, md.fmiVersion)))
+        if md.fmiVersion not in ("2.0", "3.0"):
+            problems.append(Problem(name, None, "component %r: %s is FMI %s; FMI 2.0 and "
+                                    "3.0 are supported" % (name, comp.source, md.fmiVersion)))
             continue
         if md.coSimulation is None:
             problems.append(Problem(name, None, "component %r: %s has no Co-Simulation "

@@ -7,6 +7,7 @@ runs it, and it computes the same numbers bit for bit.
 """
 
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -258,3 +259,80 @@ def test_c_host_under_env_i_gives_what_fmpy_gives(c_driver3, fmus3, tmp_path, na
         np.testing.assert_allclose(table[:, i + 1], ref[key], rtol=1e-12, atol=1e-15,
                                    err_msg=key)
         assert np.ptp(ref[key]) > 0
+
+
+# ------------------------------------------------------------ the master
+def _loop(plant, controller, alpha0=0.3):
+    from moto_cosim import ssp
+
+    s = ssp.System("loop")
+    s.add_component("plant", plant, parameters={"alpha0": alpha0, "psi_alpha0": 0.5})
+    s.add_component("controller", controller)
+    for n in ("beta", "psi_beta", "alpha", "psi_alpha"):
+        s.connect("plant." + n, "controller." + n)
+    s.connect("controller.u", "plant.u")
+    return s
+
+
+def _same(a, b):
+    assert a.status == b.status and len(a.data) == len(b.data) > 1
+    for column in a.data.dtype.names:
+        np.testing.assert_array_equal(a.data[column], b.data[column], err_msg=column)
+
+
+@pytest.mark.parametrize("algorithm", ["sampled", "jacobi", "gauss-seidel", "adaptive"])
+def test_master_runs_fmi3_and_mixed_systems_as_the_fmi2_one(fmus, fmus3, algorithm):
+    from moto_cosim import master
+
+    kw = (dict(adaptive=True, rtol=1e-3, atol=1e-4, initial_step=0.02, max_step=0.1)
+          if algorithm == "adaptive" else dict(step=0.01, algorithm=algorithm))
+    plant, ctrl = "MotorcyclePlant", "StateFeedbackController"
+    r2 = master.simulate(_loop(fmus[plant], fmus[ctrl]), stop_time=1.0, **kw)
+    r3 = master.simulate(_loop(fmus3[plant], fmus3[ctrl]), stop_time=1.0, **kw)
+    mixed = master.simulate(_loop(fmus3[plant], fmus[ctrl]), stop_time=1.0, **kw)
+    assert r2.status == "completed"
+    _same(r2, r3)
+    _same(r2, mixed)
+    if algorithm == "adaptive":
+        assert r3.rejected_steps == r2.rejected_steps and r3.accepted_steps == r2.accepted_steps
+
+
+def test_master_ends_a_run_of_a_fallen_fmi3_plant_as_fell(fmus, fmus3):
+    from moto_cosim import master, ssp
+
+    results = {}
+    for key, path in (("2", fmus["MotorcyclePlant"]), ("3", fmus3["MotorcyclePlant"])):
+        s = ssp.System("fall")
+        s.add_component("plant", path, parameters={"alpha0": 0.5})
+        results[key] = master.simulate(s, stop_time=3.0, step=0.01)
+    r2, r3 = results["2"], results["3"]
+    assert r3.status == r2.status == "fell"
+    assert "fmi3DoStep returned fmi3OK with terminateSimulation" in r3.message
+    assert "the motorcycle fell at t =" in r3.message
+    _same(r2, r3)
+
+
+def test_ssp_files_with_fmi3_fmus_are_written_and_read(fmus3, tmp_path):
+    from moto_cosim import master, ssp
+
+    system = _loop(fmus3["MotorcyclePlant"], fmus3["StateFeedbackController"])
+    path = ssp.write_system(system, tmp_path / "fmi3.ssd")
+    again = ssp.read_system(path)
+    a = master.simulate(system, stop_time=0.5, step=0.01)
+    b = master.simulate(again, stop_time=0.5, step=0.01)
+    _same(a, b)
+
+
+@pytest.mark.parametrize("name", ["ch3-state-feedback-set2-nonlinear", "ch4-case1",
+                                  "ch5-case1-forwarding"])
+def test_run_with_fmi3_equals_the_fmi2_run(fmus, fmus3, name):
+    from moto_cosim import runs
+
+    r2 = runs.run_scenario(name, stop=1.0)
+    r3 = runs.run_scenario(name, stop=1.0, fmi=3)
+    sources = [c.source for c in r3.system.components.values()]
+    assert sources and all(Path(p).parent.name == "fmu3" for p in sources)
+    assert all(read_model_description(str(p)).fmiVersion == "3.0" for p in sources)
+    _same(r2.result, r3.result)  # every recorded column, bit for bit
+    assert r3.summary["outcome"] == r2.summary["outcome"]
+    assert max(r3.summary["max_abs_error_vs_sampled"].values()) <= 1e-12

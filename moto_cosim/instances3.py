@@ -1,0 +1,233 @@
+"""FMI 3.0 co-simulation instances for the master, behind the FMI 2.0 instance interface.
+
+The master's loops call an instance's raw entry points with FMI 2.0
+signatures (:class:`moto_cosim.instances._Instance`: ``get[type](c, vrs, n,
+values)``, ``do_step(c, t, h, flag)``, the FMU state functions). An
+:class:`_Instance3` gives an FMI 3.0 FMU (``fmpy.fmi3.FMU3Slave``) the same
+interface, so every coupling scheme, the adaptive step with its state save and
+restore, and systems that mix FMI 2.0 and FMI 3.0 FMUs run unchanged:
+
+* Real, Integer, Boolean, String are ``fmi3{Get,Set}{Float64,Int32,Boolean,
+  String}`` (the model description's FMI 3.0 types are read as the FMI 2.0
+  ones, :func:`moto_cosim.system.model_description`); Booleans are converted
+  between the master's ``int`` buffers and FMI 3.0's one-byte ``bool``;
+* ``do_step`` returns 2 (a discarded step, as FMI 2.0's fmi2Discard) when
+  ``fmi3DoStep`` sets ``terminateSimulation``: the master then reads the
+  component's ``fallen``/``diverged`` outputs and ends the run as ``fell`` or
+  ``diverged``, as for an FMI 2.0 plant; the error message says
+  ``fmi3DoStep returned fmi3OK with terminateSimulation``;
+* the FMI 2.0 ``fmi2SetupExperiment`` is kept until
+  ``fmi3EnterInitializationMode``, which takes the start and stop time;
+* errors name the FMI 3.0 functions and statuses (``fmi3DoStep returned
+  fmi3Error``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+from collections import deque
+
+from moto_cosim.errors import MasterError
+from moto_cosim.instances import (_LOG_KEEP, _LOG_REPORT, _STATE, _Instance, _Stop,
+                                  _dedupe_sys_path, _entry, _extract, _forget)
+
+__all__ = ["FMI3_FUNCTIONS"]
+
+#: The master's (FMI 2.0) function names -> the FMI 3.0 function that does it.
+FMI3_FUNCTIONS = {
+    "fmi2Instantiate": "fmi3InstantiateCoSimulation",
+    "fmi2DoStep": "fmi3DoStep",
+    "fmi2GetReal": "fmi3GetFloat64", "fmi2SetReal": "fmi3SetFloat64",
+    "fmi2GetInteger": "fmi3GetInt32", "fmi2SetInteger": "fmi3SetInt32",
+    "fmi2GetBoolean": "fmi3GetBoolean", "fmi2SetBoolean": "fmi3SetBoolean",
+    "fmi2GetString": "fmi3GetString", "fmi2SetString": "fmi3SetString",
+    "fmi2GetFMUstate": "fmi3GetFMUState", "fmi2SetFMUstate": "fmi3SetFMUState",
+    "fmi2FreeFMUstate": "fmi3FreeFMUState",
+    "fmi2EnterInitializationMode": "fmi3EnterInitializationMode",
+    "fmi2ExitInitializationMode": "fmi3ExitInitializationMode",
+    "fmi2Terminate": "fmi3Terminate", "fmi2Reset": "fmi3Reset",
+}
+
+_STATUS3 = ("fmi3OK", "fmi3Warning", "fmi3Discard", "fmi3Error", "fmi3Fatal")
+
+_GET = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t,
+                        ctypes.c_void_p, ctypes.c_size_t)
+_DO_STEP3 = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
+                             ctypes.c_bool, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                             ctypes.c_void_p)
+
+
+def _values(fn):
+    """An FMI 2.0-style ``(c, vrs, n, values)`` function over an FMI 3.0 one."""
+    def call(c, vrs, n, values):
+        return fn(c, vrs, n, values, n)
+    return call
+
+
+def _booleans(fn, getter):
+    """Booleans: the master's int buffers <-> FMI 3.0's one-byte bools."""
+    def call(c, vrs, n, values):
+        ints = (ctypes.c_int * max(n, 1)).from_address(values)
+        flags = (ctypes.c_bool * max(n, 1))()
+        if not getter:
+            for i in range(n):
+                flags[i] = bool(ints[i])
+        status = fn(c, vrs, n, ctypes.addressof(flags), n)
+        if getter and status <= 1:
+            for i in range(n):
+                ints[i] = int(flags[i])
+        return status
+    return call
+
+
+class _Instance3(_Instance):
+    """One FMI 3.0 co-simulation component at run time."""
+
+    fmi = 3
+
+    def __init__(self, index, rc, log_on):  # noqa: D107 - see the class
+        from fmpy.fmi3 import FMU3Slave
+
+        self.index = index
+        self.name = rc.name
+        self.rc = rc
+        self.log = deque(maxlen=_LOG_KEEP)
+        self.fatal = False
+        self.instantiated = False
+        self.fmu = None
+        self.c = None
+        self.callbacks = None
+        self._experiment = (None, 0.0, None)  # tolerance, start, stop
+        md = rc.md
+        cwd = os.getcwd()
+        try:
+            folder = _extract(rc.source)
+            self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=folder,
+                                 modelIdentifier=md.coSimulation.modelIdentifier,
+                                 instanceName=rc.name)
+        except Exception as exc:
+            os.chdir(cwd)
+            _forget(rc.source)
+            raise _Stop(MasterError(self.name, "fmi3InstantiateCoSimulation", 3, self.log,
+                                    detail="cannot load the FMU %s: %s"
+                                    % (rc.source, " ".join(str(exc).split())))) from None
+        log = self.log
+
+        def log_message(env, status, category, message):
+            try:
+                text = message.decode("utf-8", "replace") if message else ""
+                cat = category.decode("utf-8", "replace") if category else ""
+                name = _STATUS3[status][4:].upper() if 0 <= status < 5 else str(status)
+                log.append("[%s] %s: %s" % (name, cat, text))
+            except Exception:  # a logger must never raise into the FMU
+                pass
+
+        try:
+            self.fmu.instantiate(loggingOn=log_on, logMessage=log_message)
+        except Exception:
+            self.fmu.freeLibrary()
+            self.fmu = None
+            raise _Stop(MasterError(self.name, "fmi3InstantiateCoSimulation", 3, self.log,
+                                    detail="the FMU returned no instance")) from None
+        self.callbacks = self.fmu.logMessage
+        _dedupe_sys_path(folder)
+        self.instantiated = True
+        self.initialized = False
+        self.errored = False
+        self.c = self.fmu.component
+        dll = self.fmu.dll
+        self.get, self.set = {}, {}
+        for vtype, suffix in (("Real", "Float64"), ("Integer", "Int32"),
+                              ("Enumeration", "Int32"), ("String", "String")):
+            self.get[vtype] = _values(_entry(dll, "fmi3Get" + suffix, _GET))
+            self.set[vtype] = _values(_entry(dll, "fmi3Set" + suffix, _GET))
+        self.get["Boolean"] = _booleans(_entry(dll, "fmi3GetBoolean", _GET), True)
+        self.set["Boolean"] = _booleans(_entry(dll, "fmi3SetBoolean", _GET), False)
+        self._do_step = _entry(dll, "fmi3DoStep", _DO_STEP3)
+        self._flags = [ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool()]
+        self._last = ctypes.c_double()
+        self._refs = [ctypes.addressof(f) for f in self._flags] + [ctypes.addressof(self._last)]
+        self.terminated_at = None
+        self.can_state = bool(md.coSimulation.canGetAndSetFMUstate)
+        if self.can_state:
+            self.get_state = _entry(dll, "fmi3GetFMUState", _STATE)
+            self.set_state = _entry(dll, "fmi3SetFMUState", _STATE)
+            self.free_state = _entry(dll, "fmi3FreeFMUState", _STATE)
+
+    def do_step(self, c, t, h, no_set_prior):
+        """fmi3DoStep with the FMI 2.0 signature; 2 when the FMU asks to terminate."""
+        ev, term, early, last = self._refs
+        status = self._do_step(c, t, h, bool(no_set_prior), ev, term, early, last)
+        if status <= 1 and self._flags[1].value:
+            self.terminated_at = self._last.value
+            return 2
+        return status
+
+    def error(self, function, status, t, detail=None):
+        if status >= 4:
+            self.fatal = True
+        elif status == 3:
+            self.errored = True
+        name = FMI3_FUNCTIONS.get(function, function)
+        text = None
+        if name == "fmi3DoStep" and status == 2 and self.terminated_at is not None:
+            text = "fmi3OK with terminateSimulation (lastSuccessfulTime = %.12g s)" \
+                % self.terminated_at
+        return MasterError(self.name, name, status, list(self.log)[-_LOG_REPORT:], t, detail,
+                           status_text=text)
+
+    def call(self, function, *args, t=None):
+        """The master's fmpy-style calls, on fmpy's FMU3Slave."""
+        from fmpy.fmi1 import FMICallException
+
+        fmu = self.fmu
+        try:
+            if function == "setupExperiment":  # (tolerance, start, stop): kept for later
+                self._experiment = args
+                return None
+            if function == "enterInitializationMode":
+                tolerance, start, stop = self._experiment
+                return fmu.enterInitializationMode(tolerance=tolerance, startTime=start,
+                                                   stopTime=stop)
+            method = {"setReal": "setFloat64", "setInteger": "setInt32"}.get(function, function)
+            return getattr(fmu, method)(*args)
+        except FMICallException as exc:
+            raise _Stop(self.error(exc.function, exc.status, t)) from None
+
+    def release(self):
+        """Terminate and fmi3Reset the instance; True if it can serve another run."""
+        if self.fmu is None or self.fatal or self.errored or not self.instantiated:
+            return False
+        functions = self.fmu._functions
+        if self.initialized and functions["fmi3Terminate"](self.c) > 1:
+            return False
+        self.initialized = False
+        self.terminated_at = None
+        return functions["fmi3Reset"](self.c) <= 1
+
+    def close(self):
+        """Terminate and free the instance (not after fmi3Fatal)."""
+        if self.fmu is None:
+            return
+        if self.fatal:
+            from moto_cosim.instances import _LEAKED
+
+            _LEAKED.append((self.fmu, self.callbacks))
+            self.fmu = None
+            return
+        try:
+            if self.instantiated:
+                if self.initialized and not self.errored:
+                    self.fmu._functions["fmi3Terminate"](self.c)
+                self.fmu._functions["fmi3FreeInstance"](self.c)
+        finally:
+            self.instantiated = False
+            try:
+                self.fmu.freeLibrary()
+            finally:
+                self.fmu = None
+
+    def reuse(self, index, rc):
+        super().reuse(index, rc)
+        self.terminated_at = None
