@@ -116,6 +116,9 @@ def make_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("crosscheck", help="write FMI cross-check files for every FMU")
     p.add_argument("--out", default=None, help="output folder")
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                   help="the FMI 2.0 FMUs (default, fmus/2.0/...) or the FMI 3.0 ones "
+                   "(fmus/3.0/...)")
 
     p = sub.add_parser("sweep", help="domain-of-attraction sweep on Dask")
     p.add_argument("--name", default="default", help="sweep name (output file stem)")
@@ -472,11 +475,11 @@ def cli_report(args: argparse.Namespace) -> int:
 
 
 def cli_crosscheck(args: argparse.Namespace) -> int:
-    """``moto-cosim crosscheck [--out DIR]``: write the files, print the folders."""
+    """``moto-cosim crosscheck [--out DIR] [--fmi 2|3]``: write the files, print the folders."""
     from moto_cosim import crosscheck
 
     try:
-        folders = crosscheck.write_crosscheck(args.out)
+        folders = crosscheck.write_crosscheck(args.out, fmi=getattr(args, "fmi", 2))
     except CrosscheckError as exc:
         raise UsageError(str(exc)) from None
     except BuildError as exc:

@@ -343,13 +343,15 @@ def reference_results(model_descriptions) -> dict:
 
 
 # -------------------------------------------------------------------- files
-def model_folder(out, name, platform=None) -> Path:
-    """Folder of one FMU in the cross-check layout under ``out`` (a Path)."""
+def model_folder(out, name, platform=None, fmi: int = 2) -> Path:
+    """Folder of one FMU in the cross-check layout under ``out`` (a Path):
+    ``fmus/<2.0|3.0>/cs/<platform>/moto_cosim/<version>/<name>``."""
     if platform is None:
         import fmpy
 
         platform = fmpy.platform
-    return Path(out) / "fmus" / "2.0" / "cs" / platform / TOOL_NAME / __version__ / name
+    return (Path(out) / "fmus" / ("%d.0" % fmi) / "cs" / platform / TOOL_NAME / __version__
+            / name)
 
 
 def _number(value):
@@ -378,8 +380,9 @@ def _readme(name, md, inputs, ref):
     lines = [
         "# %s: FMI cross-check case" % name,
         "",
-        "Exported by moto_cosim %s (pythonfmu), FMI 2.0 co-simulation, GUID `%s`."
-        % (__version__, md.guid),
+        "Exported by moto_cosim %s (pythonfmu), FMI %s co-simulation, %s `%s`."
+        % (__version__, md.fmiVersion, "GUID" if md.fmiVersion.startswith("2")
+           else "instantiation token", md.guid),
         "",
         "Simulate from t = %r s to %r s with the fixed communication step %r s and "
         "the FMU's default parameters%s." % (
@@ -418,7 +421,7 @@ def _readme(name, md, inputs, ref):
     return "\n".join(lines)
 
 
-def write_crosscheck(out=None, fmus=None) -> dict:
+def write_crosscheck(out=None, fmus=None, fmi: int = 2) -> dict:
     """Write the cross-check files of every FMU.
 
     Parameters
@@ -427,13 +430,17 @@ def write_crosscheck(out=None, fmus=None) -> dict:
         Root of the layout (default :data:`DEFAULT_OUT`); created if needed.
     fmus : dict or None
         FMU name -> path of the ``.fmu``; default: the FMUs of
-        :func:`moto_cosim.build.fmu_path` (built if missing).
+        :func:`moto_cosim.build.fmu_path` (built if missing), for ``fmi=3``
+        those of :func:`moto_cosim.build.build_fmus3`.
+    fmi : {2, 3}
+        The FMI version of the FMUs and of the layout (``fmus/2.0/...`` or
+        ``fmus/3.0/...``).
 
     Returns
     -------
     dict
         FMU name -> Path of its folder
-        ``out/fmus/2.0/cs/<platform>/moto_cosim/<version>/<Model>``.
+        ``out/fmus/<2.0|3.0>/cs/<platform>/moto_cosim/<version>/<Model>``.
 
     Raises
     ------
@@ -441,25 +448,34 @@ def write_crosscheck(out=None, fmus=None) -> dict:
         (a ValueError) if ``out`` is a file, an FMU file does not exist, or an
         FMU does not fit its case; nothing is written then.
     """
-    import fmpy
-
     out = Path(DEFAULT_OUT if out is None else out)
     if out.exists() and not out.is_dir():
         raise CrosscheckError("output folder %s is a file" % out)
+    if fmi not in (2, 3):
+        raise CrosscheckError("FMI version %r: use 2 or 3" % (fmi,))
     if fmus is None:
         from . import build
 
-        fmus = {name: build.fmu_path(name) for name in REFERENCE_OUTPUTS}
+        if fmi == 3:
+            fmus = build.build_fmus3(names=list(REFERENCE_OUTPUTS))
+        else:
+            fmus = {name: build.fmu_path(name) for name in REFERENCE_OUTPUTS}
     fmus = {name: Path(path) for name, path in fmus.items()}
     for name, path in fmus.items():
         if not path.is_file():
             raise CrosscheckError("FMU %s: %s does not exist" % (name, path))
-    mds = {name: fmpy.read_model_description(str(path)) for name, path in fmus.items()}
+    from .system import model_description  # FMI 3.0 types read as the FMI 2.0 ones
+
+    mds = {name: model_description(path) for name, path in fmus.items()}
+    for name, md in mds.items():
+        if md.fmiVersion != "%d.0" % fmi:
+            raise CrosscheckError("FMU %s: %s is FMI %s, not %d.0"
+                                  % (name, fmus[name], md.fmiVersion, fmi))
     results = reference_results(mds)
 
     folders = {}
     for name, (inputs, ref) in results.items():
-        folder = model_folder(out, name)
+        folder = model_folder(out, name, fmi=fmi)
         folder.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(fmus[name], folder / (name + ".fmu"))
         time = _grid()

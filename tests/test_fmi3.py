@@ -336,3 +336,26 @@ def test_run_with_fmi3_equals_the_fmi2_run(fmus, fmus3, name):
     _same(r2.result, r3.result)  # every recorded column, bit for bit
     assert r3.summary["outcome"] == r2.summary["outcome"]
     assert max(r3.summary["max_abs_error_vs_sampled"].values()) <= 1e-12
+
+
+def test_crosscheck_fmi3_layout_and_fmpy_validates_against_it(fmus3, tmp_path):
+    import fmpy.util
+
+    from moto_cosim import crosscheck
+
+    folders = crosscheck.write_crosscheck(tmp_path, fmi=3)
+    assert set(folders) == set(NAMES)
+    for name, folder in folders.items():
+        rel = folder.relative_to(tmp_path).parts
+        assert rel[:3] == ("fmus", "3.0", "cs") and rel[4] == "moto_cosim" and rel[-1] == name
+        assert read_model_description(str(folder / (name + ".fmu"))).fmiVersion == "3.0"
+    for name in ("MotorcyclePlant", "LuenbergerObserver"):
+        folder = folders[name]
+        opts = fmpy.util.read_ref_opt_file(str(folder / (name + "_ref.opt")))
+        kw = {}
+        if (folder / (name + "_in.csv")).exists():
+            kw["input"] = fmpy.util.read_csv(str(folder / (name + "_in.csv")))
+        result = simulate_fmu(str(folder / (name + ".fmu")), stop_time=opts["StopTime"],
+                              output_interval=opts["StepSize"], **kw)
+        assert fmpy.util.validate_result(result,
+                                         fmpy.util.read_csv(str(folder / (name + "_ref.csv")))) == 0
