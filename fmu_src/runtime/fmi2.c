@@ -122,6 +122,12 @@ static Slave *enter(fmi2Component c, const char *function, int mask)
 
 /* ------------------------------------------------ inquiry, logging, life */
 
+/* Tells a host that this binary is the moto_cosim runtime: its functions take
+ * the interpreter lock re-entrantly and never return with a Python exception
+ * set, so a Python host may call them without releasing the lock
+ * (moto_cosim's master does, with ctypes.PYFUNCTYPE). */
+FMI2_Export const char *moto_cosim_runtime(void) { return "moto_cosim native runtime, FMI 2.0"; }
+
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 
 const char *fmi2GetVersion(void) { return fmi2Version; }

@@ -100,6 +100,9 @@ static unsigned time_vr(const Slave *s)
 
 /* ------------------------------------------------------- common functions */
 
+/* See fmi2.c: the marker of the moto_cosim runtime. */
+FMI3_Export const char *moto_cosim_runtime(void) { return "moto_cosim native runtime, FMI 3.0"; }
+
 const char *fmi3GetVersion(void) { return fmi3Version; }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn,
