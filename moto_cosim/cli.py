@@ -111,6 +111,10 @@ def make_parser() -> argparse.ArgumentParser:
                    help="folder of the scenario results (default results)")
     p.add_argument("--out", default=None,
                    help="Markdown file to write (default RESULTS/REPORT.md)")
+    p.add_argument("--refresh", action="store_true",
+                   help="first recompute the designs and checks the report cites and write "
+                   "them to RESULTS/designs.json and RESULTS/checks.json (designs with cvxpy "
+                   "and python-control, short reference runs)")
 
     p = sub.add_parser("crosscheck", help="write FMI cross-check files for every FMU")
     p.add_argument("--out", default=None, help="output folder")
@@ -455,11 +459,19 @@ def _fmt_time(t: Optional[float]) -> str:
 
 
 def cli_report(args: argparse.Namespace) -> int:
-    """``moto-cosim report``: write results/REPORT.md from the committed results."""
+    """``moto-cosim report [--refresh]``: write results/REPORT.md from the committed results.
+
+    It reads the scenarios' ``summary.json``, ``designs.json`` and
+    ``checks.json`` of the results folder and runs nothing; ``--refresh``
+    first recomputes and writes the last two (:func:`moto_cosim.report.refresh`).
+    """
     from moto_cosim import report
 
     results = Path(getattr(args, "results", None) or "results")
     try:
+        if getattr(args, "refresh", False):
+            for path in report.refresh(results):
+                print("wrote %s" % path)
         path = report.write_report(results, getattr(args, "out", None))
     except FileNotFoundError as exc:
         raise UsageError(str(exc)) from None

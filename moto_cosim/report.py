@@ -9,11 +9,22 @@ results folder (written by ``moto-cosim run``) and writes a Markdown report:
 * the design numbers printed in the thesis next to those of
   :mod:`moto_cosim.design`;
 * the corrections of the reading notes (``shared/seed/ERRATA.md``) that were
-  needed and what each changes, measured here on the linearizations and
-  with short monolithic reference runs (:mod:`moto_cosim.reference`).
+  needed and what each changes, measured on the linearizations and with
+  short monolithic reference runs (:mod:`moto_cosim.reference`).
 
-Nothing in the report is typed by hand except the thesis's printed numbers
-(:data:`THESIS`), which are what we compare against.
+The report renders committed results and computes nothing: besides the
+summaries it reads two files of the results folder, which
+``moto-cosim report --refresh`` (:func:`refresh`) writes before rendering:
+
+* ``designs.json`` -- every design, :func:`moto_cosim.design.all_designs`
+  (the output of ``moto-cosim design --json``);
+* ``checks.json`` -- the measured facts of the corrections: eigenvalues on
+  the linearizations, the corrected (5.25)/(5.28) at one state, and the
+  short monolithic runs (:func:`compute_checks`).
+
+So ``moto-cosim report`` imports neither cvxpy, python-control nor
+scipy.integrate. Nothing in the report is typed by hand except the thesis's
+printed numbers (:data:`THESIS`), which are what we compare against.
 """
 
 from __future__ import annotations
@@ -24,12 +35,22 @@ import os
 import re
 from pathlib import Path
 
-import numpy as np
+from typing import Optional, Tuple
 
 from . import model, outcomes
-from .outcomes import reference_status
 
-__all__ = ["THESIS", "load_summaries", "render_report", "write_report"]
+# numpy, design (cvxpy, python-control) and reference (scipy) are imported by
+# compute_checks and refresh only: rendering reads the committed files.
+
+__all__ = ["THESIS", "DESIGNS_FILE", "CHECKS_FILE", "load_summaries", "load_facts",
+           "compute_checks", "refresh", "render_report", "write_report"]
+
+#: The designs of the report, in the results folder (``moto-cosim design --json``).
+DESIGNS_FILE = "designs.json"
+#: The measured facts of the report's corrections, in the results folder.
+CHECKS_FILE = "checks.json"
+#: The command that writes :data:`DESIGNS_FILE` and :data:`CHECKS_FILE`.
+REFRESH_COMMAND = "moto-cosim report --refresh"
 
 #: Numbers printed in the thesis (equation numbers in the keys).
 THESIS = {
@@ -90,7 +111,7 @@ def load_summaries(results_dir) -> dict:
 def _num(x, digits=4):
     if x is None:
         return "-"
-    if isinstance(x, (list, tuple, np.ndarray)):
+    if isinstance(x, (list, tuple)):
         return "(" + ", ".join(_num(v, digits) for v in x) + ")"
     if isinstance(x, complex):
         if abs(x.imag) < 1e-9:
@@ -108,8 +129,13 @@ def _time(t):
     return "-" if t is None else "%.3f s" % t
 
 
+def _complex(v):
+    """A pole, given as a number or as an [re, im] pair."""
+    return complex(*v) if isinstance(v, (list, tuple)) else complex(v)
+
+
 def _poles(values):
-    vals = sorted((complex(v) for v in values), key=lambda z: (z.real, z.imag))
+    vals = sorted((_complex(v) for v in values), key=lambda z: (z.real, z.imag))
     return ", ".join(_num(v, 5) for v in vals)
 
 
@@ -180,7 +206,10 @@ def _alternative_runs():
 
     Returns a dict of measured facts (each a small dict).
     """
+    import numpy as np
+
     from . import design, reference
+    from .outcomes import reference_status
     from .runs import Trajectory, summarize_trajectory
     from .scenarios import get_scenario, reference_setup
 
@@ -197,7 +226,7 @@ def _alternative_runs():
     ):
         loop = reference.ClosedLoop(plant="reduced", controller=ctl, K=K)
         res = reference.simulate_continuous(loop, setup.x0, s.stop)
-        rows.append((label, res.status, res.event_time))
+        rows.append((label, res.status, _float_or_none(res.event_time)))
     out["ch5-case1-linear-controllers"] = rows
     # the linear controller of chapter 5 without disturbance or noise
     out["undisturbed"] = {}
@@ -207,7 +236,7 @@ def _alternative_runs():
         loop = reference.ClosedLoop(plant="reduced", controller="state-feedback",
                                     K=setup.loop.K)
         res = reference.simulate_continuous(loop, setup.x0, s.stop)
-        out["undisturbed"][name] = (res.status, res.event_time)
+        out["undisturbed"][name] = (res.status, _float_or_none(res.event_time))
     # ERRATA 8: the printed k3 in the forwarding loop, case 2
     s = get_scenario("ch5-case2-forwarding")
     setup = reference_setup(s)
@@ -269,7 +298,13 @@ def _transform_facts(x=(0.2, 0.3, 0.5, 1.0), u1=1.0):
 
 
 def _linear_facts():
-    """Eigenvalue checks of the corrections on the linearization (2.5)."""
+    """Eigenvalue checks of the corrections on the linearization (2.5).
+
+    Eigenvalues are lists of [re, im] pairs; ``observer set1``, ``observer
+    set2`` are the poles our observer gains place, eig(A - Ke C).
+    """
+    import numpy as np
+
     from . import design
 
     A, B = design.linear_matrices()
@@ -306,7 +341,92 @@ def _linear_facts():
     for label, rho in (("lmi_rho_0.4", 0.4), ("lmi_rho2_2", math.sqrt(2.0))):
         M = design.lmi_matrix(Q, Y, THESIS["epsilon"], A, B, H, rho, 10.0)
         facts[label] = float(np.max(np.linalg.eigvalsh(0.5 * (M + M.T))))
-    return facts
+    d = design.all_designs()
+    for set_ in ("set1", "set2"):
+        facts["observer " + set_] = np.linalg.eigvals(
+            A - np.asarray(d["observer"][set_]["Ke"]) @ C)
+    return {k: (v if isinstance(v, float) else _pairs(v)) for k, v in facts.items()}
+
+
+def _pairs(values):
+    return [[float(complex(z).real), float(complex(z).imag)] for z in values]
+
+
+def _float_or_none(x):
+    return None if x is None else float(x)
+
+
+def _jsonable(x):
+    """``x`` with tuples as lists and numpy numbers as floats (for JSON)."""
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if x is None or isinstance(x, (str, bool, int)):
+        return x
+    return float(x)
+
+
+def compute_checks() -> dict:
+    """The measured facts the report cites, JSON-ready (written to :data:`CHECKS_FILE`).
+
+    Keys: ``linear`` (eigenvalue checks on the linearization (2.5) and the
+    largest eigenvalues of LMI (4.25) at the printed Q, Y, epsilon),
+    ``transform`` (the corrected and the printed (5.25) at one state), and
+    ``runs`` (short monolithic reference runs: the linear controllers of
+    chapter 5 case 1, the chapter 5 linear cases without disturbance, the
+    printed k3, the two wirings of chapter 4 case 1). Designs the gains
+    (cvxpy, python-control) and simulates (scipy).
+    """
+    return {
+        "written_by": REFRESH_COMMAND,
+        "linear": _linear_facts(),
+        "transform": _jsonable(_transform_facts()),
+        "runs": _jsonable(_alternative_runs()),
+    }
+
+
+def _dump(obj, path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def refresh(results_dir="results") -> Tuple[Path, Path]:
+    """Compute and write :data:`DESIGNS_FILE` and :data:`CHECKS_FILE` into ``results_dir``.
+
+    ``designs.json`` is :func:`moto_cosim.design.all_designs` as
+    ``moto-cosim design --json`` prints it; ``checks.json`` is
+    :func:`compute_checks`. Returns the two paths.
+    """
+    from . import design
+
+    root = Path(results_dir)
+    root.mkdir(parents=True, exist_ok=True)
+    designs, checks = root / DESIGNS_FILE, root / CHECKS_FILE
+    _dump(design.all_designs(), designs)
+    _dump(compute_checks(), checks)
+    return designs, checks
+
+
+def load_facts(results_dir) -> Tuple[dict, dict]:
+    """(designs, checks): the contents of :data:`DESIGNS_FILE` and :data:`CHECKS_FILE`.
+
+    Raises
+    ------
+    FileNotFoundError
+        When one is missing; the message names the file and the command
+        that writes it.
+    """
+    out = []
+    for name in (DESIGNS_FILE, CHECKS_FILE):
+        path = Path(results_dir) / name
+        if not path.is_file():
+            raise FileNotFoundError("%s is missing: write it with '%s'"
+                                    % (path, REFRESH_COMMAND))
+        with open(path) as fh:
+            out.append(json.load(fh))
+    return out[0], out[1]
 
 
 # ---------------------------------------------------------------- sections
@@ -439,11 +559,7 @@ def _why(sm, alt):
     return ""
 
 
-def _design_section():
-    from . import design
-
-    d = design.all_designs()
-    facts = _linear_facts()
+def _design_section(d, facts):
     rows = [
         "## Design numbers: the thesis against ours",
         "",
@@ -458,18 +574,15 @@ def _design_section():
         _num(THESIS["K_set1 (3.6)"]), _num(pp["set1"]["K"])))
     rows.append("| K, pole set 2 (3.7), u = -Kx | %s | %s |" % (
         _num(THESIS["K_set2 (3.7)"]), _num(pp["set2"]["K"])))
-    A, _ = design.linear_matrices()
-    C = np.asarray(design.C_MEASURED)
     for key, set_ in (("Ke_set1 (3.13)", "set1"), ("Ke_set2 (3.14)", "set2")):
-        ours = np.linalg.eigvals(np.asarray(A) - np.asarray(d["observer"][set_]["Ke"]) @ C)
         rows.append("| observer poles %s | %s | %s |" % (
-            key.replace("Ke_", ""), _poles(facts[key]), _poles(ours)))
+            key.replace("Ke_", ""), _poles(facts[key]), _poles(facts["observer " + set_])))
     h = d["hinf"]
     rows.append("| H-infinity K (4.27), u = +Kx | %s | %s |" % (
         _num(THESIS["K_hinf (4.27)"]), _num(h["K"])))
     rows.append("| H-infinity closed-loop poles (dv = 0) | %s | %s |" % (
         _poles(facts["hinf_plus"]),
-        _poles(complex(*p) for p in h["closed_loop_poles"]["0.0"])))
+        _poles(h["closed_loop_poles"]["0.0"])))
     rows.append("| epsilon | %s | %s |" % (_num(THESIS["epsilon"]), _num(h["epsilon"])))
     rows.append("| largest eigenvalue of LMI (4.25), rho = 0.4 | %s (printed Q, Y, eps) | %s |"
                 % (_num(facts["lmi_rho_0.4"]), _num(h["lmi_max_eig"])))
@@ -486,8 +599,7 @@ def _design_section():
     return rows
 
 
-def _corrections_section(summaries, alt):
-    facts = _linear_facts()
+def _corrections_section(summaries, alt, facts, tf):
     pk = alt["printed-k3"]
     w = alt["wiring"]
     rows = ["## Reading-notes corrections and what they changed", ""]
@@ -509,7 +621,6 @@ def _corrections_section(summaries, alt):
     item(4, "**Observer gains are compared by their poles.** The printed (3.13) places "
          "%s and (3.14) places %s -- both stable sets, as ours." % (
              _poles(facts["Ke_set1 (3.13)"]), _poles(facts["Ke_set2 (3.14)"])))
-    tf = _transform_facts()
     item(5, "**(5.25) inverted** to u = (p u1 - g sin(alpha) - (1 + p psi_beta "
          "sin(alpha)) cos(alpha) psi_beta v^2) / (c v cos(alpha)). At x = %s and u1 = %s "
          "it gives psi_alpha' = %s (= u1, as the design needs); the printed formula "
@@ -552,7 +663,8 @@ def _corrections_section(summaries, alt):
     return rows
 
 
-def render_report(summaries, results_dir, link_base=None) -> str:
+def render_report(summaries, results_dir, link_base=None,
+                  facts: Optional[Tuple[dict, dict]] = None) -> str:
     """The Markdown text of the report.
 
     Parameters
@@ -560,14 +672,19 @@ def render_report(summaries, results_dir, link_base=None) -> str:
     summaries : dict
         {scenario: summary} from :func:`load_summaries`.
     results_dir : path
-        The folder holding the scenario folders.
+        The folder holding the scenario folders (and ``designs.json``,
+        ``checks.json``).
     link_base : path or None
         Folder the figure links are relative to (default ``results_dir``:
         the report is written there).
+    facts : (dict, dict) or None
+        (designs, checks) of :func:`load_facts` (default: read from
+        ``results_dir``).
     """
     from .scenarios import SCENARIOS
 
-    alt = _alternative_runs()
+    designs, checks = load_facts(results_dir) if facts is None else facts
+    alt = checks["runs"]
     extra = _evidence_claims(summaries)
     missing = [n for n in SCENARIOS if n not in summaries]
     holds = sum(1 for sm in summaries.values() if sm["claim_holds"])
@@ -616,9 +733,9 @@ def render_report(summaries, results_dir, link_base=None) -> str:
             lines += _scenario_section(sm, extra, results_dir,
                                        results_dir if link_base is None else link_base)
             lines.append("")
-    lines += _design_section()
+    lines += _design_section(designs, checks["linear"])
     lines.append("")
-    lines += _corrections_section(summaries, alt)
+    lines += _corrections_section(summaries, alt, checks["linear"], checks["transform"])
     lines.append("")
     lines += _sweep_section(results_dir, results_dir if link_base is None else link_base)
     return "\n".join(lines)
@@ -659,7 +776,8 @@ def write_report(results_dir="results", out=None) -> Path:
     Raises
     ------
     FileNotFoundError
-        When ``results_dir`` holds no scenario summary.
+        When ``results_dir`` holds no scenario summary, or no
+        ``designs.json`` or ``checks.json`` (see :func:`refresh`).
     """
     root = Path(results_dir)
     summaries = load_summaries(root)
@@ -667,9 +785,10 @@ def write_report(results_dir="results", out=None) -> Path:
         raise FileNotFoundError(
             "no scenario summaries under %s: run 'moto-cosim run --all' first" % root
         )
+    facts = load_facts(root)
     out = root / "REPORT.md" if out is None else Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    text = render_report(summaries, root, link_base=out.parent)
+    text = render_report(summaries, root, link_base=out.parent, facts=facts)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)
     return out

@@ -116,6 +116,8 @@ def test_report_includes_the_sweep_discussion_with_its_figures(tmp_path, capsys)
 
     name = "ch3-state-feedback-set2"
     shutil.copytree(REPO / "results" / name, tmp_path / name)
+    for facts in ("designs.json", "checks.json"):  # what `report --refresh` writes
+        shutil.copy2(REPO / "results" / facts, tmp_path / facts)
     (tmp_path / "sweeps").mkdir()
     (tmp_path / "sweeps" / "DISCUSSION.md").write_text(
         "## Domains of attraction\n\n![map](default.png), [web](https://example.org/x.png)\n")
@@ -130,6 +132,75 @@ def test_report_includes_the_sweep_discussion_with_its_figures(tmp_path, capsys)
 def test_report_without_results_is_a_usage_error(tmp_path, capsys):
     assert cli.main(["report", "--results", str(tmp_path)]) == 2
     assert "no scenario summaries under" in capsys.readouterr().err
+
+
+def _assert_same_numbers(got, want, path="$"):
+    """``got == want``, floats to within 1e-9 relative (another BLAS may round otherwise)."""
+    if isinstance(want, dict):
+        assert isinstance(got, dict) and list(got) == list(want), path
+        for k in want:
+            _assert_same_numbers(got[k], want[k], "%s.%s" % (path, k))
+    elif isinstance(want, list):
+        assert isinstance(got, list) and len(got) == len(want), path
+        for i, (g, w) in enumerate(zip(got, want)):
+            _assert_same_numbers(g, w, "%s[%d]" % (path, i))
+    elif isinstance(want, float):
+        assert got == pytest.approx(want, rel=1e-9, abs=1e-12), path
+    else:
+        assert got == want, path
+
+
+def test_report_renders_the_committed_results_and_runs_nothing(tmp_path):
+    """``moto-cosim report`` designs and simulates nothing and gives the committed REPORT.md."""
+    import shutil
+
+    results = tmp_path / "results"
+    shutil.copytree(REPO / "results", results, ignore=shutil.ignore_patterns("*.csv"))
+    (results / "REPORT.md").unlink()
+    code = (
+        "import sys\n"
+        "from moto_cosim import cli\n"
+        "status = cli.main(['report', '--results', sys.argv[1]])\n"
+        "print(sorted(m for m in ('cvxpy', 'control', 'scipy.integrate') if m in sys.modules))\n"
+        "sys.exit(status)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code, str(results)], cwd=REPO,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines()[-1] == "[]"
+    assert (results / "REPORT.md").read_bytes() == (REPO / "results" / "REPORT.md").read_bytes()
+
+
+@pytest.mark.parametrize("missing", ["designs.json", "checks.json"])
+def test_report_without_its_facts_names_the_file_and_the_command(tmp_path, capsys, missing):
+    import shutil
+
+    name = "ch3-state-feedback-set2"
+    shutil.copytree(REPO / "results" / name, tmp_path / name)
+    for facts in ("designs.json", "checks.json"):
+        if facts != missing:
+            shutil.copy2(REPO / "results" / facts, tmp_path / facts)
+    assert cli.main(["report", "--results", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.strip().splitlines() == [
+        "moto-cosim report: error: %s is missing: write it with 'moto-cosim report "
+        "--refresh'" % (tmp_path / missing)]
+    assert not (tmp_path / "REPORT.md").exists()
+
+
+def test_report_refresh_writes_the_designs_and_checks_it_renders(tmp_path, capsys):
+    import shutil
+
+    name = "ch3-state-feedback-set2"
+    shutil.copytree(REPO / "results" / name, tmp_path / name)
+    assert cli.main(["report", "--results", str(tmp_path), "--refresh"]) == 0
+    out = capsys.readouterr().out
+    assert "wrote %s" % (tmp_path / "designs.json") in out
+    assert "wrote %s" % (tmp_path / "checks.json") in out
+    for facts in ("designs.json", "checks.json"):  # the committed files are these
+        _assert_same_numbers(json.loads((tmp_path / facts).read_text()),
+                             json.loads((REPO / "results" / facts).read_text()))
+    assert (tmp_path / "REPORT.md").is_file()
 
 
 def test_run_takes_its_gains_from_the_fmus_and_designs_nothing(fmus, tmp_path):
