@@ -34,7 +34,6 @@ import math
 import os
 import re
 from pathlib import Path
-
 from typing import Optional, Tuple
 
 from . import model, outcomes
