@@ -4,8 +4,9 @@ One place for what every closed loop of the package is made of:
 
 * :class:`Gains` -- the gains of a control law and of an observer, designed
   by :mod:`moto_cosim.design` (:meth:`Gains.design`), or read back from the
-  defaults baked into an FMU (:meth:`Gains.from_fmu`, no design, no numpy),
-  or decoded from FMU parameters (:meth:`Gains.from_parameters`);
+  defaults baked into an FMU (:meth:`Gains.from_fmu`, no design, no numpy;
+  any of the gain sets of :data:`BAKED` by name), or decoded from FMU
+  parameters (:meth:`Gains.from_parameters`);
 * the mapping between gains and FMU parameter names (``K1..K4``,
   ``Ke11..Ke42``, ``L1, L2, lambda1, lambda2, k2_1..k2_3, k3_1..k3_4``) and
   the ``defaults.json`` entries of the build (:meth:`Gains.defaults`,
@@ -70,13 +71,17 @@ PLANT_FMU = "MotorcyclePlant"
 OBSERVER_FMU = "LuenbergerObserver"
 DISTURBANCE_FMU = "Disturbance"
 
-#: The design each FMU bakes into its ``defaults.json``: FMU -> (gain
-#: source, observer set); the FMUs not listed have no design values.
+#: The gain sets each FMU bakes into its ``defaults.json``: FMU -> the names
+#: of its sets (gain sources of :data:`GAIN_SOURCES` for a controller,
+#: observer sets of :data:`OBSERVER_SETS` for the observer). The first is the
+#: FMU's default, the start values of its parameters; every set is also
+#: stored by name under ``"sets"``, for a run to select (:meth:`Gains.from_fmu`)
+#: and set as parameters. The FMUs not listed have no design values.
 BAKED = {
-    "StateFeedbackController": ("pole-set2", None),
-    "HinfController": ("hinf", None),
-    "ForwardingController": ("forwarding", None),
-    "LuenbergerObserver": (None, "set2"),
+    "StateFeedbackController": ("pole-set2", "pole-set1"),
+    "HinfController": ("hinf",),
+    "ForwardingController": ("forwarding",),
+    "LuenbergerObserver": ("set2", "set1"),
 }
 
 #: The motorcycle constants an FMU may carry.
@@ -162,10 +167,17 @@ class Gains:
         return _designed(gains, observer, model.Params() if params is None else params)
 
     @classmethod
-    def from_defaults(cls, defaults: Mapping[str, Mapping[str, object]]) -> "Gains":
-        """The gains in ``defaults.json`` entries, {FMU name: entry} (see :meth:`defaults`)."""
+    def from_defaults(cls, defaults: Mapping[str, Mapping[str, object]],
+                      gains: Optional[str] = None,
+                      observer: Optional[str] = None) -> "Gains":
+        """The gains in ``defaults.json`` entries, {FMU name: entry} (see :func:`fmu_defaults`).
+
+        ``gains`` and ``observer`` name the gain set of the controller and of
+        the observer (see :data:`BAKED`; None: the FMU's default set).
+        """
         K = forwarding = Ke = None
         for name, entry in defaults.items():
+            entry = _gain_set(name, entry, observer if name == OBSERVER_FMU else gains)
             if name == "ForwardingController" and entry:
                 forwarding = entry
             elif name in ("StateFeedbackController", "HinfController") and entry:
@@ -175,7 +187,8 @@ class Gains:
         return cls(K=K, forwarding=forwarding, Ke=Ke)
 
     @classmethod
-    def from_fmu(cls, *paths: "os.PathLike[str] | str") -> "Gains":
+    def from_fmu(cls, *paths: "os.PathLike[str] | str", gains: Optional[str] = None,
+                 observer: Optional[str] = None) -> "Gains":
         """The gains baked into FMUs (``resources/defaults.json``), no design.
 
         Parameters
@@ -183,9 +196,21 @@ class Gains:
         *paths : path
             ``.fmu`` files of moto_cosim (a controller and/or the observer);
             the FMU name is the file's stem.
+        gains : str or None
+            The controller's gain set (one of its :data:`BAKED` sets, e.g.
+            ``"pole-set1"``); None: the FMU's default.
+        observer : str or None
+            The observer's gain set (``"set1"`` or ``"set2"``); None: the
+            FMU's default.
+
+        Raises
+        ------
+        DesignError
+            When an FMU does not carry the gain set asked for.
         """
         return cls.from_defaults({name: entry for name, entry in
-                                  (_baked_defaults(os.fspath(p)) for p in paths)})
+                                  (_baked_defaults(os.fspath(p)) for p in paths)},
+                                 gains=gains, observer=observer)
 
     @classmethod
     def from_parameters(cls, law: str, controller: Mapping[str, float],
@@ -286,6 +311,28 @@ def _baked_defaults(path: str) -> Tuple[str, Dict[str, object]]:
     return name, json.loads(_read_baked(path, os.path.getmtime(path)))
 
 
+def _gain_set(fmu: str, entry: Mapping[str, object], name: Optional[str]
+              ) -> Mapping[str, object]:
+    """The entry of gain set ``name`` in FMU ``fmu``'s ``defaults.json`` (None: the default)."""
+    if name is None or not entry:
+        return entry
+    sets = entry.get("sets")
+    if sets is None and fmu in BAKED and name == BAKED[fmu][0]:
+        return entry  # built before the named sets: its default is the set asked for
+    if not sets or name not in sets:
+        raise DesignError(
+            "the %s FMU carries no gain set %r (it has %s): rebuild it with "
+            "'moto-cosim build --force %s'"
+            % (fmu, name, ", ".join(sorted(sets)) if sets else "its default only", fmu))
+    return sets[name]
+
+
+def _set_gains(fmu: str, name: str, params: Optional[model.Params]) -> Gains:
+    if fmu == OBSERVER_FMU:
+        return Gains.design(None, name, params=params)
+    return Gains.design(name, None, params=params)
+
+
 def fmu_defaults(names: Optional[Iterable[str]] = None,
                  params: Optional[model.Params] = None) -> Dict[str, Dict[str, object]]:
     """The design-time defaults baked into each FMU's ``defaults.json``.
@@ -306,12 +353,19 @@ def fmu_defaults(names: Optional[Iterable[str]] = None,
         ``HinfController`` (the LMI design, u = +K x), ``Ke`` (4 rows of 2
         floats) of ``LuenbergerObserver`` (observer set 2), ``L1, L2,
         lambda1, lambda2, k2 (3), k3 (4)`` of ``ForwardingController``, and an
-        empty dict for the FMUs without design values.
+        empty dict for the FMUs without design values. Each FMU with design
+        values also holds ``sets``, {set name: entry of the same form} for
+        every gain set of :data:`BAKED` (its default included): pole sets 1
+        and 2 of ``StateFeedbackController``, observer sets 1 and 2 of
+        ``LuenbergerObserver``.
     """
     out = {}
     for name in names:
         if name in BAKED:
-            out[name] = Gains.design(*BAKED[name], params=params).defaults(name)
+            sets = {set_: _set_gains(name, set_, params).defaults(name) for set_ in BAKED[name]}
+            entry = dict(sets[BAKED[name][0]])
+            entry["sets"] = sets
+            out[name] = entry
         else:
             out[name] = {}
     return out

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from typing import Dict, List, Mapping, Optional, Tuple
 
 from . import loops, model
-from .errors import ScenarioError
+from .errors import DesignError, ScenarioError
 from .outcomes import FALL_THRESHOLD, RUN_OUTCOMES
 
 # design (cvxpy), build, ssp, master (fmpy) and reference (scipy) are
@@ -568,36 +568,28 @@ def fmu_names(scenario) -> Dict[str, str]:
     return out
 
 
-def _baked(s: "Scenario") -> bool:
-    """True if the FMUs of ``s`` carry its gains as their defaults."""
-    if loops.BAKED[loops.CONTROLLER_FMUS[s.controller]][0] != s.gains:
-        return False
-    return s.observer is None or loops.BAKED[loops.OBSERVER_FMU][1] == s.observer
-
-
 def _gains(s: "Scenario", files: Optional[Mapping[str, object]] = None) -> loops.Gains:
     """The :class:`moto_cosim.loops.Gains` of a scenario.
 
-    Read from the defaults baked into its FMUs when they are the scenario's
-    (pole set 2, H-infinity, forwarding, observer set 2: no design, no
-    cvxpy); designed at the nominal constants otherwise (pole set 1,
-    observer set 1).
+    Read from the gain sets baked into its FMUs (``s.gains`` of the
+    controller, ``s.observer`` of the observer, see
+    :data:`moto_cosim.loops.BAKED`): no design, no cvxpy, no python-control.
     """
-    if not _baked(s):
-        return loops.Gains.design(s.gains, s.observer)
     if files is None:
         files = fmu_files(s)
     paths = [files["controller"]] + ([files["observer"]] if s.observer is not None else [])
-    return loops.Gains.from_fmu(*paths)
+    try:
+        return loops.Gains.from_fmu(*paths, gains=s.gains, observer=s.observer)
+    except DesignError as exc:
+        raise ScenarioError("scenario %r: %s" % (s.name, exc)) from None
 
 
 def scenario_gains(scenario, files: Optional[Mapping[str, object]] = None) -> dict:
     """The gains of a scenario: ``K`` (4,), ``forwarding`` (dict) and/or ``Ke`` (4, 2).
 
     The values :mod:`moto_cosim.design` computes at the nominal constants
-    (``model.Params()``): read back from the FMUs that bake them
-    (``files``, {component: FMU path}, default the built FMUs), designed
-    for the pole set 1 and observer set 1 cases.
+    (``model.Params()``), read back from the gain sets the FMUs bake
+    (``files``, {component: FMU path}, default the built FMUs).
     """
     g = _gains(get_scenario(scenario), files)
     out = {}

@@ -203,20 +203,43 @@ def test_report_refresh_writes_the_designs_and_checks_it_renders(tmp_path, capsy
     assert (tmp_path / "REPORT.md").is_file()
 
 
-def test_run_takes_its_gains_from_the_fmus_and_designs_nothing(fmus, tmp_path):
-    """``moto-cosim run`` reads the gains baked into the FMUs: no cvxpy, no python-control."""
+@pytest.mark.parametrize("name", ["ch4-case1", "ch3-state-feedback-set1",
+                                  "ch3-observer-set1-i"])
+def test_run_takes_its_gains_from_the_fmus_and_designs_nothing(fmus, tmp_path, name):
+    """``moto-cosim run`` reads the gains baked into the FMUs: no cvxpy, no python-control.
+
+    Pole set 1 and observer set 1 too: they are named gain sets of the FMUs'
+    ``defaults.json`` (the FMUs' defaults are pole set 2 and observer set 2).
+    """
     code = (
         "import sys\n"
         "from moto_cosim import cli\n"
-        "status = cli.main(['run', 'ch4-case1', '--stop', '0.1', '--out', sys.argv[1]])\n"
+        "status = cli.main(['run', sys.argv[2], '--stop', '0.1', '--out', sys.argv[1]])\n"
         "print(sorted(m for m in ('cvxpy', 'control', 'matplotlib.pyplot') "
         "if m in sys.modules))\n"
         "sys.exit(status)\n"
     )
-    proc = subprocess.run([sys.executable, "-c", code, str(tmp_path)], cwd=REPO,
+    proc = subprocess.run([sys.executable, "-c", code, str(tmp_path), name], cwd=REPO,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.splitlines()[-1] == "[]"
     summary = json.loads((tmp_path / "summary.json").read_text())
-    baked = json.loads(fmus["HinfController"].with_suffix(".fmu.json").read_text())
-    assert summary["gains"] == {"K": baked["defaults"]["K"]}
+
+    def baked(fmu):
+        return json.loads(fmus[fmu].with_suffix(".fmu.json").read_text())["defaults"]
+
+    if name == "ch4-case1":
+        assert summary["gains"] == {"K": baked("HinfController")["K"]}
+    elif name == "ch3-state-feedback-set1":
+        sf = baked("StateFeedbackController")
+        assert summary["gains"] == {"K": sf["sets"]["pole-set1"]["K"]}
+        assert sf["sets"]["pole-set1"]["K"] != sf["K"]  # not the FMU's default
+    else:
+        sf, obs = baked("StateFeedbackController"), baked("LuenbergerObserver")
+        assert summary["gains"] == {"K": sf["sets"]["pole-set2"]["K"],
+                                    "Ke": obs["sets"]["set1"]["Ke"]}
+        assert obs["sets"]["set1"]["Ke"] != obs["Ke"]
+    # the selected gains are the parameters the run sets on the controller
+    ssd = (tmp_path / "system.ssd").read_text()
+    for k in summary["gains"]["K"]:
+        assert repr(k) in ssd

@@ -140,6 +140,27 @@ def test_gains_come_from_the_design():
     assert poles == pytest.approx(np.sort_complex([-40 + 8j, -40 - 8j, -8, -2]), abs=1e-6)
 
 
+def test_gains_select_a_named_set_baked_into_the_fmu():
+    from moto_cosim import loops
+    from moto_cosim.errors import DesignError
+
+    k1, k2 = (1.0, 2.0, 3.0, 4.0), (5.0, 6.0, 7.0, 8.0)
+    entry = {"K": list(k2), "sets": {"pole-set2": {"K": list(k2)}, "pole-set1": {"K": list(k1)}}}
+    fmus = {"StateFeedbackController": entry}
+    assert loops.Gains.from_defaults(fmus).K == k2  # the FMU's default
+    assert loops.Gains.from_defaults(fmus, gains="pole-set1").K == k1
+    # an FMU built before the named sets still gives its default set
+    old = {"StateFeedbackController": {"K": list(k2)}}
+    assert loops.Gains.from_defaults(old, gains="pole-set2").K == k2
+    with pytest.raises(DesignError, match="carries no gain set 'pole-set1'.*--force"):
+        loops.Gains.from_defaults(old, gains="pole-set1")
+    # the build bakes both sets, the default first
+    defaults = loops.fmu_defaults(["StateFeedbackController", "LuenbergerObserver"])
+    sf = defaults["StateFeedbackController"]
+    assert list(sf["sets"]) == ["pole-set2", "pole-set1"] and sf["K"] == sf["sets"]["pole-set2"]["K"]
+    assert list(defaults["LuenbergerObserver"]["sets"]) == ["set2", "set1"]
+
+
 # ---------------------------------------------------------------- overrides
 
 
