@@ -24,6 +24,8 @@ the baked defaults. Design time only: numpy/control/cvxpy are imported when a
 build is needed, never by the FMUs.
 """
 
+from __future__ import annotations
+
 import contextlib
 import hashlib
 import json
@@ -34,8 +36,15 @@ import sys
 import tempfile
 from importlib import metadata
 from pathlib import Path
+from typing import TYPE_CHECKING, Dict, Iterable, Optional, Union
 
 from moto_cosim.errors import BuildError
+
+if TYPE_CHECKING:  # annotations only: the build imports no model at run time
+    from moto_cosim.model import Params
+
+#: A folder or file given as a string or a path.
+_PathArg = Union[str, "os.PathLike[str]"]
 
 __all__ = [
     "FMU_NAMES",
@@ -96,7 +105,8 @@ def _check_names(names):
     return names
 
 
-def fmu_defaults(names=None, params=None):
+def fmu_defaults(names: Union[str, Iterable[str], None] = None,
+                 params: Optional[Params] = None) -> Dict[str, Dict[str, object]]:
     """The design-time defaults baked into each FMU's ``defaults.json``.
 
     Parameters
@@ -217,7 +227,9 @@ def _stage(name, defaults, folder):
     return command, dest
 
 
-def build_fmus(out=None, names=None, force=False, runtime="native", verbose=False):
+def build_fmus(out: Optional[_PathArg] = None, names: Union[str, Iterable[str], None] = None,
+               force: bool = False, runtime: str = "native",
+               verbose: bool = False) -> Dict[str, Path]:
     """Build the FMUs into ``out`` (skipping fresh ones unless ``force``).
 
     Parameters
@@ -309,7 +321,7 @@ def build_fmus(out=None, names=None, force=False, runtime="native", verbose=Fals
     return paths
 
 
-def fmu_path(name, out=None):
+def fmu_path(name: str, out: Optional[_PathArg] = None) -> Path:
     """Path of FMU ``name`` in ``out`` (default :data:`DEFAULT_OUT`).
 
     Builds the FMU first if it is missing or stale.
@@ -326,7 +338,9 @@ def _fmi3_key(fmu2):
     return digest.hexdigest()
 
 
-def build_fmus3(out=None, names=None, force=False, verbose=False, source=None):
+def build_fmus3(out: Optional[_PathArg] = None, names: Union[str, Iterable[str], None] = None,
+                force: bool = False, verbose: bool = False,
+                source: Optional[_PathArg] = None) -> Dict[str, Path]:
     """Build the FMI 3.0 co-simulation FMUs into ``out`` (default :data:`DEFAULT_OUT3`).
 
     Each is made from the FMI 2.0 build of the same class (:func:`build_fmus`
