@@ -38,7 +38,10 @@ that other tools ignore.
 from __future__ import annotations
 
 import copy
+import importlib
 import os
+import sys
+import types
 import urllib.parse
 import zipfile
 from pathlib import Path
@@ -77,6 +80,44 @@ _ANNOTATION_NS = "urn:moto-cosim:experiment:1"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
 
 
+#: Modules that ``pyssp_standard`` imports when it is imported but that
+#: nothing moto_cosim calls in it uses: ``pint`` (for ``SSVElem.add_unit``
+#: without a base unit; we write the units ourselves) and ``xmlschema`` (the
+#: validation of pyssp's own file classes; we validate with lxml). Together
+#: about 0.3 s of every ``moto-cosim run``, so they are imported on first use.
+_PYSSP_DEFERRED = ("pint", "xmlschema")
+
+
+class _Deferred(types.ModuleType):
+    """Stand-in for a module, imported when one of its attributes is first used."""
+
+    def __getattr__(self, attr):
+        if sys.modules.get(self.__name__) is self:
+            del sys.modules[self.__name__]
+        return getattr(importlib.import_module(self.__name__), attr)
+
+
+def _import_pyssp():
+    """Import ``pyssp_standard`` with :data:`_PYSSP_DEFERRED` deferred.
+
+    The stand-ins are in ``sys.modules`` only while ``pyssp_standard`` is
+    imported: pyssp's modules hold them, every other importer gets the real
+    modules, and a stand-in forwards to its real module (imported then) if
+    pyssp ever uses it.
+    """
+    if "pyssp_standard" in sys.modules:
+        return
+    added = [name for name in _PYSSP_DEFERRED if name not in sys.modules]
+    for name in added:
+        sys.modules[name] = _Deferred(name)
+    try:
+        import pyssp_standard  # noqa: F401
+    finally:
+        for name in added:
+            if isinstance(sys.modules.get(name), _Deferred):
+                del sys.modules[name]
+
+
 # ---------------------------------------------------------------------------
 # reading SSP files
 
@@ -107,6 +148,8 @@ def _unpack_archive(path):
 
 def _schema(name):
     from lxml import etree
+
+    _import_pyssp()
     from pyssp_standard.standard import ModelicaStandard
 
     return etree.XMLSchema(file=str(ModelicaStandard.schemas[name]))
@@ -198,6 +241,7 @@ def read_system(path, validate=True) -> System:
         For a file that is not valid SSP 1.0, uses what is not supported, or
         (with ``validate``) does not match its FMUs.
     """
+    _import_pyssp()
     from pyssp_standard.ssd import Component as SspComponent
     from pyssp_standard.ssd import System as SspSystem
     from pyssp_standard.ssv import SSVElem
@@ -437,6 +481,8 @@ def write_system(system, path, experiment=None) -> Path:
     """
     from lxml import etree
     from lxml.etree import QName
+
+    _import_pyssp()
     from pyssp_standard import common_content_ssc as ssc
     from pyssp_standard.parameter_types import ParameterType
     from pyssp_standard.ssd import Component as SspComponent

@@ -44,6 +44,37 @@ def test_write_read_ssd_round_trip(test_fmus, tmp_path):
          values[("gain", "op")]], [float, int, bool, str]))
 
 
+def test_writing_and_reading_import_neither_pint_nor_xmlschema(test_fmus, tmp_path):
+    """pyssp_standard imports them at import time; we never use them: they load on first use."""
+    import json
+    import subprocess
+    import sys
+
+    code = (
+        "import json, sys\n"
+        "from moto_cosim import ssp\n"
+        "s = ssp.System('loop')\n"
+        "s.add_component('integ', sys.argv[1], {'x0': 1.0})\n"
+        "path = ssp.write_system(s, sys.argv[2])\n"
+        "ssp.read_system(path)\n"
+        "before = sorted(m for m in ('pint', 'xmlschema', 'dask') if m in sys.modules)\n"
+        "from pyssp_standard import unit_conversion, utils\n"
+        "# pyssp still reaches them (the real modules, imported now)\n"
+        "unit = unit_conversion.generate_base_unit('N')\n"
+        "import pint\n"
+        "same = (unit_conversion.pint.UnitRegistry is pint.UnitRegistry,\n"
+        "        utils.xmlschema.XMLSchema10 is __import__('xmlschema').XMLSchema10)\n"
+        "print(json.dumps([before, list(same), type(sys.modules['pint']).__name__, unit]))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code, str(test_fmus["HeldIntegrator"]),
+                           str(tmp_path / "loop.ssd")], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    before, same, kind, unit = json.loads(proc.stdout.splitlines()[-1])
+    assert before == [] and same == [True, True] and kind == "module"
+    assert unit["kg"] == 1 and unit["m"] == 1 and unit["s"] == -2  # N = kg m / s^2
+
+
 def test_written_ssd_is_valid_ssp_1_0(test_fmus, tmp_path):
     """The file validates against the SSP 1.0 schema shipped with fmpy (another copy)."""
     import fmpy.ssp
