@@ -60,6 +60,7 @@ from pythonfmu.enums import Fmi2Status
 # submodule imported later would be looked up there (HinfController loaded
 # before Disturbance would otherwise not find ``signals``).
 from moto_cosim import model, signals  # noqa: F401
+from moto_cosim.errors import MotoCosimError, ParameterError
 
 __all__ = [
     "FmuParameterError",
@@ -96,11 +97,12 @@ UNITS = {
 }
 
 
-class FmuParameterError(ValueError):
-    """A parameter of an FMU has a value the FMU cannot use."""
+class FmuParameterError(ParameterError):
+    """A parameter of an FMU has a value the FMU cannot use (a
+    ``moto_cosim.errors.ParameterError``, so a ``MotoCosimError`` and a ``ValueError``)."""
 
 
-class FmuInputError(ValueError):
+class FmuInputError(MotoCosimError, ValueError):
     """An input of an FMU is not finite."""
 
 

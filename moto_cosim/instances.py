@@ -245,15 +245,18 @@ class _Instance:
         self.initialized = False
         self.errored = False
 
+    #: The FMI functions of the life cycle (FMI 3.0 instances name theirs).
+    _TERMINATE, _RESET, _FREE = "fmi2Terminate", "fmi2Reset", "fmi2FreeInstance"
+
     def release(self):
-        """Terminate and fmi2Reset the instance; True if it can serve another run."""
+        """Terminate and reset the instance; True if it can serve another run."""
         if self.fmu is None or self.fatal or self.errored or not self.instantiated:
             return False
         functions = self.fmu._functions
-        if self.initialized and functions["fmi2Terminate"](self.c) > 1:
+        if self.initialized and functions[self._TERMINATE](self.c) > 1:
             return False
         self.initialized = False
-        return functions["fmi2Reset"](self.c) <= 1
+        return functions[self._RESET](self.c) <= 1
 
     def close(self):
         """Terminate and free the instance (not after fmi2Fatal)."""
@@ -267,8 +270,8 @@ class _Instance:
         try:
             if self.instantiated:
                 if self.initialized and not self.errored:
-                    self.fmu._functions["fmi2Terminate"](self.c)
-                self.fmu.fmi2FreeInstance(self.c)
+                    self.fmu._functions[self._TERMINATE](self.c)
+                self.fmu._functions[self._FREE](self.c)
         finally:
             self.instantiated = False
             try:

@@ -85,6 +85,7 @@ class _Instance3(_Instance):
     """One FMI 3.0 co-simulation component at run time."""
 
     fmi = 3
+    _TERMINATE, _RESET, _FREE = "fmi3Terminate", "fmi3Reset", "fmi3FreeInstance"
 
     def __init__(self, index, rc, log_on):  # noqa: D107 - see the class
         from fmpy.fmi3 import FMU3Slave
@@ -97,6 +98,7 @@ class _Instance3(_Instance):
         self.instantiated = False
         self.fmu = None
         self.c = None
+        self.env = None  # no logger proxy: FMI 3.0's logMessage is not variadic
         self.callbacks = None
         self._experiment = (None, 0.0, None)  # tolerance, start, stop
         md = rc.md
@@ -195,39 +197,10 @@ class _Instance3(_Instance):
         except FMICallException as exc:
             raise _Stop(self.error(exc.function, exc.status, t)) from None
 
-    def release(self):
-        """Terminate and fmi3Reset the instance; True if it can serve another run."""
-        if self.fmu is None or self.fatal or self.errored or not self.instantiated:
-            return False
-        functions = self.fmu._functions
-        if self.initialized and functions["fmi3Terminate"](self.c) > 1:
-            return False
-        self.initialized = False
-        self.terminated_at = None
-        return functions["fmi3Reset"](self.c) <= 1
-
-    def close(self):
-        """Terminate and free the instance (not after fmi3Fatal)."""
-        if self.fmu is None:
-            return
-        if self.fatal:
-            from moto_cosim.instances import _LEAKED
-
-            _LEAKED.append((self.fmu, self.callbacks))
-            self.fmu = None
-            return
-        try:
-            if self.instantiated:
-                if self.initialized and not self.errored:
-                    self.fmu._functions["fmi3Terminate"](self.c)
-                self.fmu._functions["fmi3FreeInstance"](self.c)
-        finally:
-            self.instantiated = False
-            try:
-                self.fmu.freeLibrary()
-            finally:
-                self.fmu = None
-
     def reuse(self, index, rc):
         super().reuse(index, rc)
         self.terminated_at = None
+
+    def release(self):
+        self.terminated_at = None
+        return super().release()
