@@ -515,6 +515,11 @@ def _auto_max_step(loop):
     return 0.05 * 2.0 * math.pi / 333.3
 
 
+#: Relative round-off (of max(1, |t0|, |t_stop|)) by which ``t_eval`` of
+#: :func:`simulate_continuous` may pass its ends: the span is then widened to it.
+_GRID_SLACK = 1e-9
+
+
 def simulate_continuous(
     loop,
     x0,
@@ -548,9 +553,11 @@ def simulate_continuous(
     t0 : float
         Start time, s.
     t_eval : array_like or None
-        Output times in [t0, t_stop], increasing. None: the solver's own
-        steps. If the run stops early, the rows up to the event are kept and
-        a last row at the event time is added.
+        Output times in [t0, t_stop], increasing (a grid t0 + k h that
+        passes an end by round-off, up to 1e-9 max(1, |t0|, |t_stop|),
+        widens the span to it). None: the solver's own steps. If the run
+        stops early, the rows up to the event are kept and a last row at
+        the event time is added.
     rtol, atol : float
         Tolerances of ``solve_ivp``.
     method : str or None
@@ -597,6 +604,13 @@ def simulate_continuous(
             raise LoopError("t_eval must be finite")
         if np.any(np.diff(t_eval) <= 0.0):
             raise LoopError("t_eval must be strictly increasing")
+        # a grid built as t0 + k h may end a few ulps past t_stop (7 * 0.1 =
+        # 0.7000000000000001): within round-off, integrate to the grid's end
+        slack = _GRID_SLACK * max(1.0, abs(t0), abs(t_stop))
+        if t_stop < t_eval[-1] <= t_stop + slack:
+            t_stop = float(t_eval[-1])
+        if t0 - slack <= t_eval[0] < t0:
+            t0 = float(t_eval[0])
         if t_eval[0] < t0 or t_eval[-1] > t_stop:
             raise LoopError(
                 "t_eval must lie in [t0, t_stop] = [%r, %r], got [%r, %r]"

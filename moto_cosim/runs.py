@@ -478,12 +478,17 @@ def execute(plan: RunPlan) -> ScenarioRun:
     if interrupted:
         note = "not run: the co-simulation was interrupted"
     elif setup.loop is not None:
-        grid = np.arange(plan.n + 1) * step
+        # the master's grid t_k = t0 + k h, bit for bit (t0 = 0); its last point may pass
+        # ``stop`` by round-off (7 * 0.1 = 0.7000000000000001): integrate up to it
+        t0 = 0.0
+        grid = t0 + np.arange(plan.n + 1) * step
+        t_end = max(stop, float(grid[-1]))
         try:
             if "continuous" in plan.references:
                 t = time.perf_counter()
                 res = reference.simulate_continuous(
-                    setup.loop, setup.x0, stop, t_eval=grid, rate_bound=setup.rate_bound
+                    setup.loop, setup.x0, t_end, t0=t0, t_eval=grid,
+                    rate_bound=setup.rate_bound
                 )
                 wall["continuous"] = time.perf_counter() - t
                 continuous = _reference_trajectory("continuous", res)
