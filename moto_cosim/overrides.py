@@ -13,8 +13,11 @@ from __future__ import annotations
 import functools
 import math
 import os
+import re
 from dataclasses import dataclass
 from typing import Dict
+
+import numpy as np
 
 from . import loops, model
 from .errors import ScenarioError
@@ -22,6 +25,8 @@ from .outcomes import FALL_THRESHOLD, RATE_BOUND
 from .scenarios import COMPONENTS, component_parameters, fmu_names, get_scenario
 
 __all__ = [
+    "SetText",
+    "parse_value",
     "parse_overrides",
     "validate_overrides",
     "effective_parameters",
@@ -30,7 +35,92 @@ __all__ = [
 ]
 
 
-def parse_overrides(items) -> Dict[str, Dict[str, float]]:
+class SetText(str):
+    """The text of a ``--set`` value, parsed by :func:`validate_overrides` by the
+    type of its FMU parameter (:func:`parse_value`)."""
+
+    __slots__ = ()
+
+
+#: A Real value as ``--set`` takes it: a decimal number in C/JSON notation with an
+#: optional exponent (no ``1_0``, no hex, no spaces inside), or inf/nan (refused later).
+_REAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\Z")
+_SPECIAL = re.compile(r"[+-]?(?:inf|infinity|nan)\Z", re.IGNORECASE)
+#: An Integer value: decimal digits only (``5``, ``-3``; no ``1_0``, ``0x10``, ``2.0``).
+_INTEGER = re.compile(r"[+-]?\d+\Z")
+#: Boolean spellings (case-insensitive).
+_BOOLEAN = {"true": True, "1": True, "false": False, "0": False}
+#: Range of an FMI Integer (fmi2Integer, a C int).
+INT_MIN, INT_MAX = -2**31, 2**31 - 1
+
+
+def parse_value(kind, text, where):
+    """The value of a ``--set`` item for an FMU parameter of type ``kind``.
+
+    Parameters
+    ----------
+    kind : {'Real', 'Integer', 'Enumeration', 'Boolean', 'String'}
+        The FMI type of the parameter.
+    text : str
+        The text after ``=``.
+    where : str
+        The item, for the message (``'plant.p=1_0'``).
+
+    Returns
+    -------
+    float, int, bool or str
+        Real: a finite float (decimal notation, e.g. ``-1.5e-3``; Python's
+        ``1_0`` or ``0x1`` are refused); Integer and Enumeration: an int in
+        the range of a C int (digits only; an integral Real such as ``2.0``
+        is taken too); Boolean: ``true``/``false``/``1``/``0`` (any case);
+        String: the text as it is.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the item, the parameter's type and what is accepted.
+    """
+    value = text.strip()
+    name = where.split("=", 1)[0].split(".", 1)[-1]
+    if kind == "String":
+        return text
+    if kind == "Boolean":
+        flag = _BOOLEAN.get(value.lower())
+        if flag is None:
+            raise ScenarioError(
+                "--set %r: parameter %r is a Boolean: use true, false, 1 or 0, got %r"
+                % (where, name, value))
+        return flag
+    if kind in ("Integer", "Enumeration"):
+        if _INTEGER.match(value):
+            number = int(value)
+        elif _REAL.match(value) and float(value) == int(float(value)):
+            number = int(float(value))
+        elif _REAL.match(value) or _SPECIAL.match(value):
+            raise ScenarioError("--set %s: parameter %r is an Integer" % (where, name))
+        else:
+            raise ScenarioError(
+                "--set %r: value %r is not an integer (parameter %r is an Integer: decimal "
+                "digits, e.g. 4)" % (where, value, name))
+        if not INT_MIN <= number <= INT_MAX:
+            raise ScenarioError(
+                "--set %s: parameter %r is an Integer: %d is outside [%d, %d]"
+                % (where, name, number, INT_MIN, INT_MAX))
+        return number
+    # Real
+    if _SPECIAL.match(value):
+        raise ScenarioError("--set %r: value must be finite" % where)
+    if not _REAL.match(value):
+        raise ScenarioError(
+            "--set %r: value %r is not a number (parameter %r is a Real: decimal notation, "
+            "e.g. -1.5 or 2e-3)" % (where, value, name))
+    number = float(value)
+    if not math.isfinite(number):  # 1e999
+        raise ScenarioError("--set %r: value must be finite" % where)
+    return number
+
+
+def parse_overrides(items) -> Dict[str, Dict[str, str]]:
     """Parse ``COMPONENT.PARAM=VALUE`` strings.
 
     Parameters
@@ -41,13 +131,16 @@ def parse_overrides(items) -> Dict[str, Dict[str, float]]:
     Returns
     -------
     dict
-        {component: {parameter: float}} (a later item wins).
+        {component: {parameter: SetText}} (a later item wins): the value is
+        kept as text and parsed by :func:`validate_overrides` by the type of
+        the FMU parameter (Real, Integer, Boolean or String, see
+        :func:`parse_value`).
 
     Raises
     ------
     ScenarioError
-        For a malformed item, an unknown component or a value that is not a
-        finite number; the message names the item.
+        For a malformed item or an unknown component; the message names the
+        item.
     """
     out = {}
     for item in items:
@@ -68,15 +161,7 @@ def parse_overrides(items) -> Dict[str, Dict[str, float]]:
                 "--set %r: unknown component %r (components are %s)"
                 % (text, comp, ", ".join(COMPONENTS))
             )
-        try:
-            value = float(value_text)
-        except ValueError:
-            raise ScenarioError(
-                "--set %r: value %r is not a number" % (text, value_text.strip())
-            ) from None
-        if not math.isfinite(value):
-            raise ScenarioError("--set %r: value must be finite" % text)
-        out.setdefault(comp, {})[param] = value
+        out.setdefault(comp, {})[param] = SetText(value_text)
     return out
 
 
@@ -89,6 +174,42 @@ def _fmu_parameter_types(fmu_file, mtime):
     return {v.name: v.type for v in md.modelVariables if v.causality == "parameter"}
 
 
+def _listing(types):
+    """'p, c, ..., model (String), substeps (Integer)': every parameter, Real ones bare."""
+    return ", ".join(n if t == "Real" else "%s (%s)" % (n, t) for n, t in types.items())
+
+
+def _python_value(comp, name, kind, value):
+    """Check a value given from Python (not a ``--set`` text) against the type."""
+    where = "%s.%s=%r" % (comp, name, value)
+    if isinstance(value, str):
+        return parse_value(kind, value, "%s.%s=%s" % (comp, name, value))
+    if kind == "String":
+        raise ScenarioError("--set %s: parameter %r is a String, not a number"
+                            % (where, name))
+    if kind == "Boolean":
+        if isinstance(value, (bool, np.bool_)) or value in (0, 1):
+            return bool(value)
+        raise ScenarioError("--set %s: parameter %r is a Boolean: use true, false, 1 or 0"
+                            % (where, name))
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ScenarioError("--set %s: value %r is not a number" % (where, value)) from None
+    if not math.isfinite(number):
+        raise ScenarioError("--set %r: value must be finite" % where)
+    if kind in ("Integer", "Enumeration"):
+        if number != int(number):
+            raise ScenarioError("--set %s: parameter %r is an Integer" % (where, name))
+        number = int(number)
+        if not INT_MIN <= number <= INT_MAX:
+            raise ScenarioError(
+                "--set %s: parameter %r is an Integer: %d is outside [%d, %d]"
+                % (where, name, number, INT_MIN, INT_MAX))
+        return number
+    return number
+
+
 def validate_overrides(scenario, overrides, fmu_files) -> Dict[str, Dict[str, object]]:
     """Check overrides against the components and FMU parameters of a scenario.
 
@@ -96,20 +217,24 @@ def validate_overrides(scenario, overrides, fmu_files) -> Dict[str, Dict[str, ob
     ----------
     scenario : Scenario or str
     overrides : dict
-        {component: {parameter: float}} from :func:`parse_overrides`.
+        {component: {parameter: value}}: from :func:`parse_overrides` (texts)
+        or values given from Python.
     fmu_files : dict
         {component: path of its FMU}.
 
     Returns
     -------
     dict
-        The overrides with Integer parameters as int.
+        The overrides parsed by the type of each parameter: float for Real,
+        int for Integer, bool for Boolean, str for String (see
+        :func:`parse_value`).
 
     Raises
     ------
     ScenarioError
         Naming the component or parameter that does not exist in this
-        scenario, or a non-integral value of an Integer parameter.
+        scenario (and listing every parameter it has), or a value that is not
+        one of the parameter's type.
     """
     s = get_scenario(scenario)
     out = {}
@@ -121,26 +246,17 @@ def validate_overrides(scenario, overrides, fmu_files) -> Dict[str, Dict[str, ob
             )
         path = os.fspath(fmu_files[comp])
         types = _fmu_parameter_types(path, os.path.getmtime(path))
-        numeric = sorted(n for n, t in types.items() if t in ("Real", "Integer"))
         for name, value in params.items():
             if name not in types:
                 raise ScenarioError(
                     "--set %s.%s: unknown parameter %r of %s %r (its parameters are %s)"
-                    % (comp, name, name, comp, fmu_names(s)[comp], ", ".join(numeric))
+                    % (comp, name, name, comp, fmu_names(s)[comp], _listing(types))
                 )
             kind = types[name]
-            if kind not in ("Real", "Integer"):
-                raise ScenarioError(
-                    "--set %s.%s: parameter %r is a %s, not a number"
-                    % (comp, name, name, kind)
-                )
-            if kind == "Integer":
-                if value != int(value):
-                    raise ScenarioError(
-                        "--set %s.%s=%r: parameter %r is an Integer"
-                        % (comp, name, value, name)
-                    )
-                value = int(value)
+            if isinstance(value, SetText):
+                value = parse_value(kind, str(value), "%s.%s=%s" % (comp, name, value))
+            else:
+                value = _python_value(comp, name, kind, value)
             out.setdefault(comp, {})[name] = value
     return out
 

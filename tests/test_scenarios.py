@@ -144,9 +144,11 @@ def test_gains_come_from_the_design():
 
 
 def test_parse_overrides():
-    assert overrides.parse_overrides(["controller.K1=-10", "plant.alpha0=0.5",
-                                      "controller.K1=3"]) == {
-        "controller": {"K1": 3.0}, "plant": {"alpha0": 0.5}}
+    # the values stay texts: validate_overrides parses them by the FMU parameter's type
+    parsed = overrides.parse_overrides(["controller.K1=-10", "plant.alpha0=0.5",
+                                        "controller.K1=3"])
+    assert parsed == {"controller": {"K1": "3"}, "plant": {"alpha0": "0.5"}}
+    assert isinstance(parsed["plant"]["alpha0"], overrides.SetText)
 
 
 @pytest.mark.parametrize(
@@ -159,9 +161,9 @@ def test_parse_overrides():
         ("plant.v=inf", "must be finite"),
     ],
 )
-def test_parse_overrides_errors(item, message):
+def test_parse_overrides_errors(fmus, item, message):
     with pytest.raises(ScenarioError, match=message):
-        overrides.parse_overrides([item])
+        runs.plan_run("ch4-case1", overrides=overrides.parse_overrides([item]))
 
 
 def test_reference_setup_maps_overrides():
