@@ -259,19 +259,37 @@ class _Run:
                 inst.free_state(inst.c, ctypes.addressof(s))
 
     def close(self):
+        """Reset every instance into the cache or free it; every one, even when one of
+        them is interrupted (KeyboardInterrupt) -- which is raised after the last."""
         errors = []
+        interrupt = None
         cache = getattr(self, "cache", None)
         for inst in self.instances:
             if inst is None:
                 continue
             try:
-                if cache is not None and inst.release():
-                    cache._put(inst)
-                else:
-                    inst.close()
+                try:
+                    kept = cache is not None and inst.release()
+                except BaseException:
+                    kept = False  # half reset: free it
+                    raise
+                finally:
+                    if kept:
+                        cache._put(inst)
+                    else:
+                        inst.close()
             except Exception as exc:  # pragma: no cover - freeing must not hide the result
                 errors.append(exc)
+            except KeyboardInterrupt as exc:
+                if inst.fmu is not None:  # interrupted while freeing: finish it
+                    try:
+                        inst.close()
+                    except BaseException:  # pragma: no cover
+                        pass
+                interrupt = interrupt or exc
         self.instances = []
+        if interrupt is not None:
+            raise interrupt
         return errors
 
     # -- result --------------------------------------------------------------

@@ -331,11 +331,20 @@ class InstanceCache:
         self._idle.setdefault(inst.cache_key, []).append(inst)
 
     def close(self) -> None:
-        """Free every idle instance."""
+        """Free every idle instance (all of them, even when interrupted by Ctrl-C, which
+        is raised after the last)."""
         idle, self._idle = self._idle, {}
+        interrupt = None
         for instances in idle.values():
             for inst in instances:
-                inst.close()
+                try:
+                    inst.close()
+                except KeyboardInterrupt as exc:
+                    if inst.fmu is not None:
+                        inst.close()
+                    interrupt = interrupt or exc
+        if interrupt is not None:
+            raise interrupt
 
 
 def _buffer(ctype, n):

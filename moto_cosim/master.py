@@ -100,6 +100,7 @@ prints the per-step cost).
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import math
 import signal
@@ -307,10 +308,11 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
     status, message, failure = "completed", "", None
     run.counts = [0, 0, 0]  # accepted, rejected, forced: kept up to date by the loops
     watch = _Watch(timeout)
+    watch.start()
     try:
         try:
-            watch.start()
-            run.instantiate(bool(fmu_logging), cache)
+            with watch.shield():  # an instance is either made and kept in run, or not made
+                run.instantiate(bool(fmu_logging), cache)
             run.set_parameters(t0, stop)
             run.prepare()
             run.allocate(n_steps + 1 if n_steps is not None else 1024)
@@ -345,8 +347,6 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
             status, message = "interrupted", str(exc)
         except KeyboardInterrupt:
             status, message = "interrupted", "interrupted by the user (KeyboardInterrupt)"
-        finally:
-            watch.stop()
         if not adaptive:
             run.counts = [max(run.nrows - 1, 0), 0, 0]
         counts = run.counts
@@ -358,7 +358,17 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
             logs={i.name: list(i.log) for i in run.instances if i is not None},
         )
     finally:
-        run.close()
+        # the clean-up (fmi2Terminate, fmi2Reset or fmi2FreeInstance of every instance) is
+        # not interrupted: a Ctrl-C in it is only noted, and raised once it is done
+        try:
+            with watch.shield(deferred=False):
+                run.close()
+        finally:
+            watch.stop()
+    if watch.signalled and status != "interrupted":
+        # Ctrl-C after the last communication point was checked (or while cleaning up):
+        # not swallowed; every instance is freed or back in the cache
+        raise KeyboardInterrupt
     if failure is not None:
         failure.result = result
         if status == "error" and on_error == "raise":
@@ -381,19 +391,38 @@ class _Watch:
 
     :meth:`start` replaces Python's default SIGINT handler (main thread only)
     by one that sets :attr:`signalled`; the loops call :meth:`check` after
-    recording a row. A second SIGINT raises KeyboardInterrupt as usual.
-    :meth:`stop` puts the previous handler back.
+    recording a row. A second SIGINT raises KeyboardInterrupt as usual,
+    except inside :meth:`shield` (instantiation and clean-up), where it is
+    only noted. :meth:`stop` puts the previous handler back.
     """
 
     def __init__(self, timeout):
         self.deadline = None if timeout is None else _time.monotonic() + timeout
         self.signalled = False
         self._installed = False
+        self._shielded = 0
+        self._pending = False
 
     def _on_sigint(self, signum, frame):
         if self.signalled:
+            if self._shielded:
+                self._pending = True
+                return
             signal.default_int_handler(signum, frame)
         self.signalled = True
+
+    @contextlib.contextmanager
+    def shield(self, deferred=True):
+        """No KeyboardInterrupt from this handler inside the block; a second SIGINT
+        in it is raised at its end (``deferred``) or dropped (the caller raises)."""
+        self._shielded += 1
+        try:
+            yield
+        finally:
+            self._shielded -= 1
+        if deferred and self._pending and not self._shielded:
+            self._pending = False
+            raise KeyboardInterrupt
 
     def start(self):
         if (threading.current_thread() is threading.main_thread()

@@ -153,3 +153,111 @@ def test_set_refuses_a_bad_boolean(text):
 
 def test_set_string_keeps_the_text_as_it_is():
     assert overrides.parse_value("String", "1_0", "plant.model=1_0") == "1_0"
+
+
+# ------------------------------------------------ Ctrl-C in a loop of runs
+INTERRUPT_CHILD = textwrap.dedent('''
+    import gc, json, os, signal, sys, traceback
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    from moto_cosim import instances, master, ssp
+
+    fmus, mode, stop_file = json.loads(sys.argv[1]), sys.argv[2], sys.argv[3]
+    system = ssp.System("loop")
+    system.add_component("plant", fmus["MotorcyclePlant"], {"alpha0": 0.05})
+    system.add_component("controller", fmus["StateFeedbackController"], {})
+    for n in ("beta", "psi_beta", "alpha", "psi_alpha"):
+        system.connect("plant." + n, "controller." + n)
+    system.connect("controller.u", "plant.u")
+    cache = master.InstanceCache() if mode == "cache" else None
+    stats = {"runs": 0, "interrupted": 0, "keyboard": 0, "errors": []}
+
+    def fmu_objects():
+        gc.collect()
+        return sum(1 for o in gc.get_objects()
+                   if any(c.__name__ == "Fmi2Slave" for c in type(o).__mro__[1:]))
+
+    master.simulate(system, stop_time=0.01, step=0.001, cache=cache)
+    print("ready", flush=True)
+    k = 0
+
+    def loop():
+        global k
+        while not os.path.exists(stop_file):
+            k += 1
+            # runs of 20 to 100 steps: Ctrl-C lands in set-up, steps and clean-up
+            res = master.simulate(system, stop_time=0.02 * (1 + k % 5), step=0.001,
+                                  cache=cache)
+            stats["runs"] += 1
+            if res.status == "interrupted":
+                stats["interrupted"] += 1
+            elif res.status != "completed":
+                stats["errors"].append(res.message)
+
+    while True:  # the caller catches KeyboardInterrupt and goes on
+        try:
+            loop()
+            break
+        except KeyboardInterrupt:
+            stats["keyboard"] += 1
+        except Exception as exc:
+            stats["errors"].append("%s: %s" % (type(exc).__name__, exc))
+    stats["idle"] = 0 if cache is None else len(cache)
+    if cache is not None:
+        cache.close()
+    stats["fmu_objects"] = fmu_objects()
+    stats["log_sinks"] = len(instances._LOG_SINKS)
+    stats["leaked"] = len(instances._LEAKED)
+    stats["after"] = master.simulate(system, stop_time=0.1, step=0.001).status
+    print(json.dumps(stats), flush=True)
+''')
+
+
+def test_200_interrupts_with_and_without_the_instance_cache_do_not_crash(fmus, tmp_path):
+    """A caller that catches KeyboardInterrupt and goes on survives any number of Ctrl-Cs.
+
+    Two processes loop over ``simulate`` (one with an InstanceCache, one without)
+    while this test sends each 200 SIGINTs at random intervals of 0.05 to 0.3 s.
+    At the end every instance is freed (no FMU object, no log sink, nothing leaked)
+    and a last run completes.
+    """
+    import random
+    import time
+
+    rng = random.Random(15)
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    paths = json.dumps({k: str(v) for k, v in fmus.items()})
+    children = {}
+    for mode in ("cache", "nocache"):
+        stop = tmp_path / ("stop-" + mode)
+        proc = subprocess.Popen([sys.executable, "-c", INTERRUPT_CHILD, paths, mode, str(stop)],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                cwd=tmp_path, env=env)
+        children[mode] = (proc, stop)
+    for proc, _ in children.values():
+        assert proc.stdout.readline().strip() == "ready", proc.stderr.read()
+    # interleave the two signal streams on one clock
+    due = {mode: rng.uniform(0.05, 0.3) for mode in children}
+    sent = dict.fromkeys(children, 0)
+    start = time.monotonic()
+    while min(sent.values()) < 200:
+        mode = min((m for m in due if sent[m] < 200), key=due.get)
+        time.sleep(max(0.0, start + due[mode] - time.monotonic()))
+        proc = children[mode][0]
+        assert proc.poll() is None, "the %s child died: %s" % (mode, proc.stderr.read())
+        proc.send_signal(signal.SIGINT)
+        sent[mode] += 1
+        due[mode] += rng.uniform(0.05, 0.3)
+    time.sleep(0.3)
+    for mode, (proc, stop) in children.items():
+        stop.write_text("")
+        out, err = proc.communicate(timeout=60)
+        assert proc.returncode == 0, "%s: exit %s: %s" % (mode, proc.returncode, err[-2000:])
+        stats = json.loads(out.strip().splitlines()[-1])
+        assert stats["interrupted"] + stats["keyboard"] >= 190, (mode, stats)
+        assert stats["runs"] > 200
+        # an FMU may see the second Ctrl-C of a run as a KeyboardInterrupt (fmi2Error)
+        assert all("KeyboardInterrupt" in e for e in stats["errors"]), (mode, stats["errors"])
+        assert stats["fmu_objects"] == 0 and stats["log_sinks"] == 0 and stats["leaked"] == 0, \
+            (mode, stats)
+        assert stats["after"] == "completed"
+        assert "Traceback" not in err
