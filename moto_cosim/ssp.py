@@ -165,11 +165,31 @@ def _source_path(base, source):
 
 
 def _ssv_values(ssv_elem):
-    """[(name, ssv type, value string)] of a pyssp SSVElem."""
+    """[(name, ssv type, value string, unit or None)] of a pyssp SSVElem."""
     out = []
     for p in ssv_elem.parameters:
         attrs = p["type_value"].parameter or {}
-        out.append((p["name"], p["type_name"], attrs.get("value")))
+        out.append((p["name"], p["type_name"], attrs.get("value"), attrs.get("unit")))
+    return out
+
+
+def _unit_definitions(units_el, path):
+    """{name: (kg, m, s, A, K, mol, cd, rad, factor, offset)} of an ssd:Units or
+    ssv:Units element (None: no element)."""
+    from moto_cosim.system import BASE_UNIT
+
+    out = {}
+    if units_el is None:
+        return out
+    for unit in units_el.findall("ssc:Unit", NAMESPACES):
+        base = unit.find("ssc:BaseUnit", NAMESPACES)
+        attrs = {} if base is None else base.attrib
+        try:
+            out[unit.get("name")] = tuple(int(attrs.get(a, 0)) for a in BASE_UNIT[:8]) + (
+                float(attrs.get("factor", 1.0)), float(attrs.get("offset", 0.0)))
+        except ValueError as exc:
+            raise SystemDefinitionError("unit %r: bad BaseUnit (%s)" % (unit.get("name"), exc),
+                                        source=path) from None
     return out
 
 
@@ -228,6 +248,12 @@ def read_system(path, validate=True) -> System:
         ) from None
     system = System(root.get("name") or ssp_system.name or "system")
     system.source = path
+    # units: those of the SSD, and those of its inline parameter sets (for their values)
+    ssd_units = _unit_definitions(root.find("ssd:Units", ns), path)
+    inline_units = {}
+    for units_el in root.iterfind(".//ssv:ParameterSet/ssv:Units", ns):
+        inline_units.update(_unit_definitions(units_el, path))
+    system.units = dict(inline_units, **ssd_units)
 
     if ssp_system.connectors:
         problems.append(Problem(None, ssp_system.connectors[0].name,
@@ -248,6 +274,7 @@ def read_system(path, validate=True) -> System:
                 problems.append(Problem(owner, None, "%s: parameter binding type %r is not "
                                         "supported" % (owner_name, b.type)))
                 continue
+            defined = dict(inline_units, **ssd_units)
             if b.ssv is not None:
                 values = _ssv_values(b.ssv)
             elif b.source is not None:
@@ -267,10 +294,14 @@ def read_system(path, validate=True) -> System:
                                     for p in exc.problems)
                     continue
                 values = _ssv_values(SSVElem.from_xml(ssv_root))
+                file_units = _unit_definitions(ssv_root.find("ssv:Units", ns), ssv_path)
+                defined.update(file_units)
+                for uname, definition in file_units.items():
+                    system.units.setdefault(uname, definition)
             else:
                 values = []
             prefix = b.prefix or ""
-            for name, ptype, value in values:
+            for name, ptype, value, unit in values:
                 if not name.startswith(prefix):
                     continue
                 name = name[len(prefix):]
@@ -282,7 +313,13 @@ def read_system(path, validate=True) -> System:
                         continue
                 else:
                     cname, vname = owner, name
-                out.append((cname, vname, ptype, value))
+                if unit is not None and unit not in defined:
+                    problems.append(Problem(cname, vname, "component %r: parameter %r is "
+                                            "given in unit %r, which the system file does not "
+                                            "define (no ssc:Unit of that name)"
+                                            % (cname, vname, unit)))
+                    continue
+                out.append((cname, vname, ptype, value, unit))
         return out
 
     parameter_values = []
@@ -317,10 +354,19 @@ def read_system(path, validate=True) -> System:
             problems.extend(exc.problems)
             continue
         comp.connectors = {} if element.connectors else None  # None: not declared
+        comp.connector_units = {}
         for c in element.connectors:
             ctype = None
             if c.type_ is not None:
                 ctype = type(c.type_).__name__.replace("Type", "")
+            unit = getattr(c.type_, "unit", None)
+            if unit is not None:
+                if unit not in ssd_units:
+                    problems.append(Problem(name, c.name, "component %r: connector %r has unit "
+                                            "%r, which the system file does not define (no "
+                                            "ssc:Unit of that name in ssd:Units)"
+                                            % (name, c.name, unit)))
+                comp.connector_units[c.name] = unit
             if c.name in comp.connectors:
                 problems.append(Problem(name, c.name, "component %r: connector %r is declared "
                                         "twice" % (name, c.name)))
@@ -329,7 +375,7 @@ def read_system(path, validate=True) -> System:
                                      False)
     parameter_values += bindings(None, "system %r" % system.name,
                                  ssp_system.parameter_bindings, True)
-    for cname, vname, ptype, value in parameter_values:
+    for cname, vname, ptype, value, unit in parameter_values:
         comp = system.components.get(cname)
         if comp is None:
             problems.append(Problem(cname, vname, "parameter %s.%s: no component named %r"
@@ -339,6 +385,12 @@ def read_system(path, validate=True) -> System:
         if comp.parameter_types is None:
             comp.parameter_types = {}
         comp.parameter_types[vname] = ptype
+        if comp.parameter_units is None:
+            comp.parameter_units = {}
+        if unit is None:
+            comp.parameter_units.pop(vname, None)
+        else:
+            comp.parameter_units[vname] = unit
 
     raw_connections = system_el.findall("ssd:Connections/ssd:Connection", ns)
     for conn, raw in zip(ssp_system.connections, raw_connections):

@@ -185,6 +185,10 @@ class Component:
     parameter_types : dict or None
         Parameter name -> SSP type ('Real', 'Integer', ...) as given in an
         SSP parameter set; checked against the FMU.
+    connector_units, parameter_units : dict or None
+        Connector or parameter name -> unit as declared in an SSP file
+        (``unit`` of ``ssc:Real``, of ``ssv:Real``); checked against the
+        FMU variable's unit.
     """
 
     name: str
@@ -192,6 +196,8 @@ class Component:
     parameters: dict = field(default_factory=dict)
     connectors: object = None
     parameter_types: object = None
+    connector_units: object = None
+    parameter_units: object = None
 
 
 @dataclass(frozen=True)
@@ -248,6 +254,10 @@ class System:
         Name -> :class:`Component`, in the order they were added.
     connections : list of Connection
     experiment : Experiment
+    units : dict
+        Unit name -> definition ``(kg, m, s, A, K, mol, cd, rad, factor,
+        offset)`` of the units an SSP file defines (empty when built in
+        Python); checked against the FMUs' unit definitions of the same name.
     """
 
     def __init__(self, name="system", experiment=None):
@@ -258,6 +268,7 @@ class System:
         self.connections = []
         self.experiment = Experiment() if experiment is None else experiment
         self.source = None
+        self.units = {}
 
     def __repr__(self):
         return "System(%r, components=%r, connections=%d)" % (
@@ -335,9 +346,12 @@ class System:
                 c.name, c.source, dict(c.parameters),
                 None if c.connectors is None else dict(c.connectors),
                 None if c.parameter_types is None else dict(c.parameter_types),
+                None if c.connector_units is None else dict(c.connector_units),
+                None if c.parameter_units is None else dict(c.parameter_units),
             )
         other.connections = list(self.connections)
         other.source = self.source
+        other.units = dict(self.units)
         return other
 
     def resolve(self, parameters=None) -> "ResolvedSystem":
@@ -483,6 +497,57 @@ def _convert(variable, value):
     raise ValueError("variables of type %s cannot be set" % vtype)
 
 
+def variable_unit(var):
+    """The unit of an FMU variable (its own or its declared type's), or None."""
+    unit = getattr(var, "unit", None)
+    if not unit and getattr(var, "declaredType", None) is not None:
+        unit = var.declaredType.unit
+    return unit or None
+
+
+#: Attributes of a BaseUnit, in the order of a unit definition tuple.
+BASE_UNIT = ("kg", "m", "s", "A", "K", "mol", "cd", "rad", "factor", "offset")
+
+
+def fmu_unit_definition(md, name):
+    """(kg, m, s, A, K, mol, cd, rad, factor, offset) of unit ``name`` in an FMU, or None."""
+    for u in getattr(md, "unitDefinitions", None) or []:
+        if u.name == name:
+            bu = u.baseUnit
+            if bu is None:
+                return (0,) * 8 + (1.0, 0.0)
+            return tuple(int(getattr(bu, a) or 0) for a in BASE_UNIT[:8]) + (
+                float(bu.factor), float(bu.offset))
+    return None
+
+
+def _unit_text(definition):
+    parts = ["%s^%d" % (a, e) if e != 1 else a
+             for a, e in zip(BASE_UNIT[:8], definition[:8]) if e]
+    text = ".".join(parts) or "1"
+    if definition[8] != 1.0:
+        text = "%r %s" % (definition[8], text)
+    if definition[9] != 0.0:
+        text += " + %r" % definition[9]
+    return text
+
+
+def _unit_problem(system, md, var, unit):
+    """Why ``unit`` (declared in the SSP file) is not the FMU variable's, or ''."""
+    fmu = variable_unit(var)
+    if var.type != "Real":
+        return "but the FMU variable is %s (only a Real has a unit)" % var.type
+    if fmu is None:
+        return "but the FMU variable has no unit"
+    if fmu != unit:
+        return "but the FMU variable's unit is %r (unit mismatch)" % fmu
+    ours, theirs = getattr(system, "units", {}).get(unit), fmu_unit_definition(md, unit)
+    if ours is not None and theirs is not None and ours != theirs:
+        return ("but the system file defines %r as %s and the FMU as %s (unit mismatch)"
+                % (unit, _unit_text(ours), _unit_text(theirs)))
+    return ""
+
+
 def _resolve(system, overrides):
     problems = []
     components = {}
@@ -524,6 +589,13 @@ def _resolve(system, overrides):
                 problems.append(Problem(name, cname, "component %r: connector %r is declared "
                                         "%s but the FMU variable is %s (type mismatch)"
                                         % (name, cname, ctype, var.type)))
+                continue
+            unit = (comp.connector_units or {}).get(cname)
+            if unit is not None:
+                text = _unit_problem(system, md, var, unit)
+                if text:
+                    problems.append(Problem(name, cname, "component %r: connector %r has unit "
+                                            "%r %s" % (name, cname, unit, text)))
 
     # parameters (system values, then call overrides)
     merged = {name: dict(comp.parameters) for name, comp in system.components.items()}
@@ -555,6 +627,13 @@ def _resolve(system, overrides):
                                         "as %s but the FMU variable is %s (type mismatch)"
                                         % (cname, vname, ptype, var.type)))
                 continue
+            unit = (system.components[cname].parameter_units or {}).get(vname)
+            if unit is not None:
+                text = _unit_problem(system, rc.md, var, unit)
+                if text:
+                    problems.append(Problem(cname, vname, "component %r: parameter %r is given "
+                                            "in unit %r %s" % (cname, vname, unit, text)))
+                    continue
             if var.causality not in _SETTABLE or var.variability == "constant":
                 problems.append(Problem(cname, vname, "component %r: %r is a %s %s variable "
                                         "and cannot be set as a parameter"
