@@ -400,7 +400,7 @@ def cli_run(args: argparse.Namespace) -> int:
         name = plan.scenario.name
         if name not in cache:
             try:
-                r = runs.execute(plan)
+                r = runs.execute(plan, progress=True)  # a bar on stderr after 1 s
             except ScenarioError as exc:  # an FMU refused a value before the first step
                 raise UsageError(str(exc)) from None
             if r.cosim.status == "error":

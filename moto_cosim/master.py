@@ -87,7 +87,14 @@ with every row up to the communication point reached: while a run is in the
 main thread, SIGINT only sets a flag that the loop reads after recording
 each row (a KeyboardInterrupt raised inside an FMU's Python code would turn
 into fmi2Fatal); a second Ctrl-C raises KeyboardInterrupt at once, which
-ends the run the same way. Instances are always freed (or, with an
+ends the run the same way -- except during instantiation and clean-up,
+which are never interrupted: a Ctrl-C there is noted and raised as
+KeyboardInterrupt once they are done (as is a Ctrl-C after the last
+communication point was checked: it is never swallowed). A fixed-step run
+whose record (rows x columns x 8 bytes) would exceed ``memory_budget``
+(:data:`MEMORY_BUDGET`) is refused before anything is instantiated, and an
+adaptive one stops with an error at ``max_rows`` rows
+(:data:`ADAPTIVE_MAX_ROWS`). Instances are always freed (or, with an
 :class:`InstanceCache`, reset and kept for the next run) and nothing is left on disk
 (extractions are cached per FMU file version and removed at exit); after
 fmi2Fatal an instance is not touched again, as FMI 2.0 requires.
@@ -110,7 +117,8 @@ import time as _time
 import numpy as np
 
 from moto_cosim.coupling import _move, _Run  # noqa: F401 - _Run: tests patch it
-from moto_cosim.errors import AlgebraicLoopError, MasterError, SystemDefinitionError
+from moto_cosim.errors import (AlgebraicLoopError, MasterError, MotoCosimError,
+                               SystemDefinitionError)
 from moto_cosim.instances import (  # noqa: F401 - _EXTRACTED, _LOG_SINKS, _Instance: tests
     _EXTRACTED,
     _LOG_SINKS,
@@ -137,6 +145,11 @@ __all__ = [
     "STATUSES",
     "clear_cache",
     "InstanceCache",
+    "MEMORY_BUDGET",
+    "ADAPTIVE_MAX_ROWS",
+    "MemoryBudgetError",
+    "RowLimitError",
+    "check_memory",
 ]
 
 #: Coupling schemes of :func:`simulate`.
@@ -144,6 +157,54 @@ ALGORITHMS = ("sampled", "jacobi", "gauss-seidel")
 
 #: Values of :attr:`Result.status` (:data:`moto_cosim.outcomes.MASTER_STATUSES`).
 STATUSES = MASTER_STATUSES
+
+#: Bytes the record of one run may take: rows x columns (time included) x 8 bytes.
+#: A fixed-step run above it (``memory_budget`` of :func:`simulate`) is refused
+#: before anything is instantiated, with the number it would need (1 GiB).
+MEMORY_BUDGET = 2**30
+
+#: Rows (accepted points, t0 included) an adaptive run may keep by default
+#: (``max_rows`` of :func:`simulate`): past it the run stops with an error.
+ADAPTIVE_MAX_ROWS = 100_000
+
+#: Wall-clock seconds after which a run with ``progress`` shows a progress bar.
+PROGRESS_DELAY = 1.0
+
+
+class MemoryBudgetError(MotoCosimError, ValueError):
+    """A run would need more memory than its budget (:data:`MEMORY_BUDGET`)."""
+
+    def __init__(self, rows, columns, budget, what="the run"):
+        self.rows, self.columns, self.budget = rows, columns, budget
+        self.needed = rows * columns * 8
+        super().__init__(
+            "%s would keep %s rows x %d columns x 8 bytes = %s, more than the memory budget "
+            "of %s (moto_cosim.master.MEMORY_BUDGET)"
+            % (what, format(rows, ","), columns, _size(self.needed), _size(budget)))
+
+
+class RowLimitError(MotoCosimError, RuntimeError):
+    """An adaptive run reached ``max_rows`` before its stop time (``result``: the rows
+    so far)."""
+
+    def __init__(self, message):
+        super().__init__(message)
+        self.result = None
+
+
+def _size(nbytes):
+    for unit, scale in (("GiB", 2**30), ("MiB", 2**20), ("kiB", 2**10)):
+        if nbytes >= scale:
+            return "%.3g %s (%s bytes)" % (nbytes / scale, unit, format(nbytes, ","))
+    return "%d bytes" % nbytes
+
+
+def check_memory(rows, columns, budget=None, what="the run"):
+    """Raise :class:`MemoryBudgetError` when ``rows x columns x 8`` bytes exceed
+    ``budget`` (default :data:`MEMORY_BUDGET`); ``columns`` counts the time."""
+    budget = MEMORY_BUDGET if budget is None else budget
+    if rows * columns * 8 > budget:
+        raise MemoryBudgetError(rows, columns, budget, what)
 
 
 # ---------------------------------------------------------------------------
@@ -165,7 +226,7 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
              parameters=None, adaptive=False, rtol=1e-6, atol=1e-8, min_step=None,
              max_step=None, initial_step=None, error_outputs=None, loop_tolerance=None,
              loop_max_iterations=100, on_error="raise", timeout=None, fmu_logging=True,
-             cache=None) -> Result:
+             cache=None, memory_budget=None, max_rows=None, progress=False) -> Result:
     """Co-simulate a system of FMI 2.0 co-simulation FMUs.
 
     Parameters
@@ -219,6 +280,22 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
     cache : InstanceCache or None
         Take the instances from this cache and return them to it, reset,
         at the end (default: instantiate and free them).
+    memory_budget : int or None
+        Bytes the record may take (default :data:`MEMORY_BUDGET`, 1 GiB): a
+        fixed-step run of more than ``rows x columns x 8`` bytes (columns:
+        time and the outputs), or an adaptive one whose ``max_rows`` would,
+        is refused before anything is instantiated
+        (:class:`MemoryBudgetError`, a ValueError, with the number).
+    max_rows : int or None
+        Adaptive stepping: the most rows (accepted points, t0 included) the
+        run may keep (default :data:`ADAPTIVE_MAX_ROWS`, 100,000); reaching
+        it before ``stop_time`` stops the run with status 'error' and a
+        message naming the number (:class:`RowLimitError` with
+        ``on_error='raise'``, ``exc.result`` the rows so far).
+    progress : bool or file
+        Show a progress bar (tqdm: rows done, or simulated time for the
+        adaptive step, and the ETA) on stderr (or this file) once the run
+        has lasted :data:`PROGRESS_DELAY` s; the results are the same.
 
     Returns
     -------
@@ -236,6 +313,14 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
         For bad arguments.
     MasterError
         For an FMU error with ``on_error='raise'``.
+    MemoryBudgetError
+        (a ValueError) for a run larger than ``memory_budget``.
+    RowLimitError
+        For an adaptive run that reaches ``max_rows``, with
+        ``on_error='raise'``.
+    KeyboardInterrupt
+        For a Ctrl-C after the last communication point was checked (or
+        during the clean-up): raised once every instance is freed.
     """
     if not isinstance(system, System):
         system = read_system(system)
@@ -291,8 +376,23 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
     if loop_max_iterations < 2:
         raise ValueError("loop_max_iterations must be >= 2, got %r" % loop_max_iterations)
 
+    if memory_budget is not None:
+        memory_budget = int(_number("memory_budget", memory_budget))
+    if adaptive:
+        max_rows = ADAPTIVE_MAX_ROWS if max_rows is None else max_rows
+        if isinstance(max_rows, bool) or not isinstance(max_rows, (int, np.integer)) \
+                or max_rows < 2:
+            raise ValueError("max_rows must be an integer >= 2, got %r" % (max_rows,))
+        max_rows = int(max_rows)
+
     resolved = system.resolve(parameters)
     run = _Run(resolved, outputs, loop_tolerance, loop_max_iterations)
+    columns = 1 + len(run.recorded)
+    if adaptive:
+        check_memory(max_rows, columns, memory_budget,
+                     "the adaptive run (max_rows = %s)" % format(max_rows, ","))
+    else:
+        check_memory(n_steps + 1, columns, memory_budget)
     if run.loops and loop_tolerance is None:
         raise AlgebraicLoopError(run.loops[0], " (a cycle of direct feedthrough; pass "
                                  "loop_tolerance to solve it by fixed-point iteration)")
@@ -305,9 +405,12 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
                 "cannot" % ("s" if len(not_state) > 1 else "", ", ".join(map(repr, not_state))))
         error_vars = _error_variables(run, resolved, error_outputs)
 
-    status, message, failure = "completed", "", None
+    status, message, failure, row_limit = "completed", "", None, None
     run.counts = [0, 0, 0]  # accepted, rejected, forced: kept up to date by the loops
     watch = _Watch(timeout)
+    if progress:
+        watch.progress = _Progress(run, t0, stop, None if adaptive else n_steps + 1,
+                                   None if progress is True else progress)
     watch.start()
     try:
         try:
@@ -324,7 +427,7 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
                 inst.initialized = True
             if adaptive:
                 _run_adaptive(run, t0, stop, initial_step, min_step, max_step,
-                              rtol, atol, error_vars, watch)
+                              rtol, atol, error_vars, watch, max_rows)
             else:
                 _LOOPS[algorithm](run, t0, h, n_steps, watch)
             t_end = float(run.time_rec[run.nrows - 1])
@@ -345,6 +448,8 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
                 message = str(failure)
         except _Interrupted as exc:
             status, message = "interrupted", str(exc)
+        except RowLimitError as exc:
+            status, message, row_limit = "error", str(exc), exc
         except KeyboardInterrupt:
             status, message = "interrupted", "interrupted by the user (KeyboardInterrupt)"
         if not adaptive:
@@ -365,6 +470,8 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
                 run.close()
         finally:
             watch.stop()
+            if watch.progress is not None:
+                watch.progress.close()
     if watch.signalled and status != "interrupted":
         # Ctrl-C after the last communication point was checked (or while cleaning up):
         # not swallowed; every instance is freed or back in the cache
@@ -373,6 +480,10 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
         failure.result = result
         if status == "error" and on_error == "raise":
             raise failure
+    if row_limit is not None:
+        row_limit.result = result
+        if on_error == "raise":
+            raise row_limit
     return result
 
 
@@ -402,6 +513,7 @@ class _Watch:
         self._installed = False
         self._shielded = 0
         self._pending = False
+        self.progress = None
 
     def _on_sigint(self, signum, frame):
         if self.signalled:
@@ -436,11 +548,54 @@ class _Watch:
             self._installed = False
 
     def check(self, t):
-        """Raise _Interrupted at time ``t`` after Ctrl-C or past the deadline."""
+        """Raise _Interrupted at time ``t`` after Ctrl-C or past the deadline (and
+        show the progress)."""
+        if self.progress is not None:
+            self.progress.update(t)
         if self.signalled:
             raise _Interrupted("interrupted by the user (Ctrl-C) at t = %.12g s" % t)
         if self.deadline is not None and _time.monotonic() > self.deadline:
             raise _Interrupted("timeout: stopped at t = %.12g s" % t)
+
+
+class _Progress:
+    """A tqdm bar on stderr, made once a run has lasted :data:`PROGRESS_DELAY` s.
+
+    Fixed step: rows done of ``rows``; adaptive (``rows`` None): simulated
+    seconds done, the rows kept as a postfix. :meth:`update` is called by
+    :meth:`_Watch.check` (every 256 steps, every adaptive step).
+    """
+
+    def __init__(self, run, t0, stop, rows, file=None):
+        self.run, self.t0, self.stop, self.rows, self.file = run, t0, stop, rows, file
+        self.start = _time.monotonic()
+        self.bar = None
+
+    def update(self, t):
+        if self.bar is None:
+            if _time.monotonic() - self.start < PROGRESS_DELAY:
+                return
+            import sys
+
+            from tqdm import tqdm
+
+            if self.rows is not None:
+                self.bar = tqdm(total=self.rows, unit="rows", desc="co-simulation",
+                                file=self.file or sys.stderr, leave=False, unit_scale=True)
+            else:
+                self.bar = tqdm(total=self.stop - self.t0, unit="s", desc="co-simulation "
+                                "(adaptive, simulated time)", file=self.file or sys.stderr,
+                                leave=False, bar_format="{l_bar}{bar}| {n:.4g}/{total:.4g} s "
+                                "[{elapsed}<{remaining}{postfix}]")
+        if self.rows is not None:
+            self.bar.update(self.run.nrows - self.bar.n)
+        else:
+            self.bar.set_postfix_str("%s rows" % format(self.run.nrows, ","), refresh=False)
+            self.bar.update(t - self.t0 - self.bar.n)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
 
 
 #: Status of a run whose step was discarded -> the Boolean output that says so.
@@ -565,8 +720,9 @@ def _error_variables(run, resolved, error_outputs):
     return chosen
 
 
-def _run_adaptive(run, t0, stop, H, hmin, hmax, rtol, atol, error_vars, watch):
-    """Step doubling with rollback; counts steps in ``run.counts``."""
+def _run_adaptive(run, t0, stop, H, hmin, hmax, rtol, atol, error_vars, watch, max_rows):
+    """Step doubling with rollback; counts steps in ``run.counts``; at most ``max_rows``
+    rows."""
     by_name = {inst.name: inst for inst in run.instances}
     groups = {}
     for name, var in error_vars:
@@ -642,6 +798,12 @@ def _run_adaptive(run, t0, stop, H, hmin, hmax, rtol, atol, error_vars, watch):
                     err = math.inf
             at_min = H <= hmin * (1.0 + 1e-12)
             if err <= 1.0 or (at_min and discard is None):
+                if k + 2 > max_rows:  # one row more than max_rows
+                    raise RowLimitError(
+                        "adaptive stepping: max_rows = %s rows reached at t = %.12g s, before "
+                        "stop_time = %.12g s (%d steps rejected); loosen rtol/atol, raise "
+                        "min_step or pass a larger max_rows"
+                        % (format(max_rows, ","), t, stop, counts[1]))
                 if err > 1.0:
                     counts[2] += 1
                 counts[0] += 1

@@ -308,6 +308,13 @@ def plan_run(scenario, step: Optional[float] = None, stop: Optional[float] = Non
     step = s.step if step is None else float(step)
     stop = s.stop if stop is None else float(stop)
     n = check_grid(stop, step)
+    from . import master
+
+    try:  # refused before anything is built or run: rows x columns x 8 bytes
+        master.check_memory(n + 1, 1 + len(_plot_outputs(s)),
+                            what="%s with step %r s and stop %r s" % (s.name, step, stop))
+    except master.MemoryBudgetError as exc:
+        raise ScenarioError("%s; use a larger step or a shorter stop" % exc) from None
     if algorithm not in ALGORITHMS:
         raise ScenarioError(
             "unknown algorithm %r: use sampled, jacobi or gauss-seidel" % (algorithm,)
@@ -448,8 +455,10 @@ def run_scenario(scenario, step: Optional[float] = None, stop: Optional[float] =
                             fmi))
 
 
-def execute(plan: RunPlan) -> ScenarioRun:
-    """Run a :class:`RunPlan` (see :func:`run_scenario`)."""
+def execute(plan: RunPlan, progress=False) -> ScenarioRun:
+    """Run a :class:`RunPlan` (see :func:`run_scenario`); ``progress``: show the
+    co-simulation's progress on stderr once it lasts a second (see
+    :func:`moto_cosim.master.simulate`)."""
     from . import master, reference
 
     s = plan.scenario
@@ -461,7 +470,7 @@ def execute(plan: RunPlan) -> ScenarioRun:
     wall = {}
     t = time.perf_counter()
     result = master.simulate(system, stop_time=stop, step=step, algorithm=algorithm,
-                             outputs=_plot_outputs(s), on_error="return")
+                             outputs=_plot_outputs(s), on_error="return", progress=progress)
     wall["cosim"] = time.perf_counter() - t
     if len(result.data) == 0:
         # nothing was computed: an FMU refused its parameters at initialization
