@@ -333,6 +333,9 @@ def _mapped_parameters():
 
 _MAPPED = _mapped_parameters()
 
+#: Values of the plant's ``model`` the monolithic reference has (``'full'`` it has not).
+_REFERENCE_MODELS = ("reduced", "linear")
+
 
 def reference_setup(scenario, overrides=None, parameters=None) -> ReferenceSetup:
     """Translate a scenario and its overrides into a reference closed loop.
@@ -363,8 +366,12 @@ def reference_setup(scenario, overrides=None, parameters=None) -> ReferenceSetup
         raise ScenarioError("plant: %s" % exc) from None
     notes = []
     classes = fmu_names(s)
+    # the plant's model: the reference has the reduced (2.2) and the linear (2.5) ones
+    kind = plant.get("model", s.plant)
     for comp, values in (overrides or {}).items():
         for name in values:
+            if comp == "plant" and name == "model" and kind in _REFERENCE_MODELS:
+                continue
             if name not in _MAPPED[classes[comp]]:
                 notes.append(
                     "%s.%s has no counterpart in the monolithic reference" % (comp, name)
@@ -395,7 +402,7 @@ def reference_setup(scenario, overrides=None, parameters=None) -> ReferenceSetup
     gains = loops.Gains.from_parameters(s.controller, ctl, obs)
     try:
         loop = loops.closed_loop_reference(
-            s.plant, s.controller, gains, params,
+            kind if kind in _REFERENCE_MODELS else s.plant, s.controller, gains, params,
             u_max=None if s.controller == "forwarding" or not ctl["u_max"] > 0
             else ctl["u_max"],
             xhat0=None if obs is None else tuple(obs[n + "_hat0"] for n in model.STATE_NAMES),

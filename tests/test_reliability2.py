@@ -104,6 +104,13 @@ def test_set_plant_model_linear_runs_the_linear_plant(fmus, tmp_path, capsys):
     assert code == 0, stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["settings"]["overrides"]["plant.model"] == "linear"
+    # the references use the linear model too: the sampled one is the co-simulation's twin
+    assert summary["reference"]["note"] == ""
+    assert summary["max_abs_error_vs_sampled"] == dict.fromkeys(STATES, 0.0)
+    full = runs.plan_run("ch3-state-feedback-set2-nonlinear", stop=0.5,
+                         overrides=runs.parse_overrides(["plant.model=full"]))
+    assert "plant.model has no counterpart" in runs.reference_setup(
+        full.scenario, full.overrides, full.parameters).note
     default = runs.run_scenario("ch3-state-feedback-set2-nonlinear", stop=0.5)
     linear = runs.run_scenario("ch3-state-feedback-set2-nonlinear", stop=0.5,
                                overrides=["plant.model=linear"])
