@@ -14,12 +14,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import sys
+import threading
 from pathlib import Path
 from typing import List, Optional
 
-from moto_cosim.errors import (BuildError, CrosscheckError, NoCompilerError, ScenarioError,
-                               SweepError, UsageError)
+from moto_cosim.errors import (BuildError, CrosscheckError, MotoCosimError, NoCompilerError,
+                               ScenarioError, SweepError, SystemDefinitionError, UsageError)
 
 __all__ = [
     "main",
@@ -179,22 +181,115 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where Ctrl-C would raise KeyboardInterrupt (exit status 143)."""
+
+
+#: Set by the SIGTERM handler of :func:`main`.
+_TERMINATED = []
+
+
+def _on_sigterm(signum, frame):
+    """SIGTERM behaves like Ctrl-C: the master stops at the next communication point.
+
+    While the master runs, its own SIGINT handler is installed: it is called
+    (a flag the loop reads after each row, the rows so far are kept);
+    otherwise :class:`Terminated` (a KeyboardInterrupt) is raised, which
+    every command handles as Ctrl-C, and the exit clean-up (the extraction
+    folders) runs.
+    """
+    _TERMINATED.append(signum)
+    handler = signal.getsignal(signal.SIGINT)
+    if callable(handler) and handler is not signal.default_int_handler:
+        handler(signal.SIGINT, frame)  # the master's: stop at the next communication point
+        return
+    if _in_fmu_code(frame):
+        # an exception raised inside an FMU's Python code would be an fmi2Error (SIGINT
+        # is ignored, so the master watches no signal): deliver SIGTERM again, outside
+        _TERMINATED.pop()
+        threading.Timer(0.002, signal.pthread_kill,
+                        (threading.main_thread().ident, signal.SIGTERM)).start()
+        return
+    raise Terminated()
+
+
+def _in_fmu_code(frame) -> bool:
+    """Whether Python code of an extracted FMU is running (somewhere up the stack)."""
+    while frame is not None:
+        if "moto_cosim_fmu_" in frame.f_code.co_filename:
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _one_line(exc) -> str:
+    """The message of ``exc`` on one line (every problem of a SystemDefinitionError)."""
+    problems = getattr(exc, "problems", None)
+    if isinstance(exc, SystemDefinitionError) and problems and len(problems) > 1:
+        where = "%s: " % exc.source if exc.source else ""
+        return where + "; ".join(" ".join(str(p).split()) for p in problems)
+    text = str(exc).strip() or type(exc).__name__
+    lines = text.splitlines()
+    return lines[0] + (" (and %d more lines)" % (len(lines) - 1) if len(lines) > 1 else "")
+
+
+def _os_error(exc) -> str:
+    where = " ".join(str(f) for f in (exc.filename, exc.filename2) if f is not None)
+    return "%s%s" % (exc.strerror or _one_line(exc), ": %s" % where if where else "")
+
+
 def main(argv: Optional[List[str]] = None) -> int:
-    """Entry point of the ``moto-cosim`` console script."""
+    """Entry point of the ``moto-cosim`` console script.
+
+    Exit status 0, 2 for an error (one line on stderr, no traceback), 130
+    after Ctrl-C, 143 after SIGTERM (handled like Ctrl-C: a run writes the
+    rows so far, the extraction folders are removed at exit).
+    """
+    from moto_cosim.errors import MotoCosimError
+
     parser = make_parser()
     args = parser.parse_args(argv)
     handler = _HANDLERS[args.command]
+    del _TERMINATED[:]
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        return int(handler(args) or 0)
-    except UsageError as exc:
-        sys.stderr.write("moto-cosim %s: error: %s\n" % (args.command, exc))
-        return 2
-    except KeyboardInterrupt:
-        sys.stderr.write("moto-cosim %s: interrupted\n" % args.command)
-        return 130
-    except BrokenPipeError:  # e.g. `moto-cosim design --json | head`
-        sys.stderr.close()
-        return 0
+        try:
+            code = int(handler(args) or 0)
+        except UsageError as exc:
+            sys.stderr.write("moto-cosim %s: error: %s\n" % (args.command, _one_line(exc)))
+            return 2
+        except KeyboardInterrupt:
+            if _TERMINATED:
+                sys.stderr.write("moto-cosim %s: terminated (SIGTERM)\n" % args.command)
+                return 143
+            sys.stderr.write("moto-cosim %s: interrupted\n" % args.command)
+            return 130
+        except BrokenPipeError:  # e.g. `moto-cosim design --json | head`
+            sys.stderr.close()
+            return 0
+        except MotoCosimError as exc:
+            sys.stderr.write("moto-cosim %s: error: %s\n" % (args.command, _one_line(exc)))
+            return 2
+        except OSError as exc:  # a full disk, a folder removed under the command, ...
+            sys.stderr.write("moto-cosim %s: error: %s\n" % (args.command, _os_error(exc)))
+            return 2
+        if code == 130 and _TERMINATED:
+            return 143
+        return code
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _check_out(folder, what="--out") -> None:
+    """Raise UsageError before any work if nothing can be written into ``folder``."""
+    from moto_cosim.files import unwritable
+
+    reason = unwritable(folder)
+    if reason is not None:
+        raise UsageError("%s %s: %s" % (what, folder, reason))
 
 
 # ---------------------------------------------------------------------------
@@ -332,6 +427,7 @@ def cli_build(args: argparse.Namespace) -> int:
     for out in ([out2] if 2 in versions else []) + ([out3] if 3 in versions else []):
         if out.exists() and not out.is_dir():
             raise UsageError("--out %s is not a folder" % out)
+        _check_out(out)
     try:
         if 2 in versions:
             before = {n: not force and build._is_fresh(n, out2.resolve(), runtime)
@@ -390,10 +486,17 @@ def cli_run(args: argparse.Namespace) -> int:
                     overrides=runs.partner_overrides(plan.overrides, plan.scenario.partner),
                     fmi=getattr(args, "fmi", 2))
             plans.append((plan, partner))
+        for pair in plans:
+            for p in pair:
+                if p is not None:
+                    _check_parameter_values(p)
     except ScenarioError as exc:
         raise UsageError(str(exc)) from None
+    except BuildError as exc:  # a missing or corrupt FMU could not be rebuilt
+        raise UsageError("cannot build the FMUs: %s" % _one_line(exc)) from None
 
     root = Path(args.out) if args.out else Path("results")
+    _check_out(root, "--out" if args.out else "results folder")  # before the first step
     cache = {}
 
     def run(plan):
@@ -401,8 +504,9 @@ def cli_run(args: argparse.Namespace) -> int:
         if name not in cache:
             try:
                 r = runs.execute(plan)
-            except ScenarioError as exc:  # an FMU refused a value before the first step
-                raise UsageError(str(exc)) from None
+            except (ScenarioError, SystemDefinitionError) as exc:
+                # an FMU refused a value, or is gone (build/ removed), before the first step
+                raise UsageError(_one_line(exc)) from None
             if r.cosim.status == "error":
                 print("moto-cosim run: warning: %s: the co-simulation stopped with an "
                       "error: %s" % (name, r.cosim.message), file=sys.stderr)
@@ -426,7 +530,14 @@ def cli_run(args: argparse.Namespace) -> int:
         if partner_plan is not None and not r.interrupted:
             partner = run(partner_plan)
         out = root / s.name if (args.all or not args.out) else root
-        paths = runs.write_run(r, out, partner)
+        try:
+            paths = runs.write_run(r, out, partner)
+        except OSError as exc:  # a full disk, a folder removed during the run
+            raise UsageError("cannot write the results to %s/: %s (the previous files are "
+                             "kept)" % (out, _os_error(exc))) from None
+        except MotoCosimError as exc:  # e.g. build/ removed during the run
+            raise UsageError("cannot write the results to %s/: %s (the previous files are "
+                             "kept)" % (out, _one_line(exc))) from None
         summaries[s.name] = r.written
         stopped = [x for x in (r, partner) if x is not None and x.interrupted]
         if stopped:  # Ctrl-C: the rows so far are written; do not start anything else
@@ -457,6 +568,31 @@ def cli_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_parameter_values(plan) -> None:
+    """Refuse an override the master would refuse (e.g. an Integer beyond 32 bits), before any run.
+
+    The values are converted as the master converts them
+    (:func:`moto_cosim.system._convert`), by the FMU variable's type.
+    """
+    from types import SimpleNamespace
+
+    from moto_cosim import overrides as _overrides
+    from moto_cosim import system as _system
+
+    for comp, values in plan.overrides.items():
+        path = str(plan.files[comp])
+        types = _overrides._fmu_parameter_types(path, Path(path).stat().st_mtime)
+        for name, value in values.items():
+            kind = types.get(name)
+            if kind is None:
+                continue
+            try:
+                _system._convert(SimpleNamespace(type=kind), value)
+            except (ValueError, TypeError) as exc:
+                raise UsageError("--set %s.%s=%s: parameter %r (%s): %s"
+                                 % (comp, name, value, name, kind, exc)) from None
+
+
 def _fmt_time(t: Optional[float]) -> str:
     return "-" if t is None else "%.3f s" % t
 
@@ -466,6 +602,12 @@ def cli_report(args: argparse.Namespace) -> int:
     from moto_cosim import report
 
     results = Path(getattr(args, "results", None) or "results")
+    out = getattr(args, "out", None)
+    target = Path(out) if out is not None else results / "REPORT.md"
+    if target.is_dir():
+        raise UsageError("--out %s is a folder, not a file" % target)
+    _check_out(target.parent, "--out %s: folder" % target if out is not None else
+               "--results")
     try:
         path = report.write_report(results, getattr(args, "out", None))
     except FileNotFoundError as exc:
@@ -478,6 +620,7 @@ def cli_crosscheck(args: argparse.Namespace) -> int:
     """``moto-cosim crosscheck [--out DIR] [--fmi 2|3]``: write the files, print the folders."""
     from moto_cosim import crosscheck
 
+    _check_out(args.out if args.out is not None else crosscheck.DEFAULT_OUT)
     try:
         folders = crosscheck.write_crosscheck(args.out, fmi=getattr(args, "fmi", 2))
     except CrosscheckError as exc:
@@ -498,6 +641,7 @@ def cli_sweep(args: argparse.Namespace) -> int:
     """
     from moto_cosim import sweep
 
+    _check_out(Path("results/sweeps" if args.out is None else args.out))
     try:
         controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
         alpha0 = tuple(math.radians(a) for a in sweep.parse_range(args.alpha0, "--alpha0"))

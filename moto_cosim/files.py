@@ -15,6 +15,11 @@ extracted into a temporary folder once per file version -- its absolute path,
 modification time and size -- and the folder is reused until the file
 changes; the folders are removed at interpreter exit. The master's FMUs and
 the SSP reader's archives share this one mechanism.
+
+Output folders: :func:`unwritable` says why a folder cannot be written
+(checked by the CLI before any work), and :func:`atomic_folder` writes a set
+of files (a run's ``result.csv``, ``system.ssd``, figure, ``summary.json``)
+into a temporary folder and puts them in place as a whole.
 """
 
 from __future__ import annotations
@@ -22,13 +27,15 @@ from __future__ import annotations
 import atexit
 import contextlib
 import os
+import re
 import shutil
 import tempfile
 import threading
 from pathlib import Path
 from typing import Callable, Dict, Tuple, Union
 
-__all__ = ["atomic_file", "write_atomic", "ExtractionCache"]
+__all__ = ["atomic_file", "write_atomic", "ExtractionCache", "unwritable",
+           "atomic_folder"]
 
 # mkstemp creates files readable by their owner only; result files get the
 # permissions of a plain open() under the process's umask (read at import).
@@ -80,6 +87,45 @@ def write_atomic(path, data, **kwargs) -> Path:
     return Path(path)
 
 
+#: moto_cosim_fmu_<pid>_..., moto_cosim_ssp_<pid>_...: the folders of ExtractionCache
+_OWNED = re.compile(r"^moto_cosim_(?:fmu|ssp)_(\d+)_")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # e.g. another user's process
+        return True
+    return True
+
+
+def remove_orphans(folder=None) -> list:
+    """Remove the extraction folders of processes that no longer run; return them.
+
+    A process killed by a signal it does not handle (a Dask worker terminated
+    by its nanny, SIGKILL) cannot remove its folders; the next process that
+    extracts an archive, and every process at exit, removes them here.
+    """
+    folder = tempfile.gettempdir() if folder is None else folder
+    removed = []
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return removed
+    for name in names:
+        match = _OWNED.match(name)
+        if match and int(match.group(1)) != os.getpid() and not _alive(int(match.group(1))):
+            path = os.path.join(folder, name)
+            shutil.rmtree(path, ignore_errors=True)
+            removed.append(path)
+    return removed
+
+
+atexit.register(remove_orphans)
+
+
 class ExtractionCache:
     """Archives extracted once per file version into temporary folders.
 
@@ -114,7 +160,10 @@ class ExtractionCache:
             folder = self._folders.get(key)
             if folder is not None and folder.is_dir():
                 return folder
-            folder = Path(tempfile.mkdtemp(prefix=self._prefix))
+            if not self._folders:
+                remove_orphans()
+            # the process id in the name: what a killed process leaves is found
+            folder = Path(tempfile.mkdtemp(prefix="%s%d_" % (self._prefix, os.getpid())))
             try:
                 self._extract(path, folder)
             except BaseException:
@@ -136,3 +185,151 @@ class ExtractionCache:
             for folder in self._folders.values():
                 shutil.rmtree(folder, ignore_errors=True)
             self._folders.clear()
+
+
+# ---------------------------------------------------------------------------
+# Output folders: checked before the work, written as a set
+
+
+def unwritable(folder) -> "str | None":
+    """Why no file can be written into ``folder`` (created if missing), or None.
+
+    ``folder`` must be a folder or not exist yet; its nearest existing
+    ancestor must be a folder in which a new entry can really be created:
+    :func:`os.access` and then a write probe (a temporary folder created and
+    removed), which also catches what ``os.access`` does not -- ``/proc``, a
+    read-only file system, and root, for whom the permission bits alone
+    say nothing.
+    """
+    path = Path(os.path.abspath(os.fspath(folder)))
+    if path.exists() and not path.is_dir():
+        return "it is a file, not a folder"
+    probe = path
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        return "%s is a file, not a folder" % probe
+    if not os.access(probe, os.W_OK | os.X_OK):
+        return "cannot write in %s: permission denied" % probe
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".moto_cosim_probe_", dir=probe))
+    except OSError as exc:
+        return "cannot write in %s: %s" % (probe, exc.strerror or exc)
+    return None
+
+
+@contextlib.contextmanager
+def _locked_folder(folder):
+    """An exclusive lock (flock) on ``folder`` itself: no file is left behind."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
+_RENAME_EXCHANGE = 2
+
+
+def _exchange(a, b) -> bool:
+    """Swap two paths atomically (Linux renameat2 RENAME_EXCHANGE); False if unsupported."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd = -100
+    rc = renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), _RENAME_EXCHANGE)
+    if rc == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (22, 38, 95):  # EINVAL, ENOSYS, EOPNOTSUPP: no exchange on this file system
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
+def _fsync_tree(folder):
+    for entry in os.scandir(folder):
+        if entry.is_file(follow_symlinks=False):
+            fd = os.open(entry.path, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+    with contextlib.suppress(OSError):
+        fd = os.open(folder, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+@contextlib.contextmanager
+def atomic_folder(folder, owned: Callable[[str], bool] = lambda name: False):
+    """Write the files of one set into a temporary folder, then put them in place as a whole.
+
+    Yields the temporary folder (next to ``folder``, same file system).
+    When the block succeeds, under an exclusive lock on the parent folder:
+
+    * ``folder`` missing, or holding only files of an earlier set
+      (``owned(name)`` true): the temporary folder takes its place, swapped
+      atomically (``renameat2(RENAME_EXCHANGE)``; elsewhere two renames under
+      the lock) -- a reader sees the old set or the new set, never a mix;
+    * ``folder`` also holding other files (a user's): the new files are
+      renamed into it one by one, the files of the earlier set that the new
+      one lacks are removed -- under the lock, so concurrent writers do not
+      mix.
+
+    A failure or Ctrl-C inside the block (a full disk at the last file) leaves
+    ``folder`` as it was and no temporary folder.
+    """
+    target = Path(os.path.abspath(os.fspath(folder)))
+    parent = target.parent
+    parent.mkdir(parents=True, exist_ok=True)
+    inside = False
+    try:
+        tmp = Path(tempfile.mkdtemp(prefix="." + target.name + ".", suffix=".tmp", dir=parent))
+    except PermissionError:  # a writable folder in a read-only parent: fill it in place
+        target.mkdir(exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".moto_cosim_", suffix=".tmp", dir=target))
+        inside = True
+    try:
+        yield tmp
+        _fsync_tree(tmp)
+        new = set(os.listdir(tmp))
+        with _locked_folder(target if inside else parent):
+            entries = set(os.listdir(target)) if target.is_dir() else None
+            if inside:
+                entries.discard(tmp.name)
+            if not inside and (entries is None or all(owned(n) for n in entries)):
+                mode = (target.stat().st_mode & 0o7777) if entries is not None else (
+                    0o777 & ~_UMASK)
+                os.chmod(tmp, mode)
+                if entries is None:
+                    os.rename(tmp, target)
+                elif _exchange(tmp, target):
+                    pass  # tmp now holds the earlier set, removed below
+                else:
+                    old = Path(str(tmp) + ".old")
+                    os.rename(target, old)
+                    os.rename(tmp, target)
+                    os.rename(old, tmp)
+            else:
+                if not target.is_dir():
+                    target.mkdir()
+                for name in sorted(new):
+                    os.replace(tmp / name, target / name)
+                for name in sorted(entries or ()):
+                    if name not in new and owned(name):
+                        with contextlib.suppress(OSError):
+                            os.unlink(target / name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

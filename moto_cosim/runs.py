@@ -7,7 +7,7 @@ algorithm, overrides against the FMUs) and returns a :class:`RunPlan`;
 :mod:`moto_cosim.reference`, classified by :mod:`moto_cosim.outcomes`;
 :func:`run_scenario` does both. :func:`summarize_run` is the
 ``summary.json`` object of a run and :func:`write_run` writes its files
-(``result.csv``, ``system.ssd``, ``NAME.png``, ``summary.json``) atomically.
+(``result.csv``, ``system.ssd``, ``NAME.png``, ``summary.json``) as one set.
 
 The gains come from the FMUs the run uses (their baked defaults, see
 :mod:`moto_cosim.loops`): a run designs nothing and imports neither cvxpy nor
@@ -29,7 +29,7 @@ import numpy as np
 
 from . import loops, model, signals
 from .errors import ScenarioError
-from .files import atomic_file
+from .files import atomic_file, atomic_folder
 from .outcomes import (
     RUN_RULES,
     cosim_status,
@@ -720,12 +720,35 @@ def _max_error(errors):
     return "%.3g" % max(values) if values else "-"
 
 
-def write_run(run, out_dir, partner=None) -> Dict[str, Path]:
-    """Write ``result.csv``, ``system.ssd``, ``NAME.png`` and ``summary.json``.
+#: Names of the files a run writes besides its figure.
+_RUN_FILES = ("result.csv", "system.ssd", "summary.json")
 
-    Each file is written atomically (:func:`moto_cosim.files.atomic_file`):
-    a reader sees the previous complete file or the new one, and a failure
-    or Ctrl-C while writing leaves the previous file and no temporary one.
+
+def _owned_names(out):
+    """Which entries of an existing result folder belong to an earlier run's set."""
+    from .scenarios import SCENARIOS
+
+    names = set(_RUN_FILES) | {"%s.png" % n for n in SCENARIOS}
+    try:
+        with open(Path(out) / "summary.json", encoding="utf-8") as fh:
+            files = json.load(fh).get("files") or {}
+        names |= {str(v) for v in files.values() if "/" not in str(v)}
+    except (OSError, ValueError, AttributeError):
+        pass
+    return names.__contains__
+
+
+def write_run(run, out_dir, partner=None) -> Dict[str, Path]:
+    """Write ``result.csv``, ``system.ssd``, ``NAME.png`` and ``summary.json`` as one set.
+
+    The files are written into a temporary folder next to ``out_dir`` and put
+    in place as a whole (:func:`moto_cosim.files.atomic_folder`): a reader
+    sees all files of the previous run or all files of this one, concurrent
+    runs into one folder do not mix (the last one wins), and a failure or
+    Ctrl-C while writing (a full disk at the figure) leaves the previous
+    files and no temporary folder. The files of an earlier run that this one
+    does not write (another scenario's figure) are removed; other files of
+    the folder are kept.
 
     Parameters
     ----------
@@ -739,37 +762,37 @@ def write_run(run, out_dir, partner=None) -> Dict[str, Path]:
     Returns
     -------
     dict
-        {"csv", "ssd", "figure", "summary": Path}.
+        {"csv", "ssd", "figure", "summary": Path} (in ``out_dir``).
     """
     from . import ssp
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     name = run.scenario.name
-    paths = {
-        "csv": out / "result.csv",
-        "ssd": out / "system.ssd",
-        "figure": out / ("%s.png" % name),
-        "summary": out / "summary.json",
+    names = {
+        "csv": "result.csv",
+        "ssd": "system.ssd",
+        "figure": "%s.png" % name,
+        "summary": "summary.json",
     }
-    columns = write_csv(run, paths["csv"])
-    ssp.write_system(run.system, paths["ssd"])
-    write_figure(run, paths["figure"], partner)
-    summary = dict(run.summary)
-    summary["columns"] = columns
-    if partner is not None:
-        p = partner.summary
-        summary["partner_run"] = {
-            k: p[k] for k in ("scenario", "outcome", "fall_time", "settling_time",
-                              "peak_abs_u", "claim_holds")
-        }
-        summary["partner_run"]["overrides"] = p["settings"]["overrides"]
-    summary["files"] = {k: v.name for k, v in paths.items()}
-    with atomic_file(paths["summary"], "w") as fh:  # last: the run's files are complete
-        json.dump(summary, fh, indent=2, sort_keys=False)
-        fh.write("\n")
+    with atomic_folder(out, owned=_owned_names(out)) as tmp:
+        columns = write_csv(run, tmp / names["csv"])
+        ssp.write_system(run.system, tmp / names["ssd"])
+        write_figure(run, tmp / names["figure"], partner)
+        summary = dict(run.summary)
+        summary["columns"] = columns
+        if partner is not None:
+            p = partner.summary
+            summary["partner_run"] = {
+                k: p[k] for k in ("scenario", "outcome", "fall_time", "settling_time",
+                                  "peak_abs_u", "claim_holds")
+            }
+            summary["partner_run"]["overrides"] = p["settings"]["overrides"]
+        summary["files"] = dict(names)
+        with open(tmp / names["summary"], "w") as fh:
+            json.dump(summary, fh, indent=2, sort_keys=False)
+            fh.write("\n")
     run.written = summary
-    return paths
+    return {k: out / v for k, v in names.items()}
 
 
 def _fmt_time(t):

@@ -475,30 +475,37 @@ def short_runs(fmus):
     return [runs.run_scenario("ch3-state-feedback-set1", stop=stop) for stop in (0.05, 0.1)]
 
 
+def our_temp_folders(out):
+    """The temporary folders of write_run next to ``out`` (none must be left)."""
+    return sorted(glob.glob(os.path.join(glob.escape(str(out.parent)), "." + out.name + ".*")))
+
+
 def test_result_files_are_replaced_atomically(short_runs, tmp_path, monkeypatch):
     first, second = short_runs
-    paths = runs.write_run(first, tmp_path)
-    before = file_contents(tmp_path)
+    out = tmp_path / "out"
+    paths = runs.write_run(first, out)
+    before = file_contents(out)
     assert set(before) == {p.name for p in paths.values()}
-    renamed = []
-    real_replace = os.replace
+    written = []
+    real_write_figure = runs.write_figure
 
-    def failing_replace(src, dst):  # the disk fills up when the new file is complete
-        renamed.append((Path(src), Path(dst)))
+    def full_disk_at_the_figure(run, path, partner=None):  # the other files are complete
+        written.append(sorted(p.name for p in Path(path).parent.iterdir()))
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(os, "replace", failing_replace)
+    monkeypatch.setattr(runs, "write_figure", full_disk_at_the_figure)
     with pytest.raises(OSError, match="No space left"):
-        runs.write_run(second, tmp_path)
-    # written next to the target, then renamed; the failure leaves the old files, no temporaries
-    src, dst = renamed[0]
-    assert src.parent == dst.parent == tmp_path and src != dst
-    assert file_contents(tmp_path) == before
-    monkeypatch.setattr(os, "replace", real_replace)
-    runs.write_run(second, tmp_path)
-    after = file_contents(tmp_path)
+        runs.write_run(second, out)
+    # written into a temporary folder next to the target: the failure leaves the old set
+    assert written == [["result.csv", "system.ssd"]]
+    assert file_contents(out) == before
+    assert our_temp_folders(out) == []
+    monkeypatch.setattr(runs, "write_figure", real_write_figure)
+    runs.write_run(second, out)
+    after = file_contents(out)
     assert set(after) == set(before)
     assert len(after["result.csv"].splitlines()) == len(second.result) + 1
+    assert our_temp_folders(out) == []
 
 
 def test_a_failure_while_writing_a_file_leaves_the_previous_one(short_runs, tmp_path,
@@ -619,3 +626,295 @@ def test_200_runs_free_every_instance_and_temporary_folder(fmus, private_tmp):
     assert rss_200 - rss_50 < 20 * 2**20
     master.clear_cache()
     assert our_temp_dirs(private_tmp) == []
+
+
+# ------------------------------------------------- issue 15: no traceback, exit 2
+REPO = Path(__file__).resolve().parent.parent
+ONE = "ch3-state-feedback-set1"
+
+
+def cli_env(tmpdir=None):
+    """The environment of a ``moto-cosim`` subprocess (this checkout, a private TMPDIR)."""
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    if tmpdir is not None:
+        env["TMPDIR"] = str(tmpdir)
+    return env
+
+
+def assert_one_line_error(code, stderr, *words):
+    assert code == 2, stderr
+    assert "Traceback" not in stderr
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and " error: " in lines[0], stderr
+    for w in words:
+        assert w in lines[0], lines[0]
+
+
+@pytest.fixture
+def no_run(monkeypatch):
+    """runs.execute fails the test: the CLI must refuse before the first step."""
+    def refuse(plan):
+        raise AssertionError("the run started")
+
+    monkeypatch.setattr(runs, "execute", refuse)
+
+
+def unwritable_outs(tmp_path):
+    a_file = tmp_path / "a-file"
+    a_file.write_text("not a folder")
+    return {"existing file": a_file, "under a file": a_file / "out",
+            "under /proc": Path("/proc/moto_cosim_out"),
+            "under /proc/self": Path("/proc/self/moto_cosim_out")}
+
+
+@pytest.mark.parametrize("kind", ["existing file", "under a file", "under /proc",
+                                  "under /proc/self"])
+def test_unwritable_out_of_run_is_refused_before_the_first_step(fmus, tmp_path, capsys,
+                                                                no_run, kind):
+    out = unwritable_outs(tmp_path)[kind]
+    code, stdout, stderr = run_cli(["run", ONE, "--stop", "0.1", "--out", str(out)], capsys)
+    assert_one_line_error(code, stderr, "--out %s" % out)
+
+
+def test_unwritable_explains_and_probes_for_real(tmp_path):
+    from moto_cosim.files import unwritable
+
+    outs = unwritable_outs(tmp_path)
+    assert unwritable(outs["existing file"]) == "it is a file, not a folder"
+    assert "is a file, not a folder" in unwritable(outs["under a file"])
+    # os.access says yes to root everywhere; the write probe does not
+    assert "cannot write in /proc" in unwritable(outs["under /proc"])
+    assert "cannot write in /proc/self" in unwritable(outs["under /proc/self"])
+    assert unwritable(tmp_path / "new" / "deeper") is None
+    assert not (tmp_path / "new").exists()  # the check creates nothing
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]
+
+
+@pytest.mark.parametrize("command,target", [
+    ("build", "moto_cosim.build.build_fmus"),
+    ("crosscheck", "moto_cosim.crosscheck.write_crosscheck"),
+    ("report", "moto_cosim.report.write_report"),
+    ("sweep", "moto_cosim.sweep.run_sweep"),
+])
+@pytest.mark.parametrize("kind", ["under a file", "under /proc"])
+def test_other_commands_refuse_an_unwritable_out_before_any_work(tmp_path, capsys, monkeypatch,
+                                                                 command, target, kind):
+    import importlib
+
+    module, name = target.rsplit(".", 1)
+    monkeypatch.setattr(importlib.import_module(module), name,
+                        lambda *a, **k: (_ for _ in ()).throw(AssertionError("work began")))
+    out = unwritable_outs(tmp_path)[kind]
+    if command == "report":
+        out = out / "REPORT.md"
+    argv = [command, "--out", str(out)]
+    if command == "sweep":
+        argv += ["--serial", "--quiet", "--alpha0", "0", "--psi-alpha0", "0"]
+    code, stdout, stderr = run_cli(argv, capsys)
+    assert_one_line_error(code, stderr, "--out")
+
+
+@pytest.mark.parametrize("value", ["2147483648", "-2147483649"])
+def test_integer_beyond_32_bits_is_a_bad_value_before_anything_runs(fmus, tmp_path, capsys,
+                                                                    no_run, value):
+    code, stdout, stderr = run_cli(["run", ONE, "--stop", "0.1", "--out", str(tmp_path / "o"),
+                                    "--set", "plant.substeps=" + value], capsys)
+    assert_one_line_error(code, stderr, "plant.substeps", "32-bit range")
+    assert not (tmp_path / "o").exists()
+
+
+def test_full_disk_while_writing_is_one_line_and_keeps_the_previous_files(fmus, tmp_path,
+                                                                          capsys, monkeypatch):
+    out = tmp_path / "out"
+    code, stdout, stderr = run_cli(["run", ONE, "--stop", "0.1", "--out", str(out)], capsys)
+    assert code == 0, stderr
+    before = file_contents(out)
+
+    def full_disk(run, path, partner=None):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(runs, "write_figure", full_disk)
+    code, stdout, stderr = run_cli(["run", ONE, "--stop", "0.2", "--out", str(out)], capsys)
+    assert_one_line_error(code, stderr, "No space left on device", "previous files are kept")
+    assert file_contents(out) == before  # the old set, complete
+    assert our_temp_folders(out) == []
+
+
+@pytest.fixture
+def fmu_copy(fmus, tmp_path, monkeypatch):
+    """A copy of build/fmu (FMUs and stamps) that the CLI uses as its FMU folder."""
+    import shutil
+
+    from moto_cosim import build
+
+    folder = tmp_path / "fmu"
+    shutil.copytree(Path(fmus["MotorcyclePlant"]).parent, folder,
+                    ignore=shutil.ignore_patterns(".build.lock"))
+    monkeypatch.setattr(build, "DEFAULT_OUT", folder)
+    return folder
+
+
+@pytest.mark.parametrize("kind", ["truncated", "corrupt", "replaced"])
+def test_corrupt_or_replaced_fmu_is_rebuilt_before_the_run(fmu_copy, tmp_path, capsys, kind):
+    from moto_cosim import build
+
+    plant = fmu_copy / "MotorcyclePlant.fmu"
+    good = plant.read_bytes()
+    if kind == "truncated":
+        plant.write_bytes(good[:1000])
+    elif kind == "corrupt":
+        plant.write_bytes(good[:5000] + b"\0" * 4096 + good[9096:])
+    else:  # a different FMU of the same name
+        plant.write_bytes((fmu_copy / "HinfController.fmu").read_bytes())
+    assert not build._is_fresh("MotorcyclePlant", fmu_copy)
+    out = tmp_path / "out"
+    code, stdout, stderr = run_cli(["run", ONE, "--stop", "0.1", "--out", str(out)], capsys)
+    assert code == 0, stderr
+    assert "Traceback" not in stderr
+    assert build._is_fresh("MotorcyclePlant", fmu_copy)  # rebuilt, not trusted
+    assert json.loads((out / "summary.json").read_text())["outcome"] != "error"
+
+
+def test_corrupt_fmu_that_cannot_be_rebuilt_is_one_line(fmu_copy, tmp_path, capsys, monkeypatch,
+                                                        no_run):
+    plant = fmu_copy / "MotorcyclePlant.fmu"
+    plant.write_bytes(plant.read_bytes()[:1000])
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    code, stdout, stderr = run_cli(["run", ONE, "--stop", "0.1", "--out", str(tmp_path / "o")],
+                                   capsys)
+    assert_one_line_error(code, stderr, "cannot build the FMUs", "no C compiler")
+
+
+def test_fmus_removed_during_a_run_is_one_line(fmu_copy, tmp_path, capsys, monkeypatch):
+    import shutil
+
+    execute = runs.execute
+
+    def execute_then_remove_build(plan):
+        run = execute(plan)
+        shutil.rmtree(fmu_copy)  # `rm -rf build` while the run was going
+        return run
+
+    monkeypatch.setattr(runs, "execute", execute_then_remove_build)
+    out = tmp_path / "out"
+    code, stdout, stderr = run_cli(["run", ONE, "--stop", "0.1", "--out", str(out)], capsys)
+    assert_one_line_error(code, stderr, "cannot write the results", "does not exist")
+    assert not out.exists() and our_temp_folders(out) == []
+
+
+# ------------------------------------------------- issue 15: a result folder is one set
+def test_concurrent_runs_into_one_out_leave_the_files_of_one_run(fmus, tmp_path):
+    out = tmp_path / "out"
+    stops = ["0.1", "0.2", "0.3", "0.4"]
+    for attempt in range(2):
+        procs = [subprocess.Popen(
+            [sys.executable, "-m", "moto_cosim.cli", "run", ONE, "--stop", stop, "--out",
+             str(out)], env=cli_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+            text=True) for stop in stops]
+        for p in procs:
+            assert p.wait(timeout=120) == 0, p.stderr.read()
+            p.stderr.close()
+        summary = json.loads((out / "summary.json").read_text())
+        stop = summary["settings"]["stop"]
+        rows = (out / "result.csv").read_text().strip().splitlines()
+        h = summary["settings"]["step"]
+        # every file is of the run that wrote summary.json
+        assert len(rows) - 1 == round(stop / h) + 1
+        assert float(rows[-1].split(",")[0]) == pytest.approx(stop, abs=1e-12)
+        assert 'stopTime="%s"' % stop in (out / "system.ssd").read_text()
+        assert sorted(p.name for p in out.iterdir()) == sorted(summary["files"].values())
+        assert our_temp_folders(out) == []
+
+
+def test_result_folder_keeps_foreign_files_and_drops_the_old_set(short_runs, tmp_path):
+    first, second = short_runs
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    (out / "ch4-case1.png").write_bytes(b"an earlier run's figure")
+    runs.write_run(first, out)
+    runs.write_run(second, out)
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted(["notes.txt", "result.csv", "system.ssd", "summary.json",
+                            ONE + ".png"])
+    assert (out / "notes.txt").read_text() == "mine"
+    assert len((out / "result.csv").read_text().splitlines()) == len(second.result) + 1
+
+
+# ------------------------------------------------- issue 15: SIGTERM is Ctrl-C
+def start_cli(argv, tmpdir, sigint="default", **kwargs):
+    """A ``moto-cosim`` process with SIGINT at Python's default or ignored (a shell's ``&``)."""
+    code = ("import signal, sys\n"
+            "signal.signal(signal.SIGINT, %s)\n"
+            "from moto_cosim.cli import main\n"
+            "sys.exit(main(%r))\n"
+            % ("signal.default_int_handler" if sigint == "default" else "signal.SIG_IGN",
+               list(argv)))
+    return subprocess.Popen([sys.executable, "-c", code], env=cli_env(tmpdir),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            **kwargs)
+
+
+def wait_for_extraction(proc, tmpdir, count, timeout=60.0):
+    import time
+
+    deadline = time.monotonic() + timeout
+    while len(glob.glob(os.path.join(tmpdir, "moto_cosim_fmu_*"))) < count:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "no extraction folder after %s s" % timeout
+        time.sleep(0.05)
+
+
+@pytest.mark.parametrize("sigint", ["default", "ignored"])
+def test_sigterm_during_a_run_keeps_the_rows_says_interrupted_and_exits_143(fmus, tmp_path,
+                                                                            sigint):
+    import time
+
+    tmpdir = tmp_path / "tmp"
+    tmpdir.mkdir()
+    out = tmp_path / "out"
+    proc = start_cli(["run", "ch3-state-feedback-set2", "--step", "0.0001", "--stop", "20",
+                      "--out", str(out)], tmpdir, sigint)
+    wait_for_extraction(proc, tmpdir, 2)  # plant and controller: the run has begun
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 143, stderr
+    assert "Traceback" not in stderr and "interrupted" in stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["outcome"] == "interrupted"
+    assert 0 < summary["final_time"] < 20
+    rows = (out / "result.csv").read_text().strip().splitlines()
+    assert float(rows[-1].split(",")[0]) == pytest.approx(summary["final_time"], abs=1e-12)
+    assert os.listdir(tmpdir) == []  # no extraction folder left
+
+
+@pytest.mark.parametrize("engine", ["serial", "dask"])
+def test_sigterm_during_a_sweep_leaves_no_extraction_folder(fmus, tmp_path, engine):
+    tmpdir = tmp_path / "tmp"
+    tmpdir.mkdir()
+    argv = ["sweep", "--quiet", "--out", str(tmp_path / "sweeps"),
+            "--alpha0=-60:60:100", "--psi-alpha0=-5:5:11", "--controllers", "state-feedback"]
+    argv += ["--serial"] if engine == "serial" else ["--workers", "2"]
+    proc = start_cli(argv, tmpdir, cwd=str(tmp_path))
+    # the workers (or the process) have extracted the plant and the controller
+    wait_for_extraction(proc, tmpdir, 2 if engine == "serial" else 4, timeout=120)
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 143, stderr
+    assert "Traceback" not in stderr and "--resume" in stderr
+    assert glob.glob(os.path.join(tmpdir, "moto_cosim_*")) == []
+
+
+def test_orphaned_extraction_folders_of_dead_processes_are_removed(tmp_path):
+    from moto_cosim.files import remove_orphans
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    orphan = tmp_path / ("moto_cosim_fmu_%d_abc" % dead.pid)
+    alive = tmp_path / ("moto_cosim_fmu_%d_abc" % os.getppid())
+    other = tmp_path / "moto_cosim_fmu_notapid"
+    for f in (orphan, alive, other):
+        f.mkdir()
+    assert remove_orphans(tmp_path) == [str(orphan)]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([alive.name, other.name])
