@@ -245,8 +245,6 @@ def main(argv: Optional[List[str]] = None) -> int:
     after Ctrl-C, 143 after SIGTERM (handled like Ctrl-C: a run writes the
     rows so far, the extraction folders are removed at exit).
     """
-    from moto_cosim.errors import MotoCosimError
-
     parser = make_parser()
     args = parser.parse_args(argv)
     handler = _HANDLERS[args.command]
@@ -583,9 +581,9 @@ def _check_parameter_values(plan) -> None:
         path = str(plan.files[comp])
         types = _overrides._fmu_parameter_types(path, Path(path).stat().st_mtime)
         for name, value in values.items():
-            kind = types.get(name)
-            if kind is None:
-                continue
+            kind = _system._FMI3_TYPES.get(types.get(name), types.get(name))
+            if kind not in ("Real", "Integer", "Boolean", "String"):
+                continue  # validate_overrides has its say on the rest
             try:
                 _system._convert(SimpleNamespace(type=kind), value)
             except (ValueError, TypeError) as exc:

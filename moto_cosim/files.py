@@ -283,7 +283,10 @@ def atomic_folder(folder, owned: Callable[[str], bool] = lambda name: False):
       (``owned(name)`` true): the temporary folder takes its place, swapped
       atomically (``renameat2(RENAME_EXCHANGE)``; elsewhere two renames under
       the lock) -- a reader sees the old set or the new set, never a mix;
-    * ``folder`` also holding other files (a user's): the new files are
+      a symbolic link to a folder stays a link (its target is swapped);
+    * ``folder`` also holding other files (a user's), or being a mount point,
+      the working directory or in a read-only parent (the temporary folder is
+      then made inside it): the new files are
       renamed into it one by one, the files of the earlier set that the new
       one lacks are removed -- under the lock, so concurrent writers do not
       mix.
@@ -291,13 +294,17 @@ def atomic_folder(folder, owned: Callable[[str], bool] = lambda name: False):
     A failure or Ctrl-C inside the block (a full disk at the last file) leaves
     ``folder`` as it was and no temporary folder.
     """
-    target = Path(os.path.abspath(os.fspath(folder)))
+    target = Path(os.path.realpath(os.fspath(folder)))  # a symbolic link stays one
     parent = target.parent
     parent.mkdir(parents=True, exist_ok=True)
     inside = False
     try:
+        if target.is_dir() and (target.stat().st_dev != parent.stat().st_dev
+                                or target == Path(os.path.realpath(os.getcwd()))):
+            # a mount point, or the working directory: never swapped, filled in place
+            raise PermissionError
         tmp = Path(tempfile.mkdtemp(prefix="." + target.name + ".", suffix=".tmp", dir=parent))
-    except PermissionError:  # a writable folder in a read-only parent: fill it in place
+    except PermissionError:  # also a writable folder in a read-only parent
         target.mkdir(exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=".moto_cosim_", suffix=".tmp", dir=target))
         inside = True

@@ -918,3 +918,26 @@ def test_orphaned_extraction_folders_of_dead_processes_are_removed(tmp_path):
         f.mkdir()
     assert remove_orphans(tmp_path) == [str(orphan)]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([alive.name, other.name])
+
+
+def test_result_folder_that_is_a_link_or_the_working_directory_stays_what_it_is(
+        short_runs, tmp_path, monkeypatch):
+    first, second = short_runs
+    real = tmp_path / "real"
+    real.mkdir()
+    link = tmp_path / "link"
+    link.symlink_to(real)
+    runs.write_run(first, link)
+    runs.write_run(second, link)
+    assert link.is_symlink() and os.readlink(link) == str(real)
+    assert len((real / "result.csv").read_text().splitlines()) == len(second.result) + 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "real"]
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    inode = os.stat(".").st_ino
+    runs.write_run(first, ".")
+    runs.write_run(second, ".")
+    assert os.stat(".").st_ino == inode == cwd.stat().st_ino  # filled in place, not swapped
+    assert sorted(os.listdir(".")) == sorted(["result.csv", "system.ssd", "summary.json",
+                                              ONE + ".png"])
