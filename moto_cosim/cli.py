@@ -495,6 +495,9 @@ def cli_run(args: argparse.Namespace) -> int:
 
     root = Path(args.out) if args.out else Path("results")
     _check_out(root, "--out" if args.out else "results folder")  # before the first step
+    if args.all or not args.out:  # each scenario's folder under the root, too
+        for plan, _ in plans:
+            _check_out(root / plan.scenario.name, "result folder")
     cache = {}
 
     def run(plan):

@@ -941,3 +941,11 @@ def test_result_folder_that_is_a_link_or_the_working_directory_stays_what_it_is(
     assert os.stat(".").st_ino == inode == cwd.stat().st_ino  # filled in place, not swapped
     assert sorted(os.listdir(".")) == sorted(["result.csv", "system.ssd", "summary.json",
                                               ONE + ".png"])
+
+
+def test_run_all_refuses_a_scenario_folder_that_is_a_file_before_the_first_step(
+        fmus, tmp_path, capsys, no_run):
+    (tmp_path / "ch4-case1").write_text("a file where a result folder goes")
+    code, stdout, stderr = run_cli(["run", "--all", "--stop", "0.1", "--out", str(tmp_path)],
+                                   capsys)
+    assert_one_line_error(code, stderr, "ch4-case1", "it is a file, not a folder")
