@@ -104,7 +104,7 @@ def parse_value(kind, text, where):
                 "digits, e.g. 4)" % (where, value, name))
         if not INT_MIN <= number <= INT_MAX:
             raise ScenarioError(
-                "--set %s: parameter %r is an Integer: %d is outside [%d, %d]"
+                "--set %s: parameter %r is an Integer: %d is outside the 32-bit range [%d, %d]"
                 % (where, name, number, INT_MIN, INT_MAX))
         return number
     # Real
@@ -204,7 +204,7 @@ def _python_value(comp, name, kind, value):
         number = int(number)
         if not INT_MIN <= number <= INT_MAX:
             raise ScenarioError(
-                "--set %s: parameter %r is an Integer: %d is outside [%d, %d]"
+                "--set %s: parameter %r is an Integer: %d is outside the 32-bit range [%d, %d]"
                 % (where, name, number, INT_MIN, INT_MAX))
         return number
     return number

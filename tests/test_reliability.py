@@ -790,8 +790,8 @@ def test_fmus_removed_during_a_run_is_one_line(fmu_copy, tmp_path, capsys, monke
 
     execute = runs.execute
 
-    def execute_then_remove_build(plan):
-        run = execute(plan)
+    def execute_then_remove_build(plan, **kwargs):
+        run = execute(plan, **kwargs)
         shutil.rmtree(fmu_copy)  # `rm -rf build` while the run was going
         return run
 

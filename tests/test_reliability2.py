@@ -127,7 +127,7 @@ def test_set_plant_model_linear_runs_the_linear_plant(fmus, tmp_path, capsys):
                                "Integer"),
         ("plant.substeps=2.5", "parameter 'substeps' is an Integer"),
         ("plant.substeps=2147483648", "parameter 'substeps' is an Integer: 2147483648 is "
-                                      "outside [-2147483648, 2147483647]"),
+                                      "outside the 32-bit range [-2147483648, 2147483647]"),
         ("plant.model=bogus", "parameter 'model' must be one of 'reduced', 'full', 'linear', "
                               "got 'bogus'"),
         ("plant.nope=1", "(its parameters are p, c, b, v, g, model (String), substeps "
