@@ -57,6 +57,7 @@ from pathlib import Path
 
 from . import __version__, loops, model, signals
 from .errors import CrosscheckError
+from .files import atomic_file, write_atomic
 
 __all__ = [
     "START",
@@ -364,7 +365,7 @@ def _number(value):
 
 def _write_csv(path, time, columns):
     names = ["time"] + list(columns)
-    with open(path, "w", newline="\n") as f:
+    with atomic_file(path, "w", newline="\n") as f:
         f.write(",".join('"%s"' % n for n in names) + "\n")
         for k, t in enumerate(time):
             f.write(",".join([_number(t)] + [_number(columns[c][k]) for c in columns]) + "\n")
@@ -477,7 +478,8 @@ def write_crosscheck(out=None, fmus=None, fmi: int = 2) -> dict:
     for name, (inputs, ref) in results.items():
         folder = model_folder(out, name, fmi=fmi)
         folder.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(fmus[name], folder / (name + ".fmu"))
+        with atomic_file(folder / (name + ".fmu"), "wb") as f, open(fmus[name], "rb") as src:
+            shutil.copyfileobj(src, f)
         time = _grid()
         in_path = folder / (name + "_in.csv")
         if inputs is not None:
@@ -485,10 +487,9 @@ def write_crosscheck(out=None, fmus=None, fmi: int = 2) -> dict:
         elif in_path.exists():
             os.remove(in_path)
         _write_csv(folder / (name + "_ref.csv"), time, ref)
-        with open(folder / (name + "_ref.opt"), "w", newline="\n") as f:
-            f.write("StartTime, %r\nStopTime, %r\nStepSize, %r\nRelTol, %r\n"
-                    % (START, STOP, STEP, REL_TOL))
-        with open(folder / "README.md", "w", newline="\n") as f:
-            f.write(_readme(name, mds[name], inputs, ref))
+        write_atomic(folder / (name + "_ref.opt"),
+                     "StartTime, %r\nStopTime, %r\nStepSize, %r\nRelTol, %r\n"
+                     % (START, STOP, STEP, REL_TOL), newline="\n")
+        write_atomic(folder / "README.md", _readme(name, mds[name], inputs, ref), newline="\n")
         folders[name] = folder
     return folders

@@ -216,5 +216,6 @@ def plot_sweep(rows, path, spec) -> Path:
     )
     fig.tight_layout(rect=(0, 0.05, 1, 0.97))
     path = Path(path)
-    fig.savefig(path, dpi=110)
+    with atomic_file(path, "wb") as fh:
+        fig.savefig(fh, dpi=110, format="png")
     return path

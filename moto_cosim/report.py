@@ -670,6 +670,7 @@ def write_report(results_dir="results", out=None) -> Path:
     out = root / "REPORT.md" if out is None else Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     text = render_report(summaries, root, link_base=out.parent)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(text)
+    from .files import write_atomic
+
+    write_atomic(out, text)  # the previous REPORT.md stays whole if this fails
     return out

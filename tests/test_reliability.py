@@ -619,3 +619,61 @@ def test_200_runs_free_every_instance_and_temporary_folder(fmus, private_tmp):
     assert rss_200 - rss_50 < 20 * 2**20
     master.clear_cache()
     assert our_temp_dirs(private_tmp) == []
+
+
+# ------------------------------------- issue 15: REPORT.md, cross-check files, sweep figure
+def _fsync_fails(monkeypatch):
+    """The disk fills up when a new file's content is complete (before the rename)."""
+    def full(fd):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full)
+
+
+def all_files(folder):
+    return {str(p.relative_to(folder)): p.read_bytes()
+            for p in sorted(Path(folder).rglob("*")) if p.is_file()}
+
+
+def test_report_md_is_replaced_atomically(tmp_path, monkeypatch):
+    from moto_cosim import report
+
+    results = Path(__file__).resolve().parent.parent / "results"
+    out = tmp_path / "REPORT.md"
+    out.write_text("# the previous report\n")
+    _fsync_fails(monkeypatch)
+    with pytest.raises(OSError, match="No space left"):
+        report.write_report(results, out)
+    assert all_files(tmp_path) == {"REPORT.md": b"# the previous report\n"}
+    monkeypatch.undo()
+    report.write_report(results, out)
+    assert list(all_files(tmp_path)) == ["REPORT.md"]
+    assert out.read_text().startswith("#") and "previous report" not in out.read_text()
+
+
+def test_cross_check_files_are_replaced_atomically(fmus, tmp_path, monkeypatch):
+    from moto_cosim import crosscheck
+
+    files = {name: fmus[name] for name in crosscheck.REFERENCE_OUTPUTS}
+    crosscheck.write_crosscheck(tmp_path, files)
+    before = all_files(tmp_path)
+    assert any(n.endswith("_ref.csv") for n in before) and any(
+        n.endswith(".fmu") for n in before)
+    _fsync_fails(monkeypatch)
+    with pytest.raises(OSError, match="No space left"):
+        crosscheck.write_crosscheck(tmp_path, files)
+    assert all_files(tmp_path) == before  # every file whole, no temporary file
+
+
+def test_sweep_figure_is_replaced_atomically(tmp_path, monkeypatch):
+    from moto_cosim import plots, sweep
+
+    spec = sweep.SweepSpec(name="fig", points=sweep.make_points((0.0, 0.2), (0.0,)),
+                           controllers=("state-feedback",), engine="monolithic", stop=0.1)
+    result = sweep.run_sweep(spec, out=tmp_path, serial=True, progress=False)
+    before = all_files(tmp_path)
+    assert before["fig.png"].startswith(b"\x89PNG")
+    _fsync_fails(monkeypatch)
+    with pytest.raises(OSError, match="No space left"):
+        plots.plot_sweep(result.rows, result.png_path, spec)
+    assert all_files(tmp_path) == before
