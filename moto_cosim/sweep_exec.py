@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from .errors import SweepError
@@ -37,11 +39,70 @@ def _batches(tasks, workers, batch_size):
     return out
 
 
+class _CtrlC:
+    """Ctrl-C during a serial sweep: a flag, read after every point.
+
+    While the points run, SIGINT only counts (:attr:`presses`) -- it never
+    raises inside an FMU's code or the master's clean-up, where an exception
+    would be taken for an FMU error (fmi2Error) and lost -- and the master,
+    seeing a handler that is not Python's default one, leaves the signal to
+    the sweep. The sweep stops after the point in progress; a second Ctrl-C
+    raises KeyboardInterrupt at once. Leaving the block puts the previous
+    handler back and raises KeyboardInterrupt if Ctrl-C was pressed, so that a
+    SIGINT is never swallowed, whenever it arrives. Only in the main thread,
+    and only when the handler is Python's default (a process that ignores
+    SIGINT keeps ignoring it).
+    """
+
+    def __init__(self):
+        self.presses = 0
+        self._installed = False
+
+    def _on_sigint(self, signum, frame):
+        self.presses += 1
+        if self.presses > 1:
+            raise KeyboardInterrupt("interrupted by the user (Ctrl-C twice)")
+
+    def __enter__(self):
+        if (threading.current_thread() is threading.main_thread()
+                and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
+            signal.signal(signal.SIGINT, self._on_sigint)
+            self._installed = True
+        return self
+
+    def __exit__(self, kind, value, tb):
+        if self._installed:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+            self._installed = False
+        if self.presses and kind is None:
+            raise KeyboardInterrupt("interrupted by the user (Ctrl-C)")
+        return False
+
+
 def _run_serial(config, batches, sink):
+    """Run the batches in this process; Ctrl-C stops after the point in progress.
+
+    The rows of a batch go to ``sink`` when it is complete, or -- after
+    Ctrl-C -- the finished points of the batch, before KeyboardInterrupt is
+    raised (the point during which a second Ctrl-C arrived is not kept).
+    """
     from .sweep import _run_batch
 
-    for batch in batches:
-        sink(_run_batch(config, batch))
+    with _CtrlC() as ctrl:
+        for batch in batches:
+            rows = []
+            try:
+                for task in batch:
+                    row = _run_batch(config, [task])
+                    if ctrl.presses < 2:  # not cut short by a second Ctrl-C
+                        rows.extend(row)
+                    if ctrl.presses:
+                        break
+            finally:
+                if rows:
+                    sink(rows)
+            if ctrl.presses:
+                raise KeyboardInterrupt("interrupted by the user (Ctrl-C)")
 
 
 def start_local_cluster(workers=None) -> object:

@@ -407,3 +407,95 @@ def test_hinf_loop_needs_a_step_below_3ms(h, stable):
     # the dominant mode: |x| changes by the factor rho per step
     assert norms[-1] / norms[-2] == pytest.approx(rho, rel=1e-3)
     assert (norms[-1] < norms[0]) == stable
+
+
+# ------------------------------------------------------------ Ctrl-C (issue 15)
+@pytest.fixture
+def default_sigint():
+    """Python's own SIGINT handler (a shell's background job ignores SIGINT)."""
+    import signal
+
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
+def _small_cosim(name="int", n=6):
+    points = sweep.make_points(tuple(math.radians(a) for a in np.linspace(-20, 20, n)), (0.0,))
+    return sweep.SweepSpec(name=name, points=points, controllers=("state-feedback",),
+                           engine="cosim", stop=0.5, step=0.01)
+
+
+def test_ctrl_c_at_the_end_of_a_point_stops_a_serial_sweep(fmus, tmp_path, monkeypatch,
+                                                          default_sigint):
+    """A SIGINT after the master's last check of a run (it used to be swallowed)."""
+    import os
+    import signal
+
+    from moto_cosim import master
+
+    loop = master._LOOPS["sampled"]
+    runs = []
+
+    def loop_then_ctrl_c(*args):
+        loop(*args)
+        runs.append(1)
+        if len(runs) == 3:  # the run is complete, the master is about to return
+            os.kill(os.getpid(), signal.SIGINT)
+
+    monkeypatch.setitem(master._LOOPS, "sampled", loop_then_ctrl_c)
+    spec = _small_cosim()
+    with pytest.raises(KeyboardInterrupt):
+        sweep.run_sweep(spec, out=tmp_path, serial=True, progress=False)
+    assert len(runs) == 3  # stopped after the point in progress
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    kept = sweep.read_rows(tmp_path / "int.csv.partial")
+    assert [r["id"] for r in kept] == [0, 1, 2]  # the points finished so far, all kept
+    assert all(r["outcome"] in ("converged", "moving") for r in kept)  # no error row
+    monkeypatch.setitem(master._LOOPS, "sampled", loop)
+    done = sweep.run_sweep(spec, out=tmp_path, serial=True, progress=False, resume=True)
+    assert done.reused == 3 and done.computed == 3
+
+
+def test_ctrl_c_always_stops_the_sweep_command(fmus, tmp_path):
+    """A real SIGINT at a random moment of `moto-cosim sweep --serial --quiet`: exit 130,
+    the rows so far kept, resumable; several tries, each bounded in time."""
+    import os
+    import random
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    rng = random.Random(15)
+    for attempt in range(5):
+        out = tmp_path / ("try%d" % attempt)
+        argv = [sys.executable, "-m", "moto_cosim.cli", "sweep", "--name", "s",
+                "--controllers", "state-feedback", "--alpha0=-40:40:400", "--psi-alpha0=0",
+                "--stop", "2", "--serial", "--quiet", "--out", str(out)]
+        proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+        partial = out / "s.csv.partial"
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None:
+            if partial.exists() and partial.stat().st_size > 400:  # some rows are on disk
+                break
+            time.sleep(0.02)
+        time.sleep(rng.uniform(0.0, 0.5))
+        proc.send_signal(signal.SIGINT)
+        try:
+            stdout, stderr = proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            pytest.fail("the sweep did not stop within 30 s of Ctrl-C")
+        assert proc.returncode == 130, (attempt, stdout, stderr)
+        assert b"Traceback" not in stderr
+        assert b"--resume" in stderr
+        rows = sweep.read_rows(partial, strict=False)
+        assert 0 < len(rows) < 400
+    spec_rows = len(rows)
+    proc = subprocess.run(argv + ["--resume"], env=env, capture_output=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert b"%d reused" % spec_rows in proc.stdout
