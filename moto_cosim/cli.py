@@ -175,6 +175,9 @@ def make_parser() -> argparse.ArgumentParser:
         "--resume", action="store_true", help="complete an interrupted sweep"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--max-memory", default=None, metavar="SIZE",
+                   help="memory the sweep may need, e.g. 4G (default 2G, about 700,000 "
+                   "runs); a larger sweep is refused before any work")
     p.add_argument("--out", default=None, help="output folder (default results/sweeps)")
     return parser
 
@@ -500,6 +503,21 @@ def cli_sweep(args: argparse.Namespace) -> int:
 
     try:
         controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+        budget = (sweep.MEMORY_BUDGET if getattr(args, "max_memory", None) is None
+                  else sweep.parse_size(args.max_memory))
+        # the size first, from the counts alone: nothing is built for a sweep too large
+        if args.random is not None:
+            n_points = args.random
+        else:
+            n_points = 1
+            for text, name in ((args.alpha0, "--alpha0"), (args.psi_alpha0, "--psi-alpha0"),
+                               (args.beta0, "--beta0"), (args.psi_beta0, "--psi-beta0")):
+                n_points *= sweep.range_count(text, name)
+        if n_points >= 1 and controllers:
+            sweep.check_memory(n_points * len(controllers), budget,
+                               "%d controller%s x %d points"
+                               % (len(controllers), "s" if len(controllers) > 1 else "",
+                                  n_points))
         alpha0 = tuple(math.radians(a) for a in sweep.parse_range(args.alpha0, "--alpha0"))
         points = sweep.make_points(
             alpha0,
@@ -508,6 +526,7 @@ def cli_sweep(args: argparse.Namespace) -> int:
             sweep.parse_range(args.psi_beta0, "--psi-beta0"),
             random=args.random,
             seed=args.seed,
+            memory_budget=budget,
         )
         spec = sweep.SweepSpec(
             name=args.name,
@@ -519,6 +538,7 @@ def cli_sweep(args: argparse.Namespace) -> int:
             substeps=args.substeps,
             tol=args.tol,
             grid=args.random is None,
+            memory_budget=budget,
         )
         result = sweep.run_sweep(
             spec,
@@ -532,12 +552,11 @@ def cli_sweep(args: argparse.Namespace) -> int:
     except SweepError as exc:
         raise UsageError(str(exc)) from None
     except KeyboardInterrupt:
-        sys.stderr.write(
-            "the finished points are in %s: run the same command with --resume to "
-            "complete the sweep\n"
-            % (Path("results/sweeps" if args.out is None else args.out)
-               / (args.name + ".csv.partial"))
-        )
+        partial = (Path("results/sweeps" if args.out is None else args.out)
+                   / (args.name + ".csv.partial"))
+        if partial.exists():
+            sys.stderr.write("the finished points are in %s: run the same command with "
+                             "--resume to complete the sweep\n" % partial)
         raise
     for c, s in result.summary["controllers"].items():
         counts = ", ".join("%s %d" % (o, n) for o, n in s["counts"].items() if n)

@@ -499,3 +499,56 @@ def test_ctrl_c_always_stops_the_sweep_command(fmus, tmp_path):
     proc = subprocess.run(argv + ["--resume"], env=env, capture_output=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert b"%d reused" % spec_rows in proc.stdout
+
+
+# ------------------------------------------------------- memory budget (issue 15)
+def test_a_sweep_above_the_memory_budget_is_refused_at_once(capsys, tmp_path):
+    """The issue's command: 10^9 points, refused in one line before anything is built."""
+    import time
+
+    t = time.perf_counter()
+    code = cli.main(["sweep", "--controllers", "state-feedback", "--alpha0=0:1:1000000000",
+                     "--psi-alpha0=0", "--serial", "--quiet", "--out", str(tmp_path)])
+    assert time.perf_counter() - t < 2.0
+    assert code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert "1000000000 runs (1 controller x 1000000000 points)" in err
+    assert "would need about 2.73 TiB" in err and "budget of 2 GiB" in err
+    assert list(tmp_path.iterdir()) == []  # nothing written
+    # --random, and a budget of one's own
+    assert cli.main(["sweep", "--random", "1000000000", "--quiet", "--out", str(tmp_path)]) == 2
+    assert "4000000000 runs (4 controllers x 1000000000 points)" in capsys.readouterr().err
+    assert cli.main(["sweep", "--alpha0=0:1:1000", "--max-memory", "1M", "--serial",
+                     "--out", str(tmp_path)]) == 2
+    assert "budget of 1 MiB" in capsys.readouterr().err
+    assert cli.main(["sweep", "--max-memory", "lots", "--out", str(tmp_path)]) == 2
+    assert "--max-memory must be a positive number" in capsys.readouterr().err
+
+
+def test_the_api_refuses_a_sweep_above_the_budget_before_building_it():
+    import time
+
+    t = time.perf_counter()
+    with pytest.raises(sweep.SweepError, match="would need about"):
+        sweep.make_points((0.0,), (0.0,), random=10 ** 9)
+    with pytest.raises(sweep.SweepError, match=r"1000000 runs"):
+        sweep.make_points([1e-3 * i for i in range(1000)], [0.0] * 1000, memory_budget=1e6)
+    assert time.perf_counter() - t < 1.0
+    points = sweep.make_points((0.0, 0.1), (0.0,))
+    with pytest.raises(sweep.SweepError, match=r"8 runs \(4 controllers x 2 points\)"):
+        sweep.SweepSpec(name="x", points=points, memory_budget=8 * sweep.BYTES_PER_ROW - 1)
+    spec = sweep.SweepSpec(name="x", points=points, memory_budget=8 * sweep.BYTES_PER_ROW)
+    assert spec.n_rows == 8 and "memory_budget" not in spec.identity()
+    assert sweep.parse_size("4G") == 4 * 1024 ** 3 and sweep.parse_size("512k") == 512 * 1024
+
+
+def test_a_sweep_shows_its_progress_unless_quiet(capsys, tmp_path):
+    argv = ["sweep", "--name", "bar", "--controllers", "hinf", "--engine", "monolithic",
+            "--alpha0=0:10:2", "--psi-alpha0=0", "--stop", "0.1", "--serial",
+            "--out", str(tmp_path)]
+    assert cli.main(argv) == 0
+    err = capsys.readouterr().err
+    assert "bar: 100%" in err and "2/2" in err  # the tqdm bar on stderr
+    assert cli.main(argv + ["--name", "quiet", "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
