@@ -28,7 +28,12 @@ import threading
 from pathlib import Path
 from typing import Callable, Dict, Tuple, Union
 
+from . import imports as _imports
+
 __all__ = ["atomic_file", "write_atomic", "ExtractionCache"]
+
+# Ctrl-C during the first import of a large package cannot break the process
+_imports.install()
 
 # mkstemp creates files readable by their owner only; result files get the
 # permissions of a plain open() under the process's umask (read at import).

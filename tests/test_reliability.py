@@ -677,3 +677,70 @@ def test_sweep_figure_is_replaced_atomically(tmp_path, monkeypatch):
     with pytest.raises(OSError, match="No space left"):
         plots.plot_sweep(result.rows, result.png_path, spec)
     assert all_files(tmp_path) == before
+
+
+# ------------------------------- issue 15: Ctrl-C during the first-time imports of simulate
+FIRST_IMPORT_CHILD = r'''
+import importlib.abc, os, signal, sys
+signal.signal(signal.SIGINT, signal.default_int_handler)
+from moto_cosim import master  # nothing of pyssp_standard, pint, dask, yaml yet
+assert "yaml" not in sys.modules and "pyssp_standard" not in sys.modules
+if sys.argv[3] == "unguarded":
+    sys.meta_path[:] = [f for f in sys.meta_path if type(f).__name__ != "_Finder"]
+trap = sys.argv[2]
+
+class Trap(importlib.abc.MetaPathFinder):
+    """The user presses Ctrl-C when the import machinery looks for module `trap`."""
+    sent = False
+
+    def find_spec(self, name, path=None, target=None):
+        if name == trap and not Trap.sent:
+            Trap.sent = True
+            os.kill(os.getpid(), signal.SIGINT)
+        return None
+
+sys.meta_path.insert(0, Trap())
+try:
+    master.simulate(sys.argv[1], stop_time=0.05, step=0.01)
+    print("not interrupted")
+except KeyboardInterrupt:
+    print("interrupted")
+try:
+    print(master.simulate(sys.argv[1], stop_time=0.05, step=0.01).status)
+    import dask.config, pint, pyssp_standard.ssd, yaml
+    yaml.safe_load("a: 1"), pyssp_standard.ssd.System, pint.UnitRegistry
+    print("ok")
+except BaseException as exc:
+    print("broken: %s: %s" % (type(exc).__name__, str(exc)[:200]))
+'''
+
+#: modules on the chain of the first simulate of a system file:
+#: pyssp_standard -> pint -> dask -> yaml (0.4 s of imports)
+#: (without the guard of moto_cosim/imports.py the last three broke the process with
+#: "partially initialized module 'yaml' has no attribute 'error'")
+FIRST_IMPORTS = ("pyssp_standard.ssv", "pint", "dask.config", "yaml.reader", "yaml.cyaml",
+                 "yaml._yaml")
+
+
+def first_import_runs(ssd, traps, mode="guarded"):
+    """Run the child once per trap, all at once; return {trap: its output lines}."""
+    root = str(Path(__file__).resolve().parent.parent)
+    env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    procs = {t: subprocess.Popen([sys.executable, "-c", FIRST_IMPORT_CHILD, str(ssd), t, mode],
+                                 env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                 text=True)
+             for t in traps}
+    out = {}
+    for t, p in procs.items():
+        stdout, stderr = p.communicate(timeout=120)
+        out[t] = stdout.split() if p.returncode == 0 else ["exit", str(p.returncode), stderr]
+    return out
+
+
+def test_ctrl_c_during_the_first_imports_of_simulate_leaves_the_process_working(fmus,
+                                                                                tmp_path):
+    saved_system(fmus, tmp_path)
+    out = first_import_runs(tmp_path / "system.ssd", FIRST_IMPORTS)
+    for trap, lines in out.items():
+        # the Ctrl-C is not lost: the first call stops; every later call works
+        assert lines == ["interrupted", "completed", "ok"], (trap, lines)
