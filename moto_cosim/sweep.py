@@ -76,7 +76,8 @@ from . import loops, model
 from .errors import SweepError
 from .files import write_atomic
 from .outcomes import SWEEP_OUTCOMES, sweep_outcome
-from .sweep_exec import _batches, _default_workers, _run_dask, _run_serial, start_local_cluster
+from .sweep_exec import (_batches, _default_workers, _run_dask, _run_serial, connect,
+                         start_local_cluster)
 from .sweep_files import (
     _FORMAT,
     COLUMNS,
@@ -936,8 +937,15 @@ def run_sweep(
     todo = [t for t in tasks if t[0] not in done]
 
     n_workers = 1 if serial else (workers or _default_workers())
-    config = make_worker_config(spec)  # designs once, on the client
-    stream = _PartialFile(partial_path, identity, [done[i] for i in sorted(done)])
+    # a scheduler that cannot be reached is found before any work
+    client = connect(scheduler) if (todo and scheduler is not None) else None
+    try:
+        config = make_worker_config(spec)  # designs once, on the client
+        stream = _PartialFile(partial_path, identity, [done[i] for i in sorted(done)])
+    except BaseException:
+        if client is not None:
+            client.close()
+        raise
     bar = None
     if progress:
         from tqdm import tqdm
@@ -957,13 +965,19 @@ def run_sweep(
                 callback(row)
 
     t_start = time.perf_counter()
+    reused = len(done)
     try:
         if todo:
             batches = _batches(todo, n_workers, batch_size)
             if serial:
                 _run_serial(config, batches, sink)
             else:
-                n_workers = _run_dask(config, batches, sink, n_workers, scheduler)
+                n_workers = _run_dask(config, batches, sink, n_workers, scheduler, client)
+    except BaseException:
+        stream.close()
+        if not reused and not computed[0]:  # nothing to resume: leave no partial file
+            partial_path.unlink(missing_ok=True)
+        raise
     finally:
         wall = time.perf_counter() - t_start
         stream.close()

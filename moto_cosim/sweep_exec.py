@@ -12,14 +12,21 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import signal
 import sys
+import tempfile
 import threading
+import weakref
 from pathlib import Path
 
 from .errors import SweepError
 
-__all__ = ["start_local_cluster"]
+__all__ = ["start_local_cluster", "CONNECT_TIMEOUT"]
+
+#: Seconds to reach a running Dask scheduler (``scheduler=``, ``--scheduler``)
+#: before the sweep gives up with one line.
+CONNECT_TIMEOUT = 5.0
 
 
 def _default_workers():
@@ -112,6 +119,11 @@ def start_local_cluster(workers=None) -> object:
     core) with one thread each, on the loopback interface, the dashboard on
     a free loopback port, logs below ERROR silenced.
 
+    The cluster's files (the workers' scratch space, ``dask-scratch-space/``)
+    go to a temporary folder of its own, ``moto_cosim_dask_*``, removed when
+    the sweep closes the cluster (or when the cluster is garbage-collected,
+    at the latest at interpreter exit).
+
     The worker processes start with a copy of this process's ``sys.path``.
     A pythonfmu FMU instantiated in this process has put its ``resources/``
     folder -- with a minimal embedded ``moto_cosim`` (model, signals) -- in
@@ -130,6 +142,7 @@ def start_local_cluster(workers=None) -> object:
     """
     import logging
 
+    import dask
     from dask.distributed import LocalCluster
 
     if workers is None:
@@ -137,34 +150,93 @@ def start_local_cluster(workers=None) -> object:
     if isinstance(workers, bool) or int(workers) != workers or workers < 1:
         raise SweepError("workers must be a whole number >= 1, got %r" % (workers,))
     root = str(Path(__file__).resolve().parent.parent)
+    scratch = tempfile.mkdtemp(prefix="moto_cosim_dask_")
     sys.path.insert(0, root)
     try:
-        return LocalCluster(
-            n_workers=int(workers),
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address="127.0.0.1:0",
-            silence_logs=logging.ERROR,
-        )
+        with dask.config.set({"temporary-directory": scratch}):  # the scheduler's too
+            cluster = LocalCluster(
+                n_workers=int(workers),
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address="127.0.0.1:0",
+                silence_logs=logging.ERROR,
+                local_directory=scratch,
+            )
+    except BaseException:
+        shutil.rmtree(scratch, ignore_errors=True)
+        raise
     finally:
         sys.path.remove(root)
+    cluster._moto_cosim_scratch = scratch
+    weakref.finalize(cluster, shutil.rmtree, scratch, True)
+    return cluster
 
 
-def _run_dask(config, batches, sink, workers, scheduler):
+def _close_cluster(cluster):
+    """Close a cluster of :func:`start_local_cluster` and remove its folder."""
+    try:
+        cluster.close()
+    finally:
+        scratch = getattr(cluster, "_moto_cosim_scratch", None)
+        if scratch is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _tcp_address(address):
+    """(host, port) of a ``tcp://host:port`` or ``host:port`` address, else None."""
+    from urllib.parse import urlsplit
+
+    text = address if "://" in address else "tcp://" + address
+    try:
+        parts = urlsplit(text)
+        port = parts.port
+    except ValueError:
+        return None
+    if parts.scheme != "tcp" or not parts.hostname or port is None:
+        return None
+    return parts.hostname, port
+
+
+def connect(scheduler):
+    """A Dask client of the scheduler at ``scheduler``, or SweepError within seconds.
+
+    A TCP address is tried with a plain socket first (a refused connection
+    fails at once); the client then has :data:`CONNECT_TIMEOUT` seconds.
+    """
+    import socket
+
+    from dask.distributed import Client
+
+    address = str(scheduler)
+    tcp = _tcp_address(address)
+    if tcp is not None:
+        try:
+            socket.create_connection(tcp, timeout=CONNECT_TIMEOUT).close()
+        except OSError as exc:
+            raise SweepError("cannot reach the Dask scheduler %r: %s"
+                             % (scheduler, exc.strerror or exc)) from None
+    try:
+        return Client(address, timeout=CONNECT_TIMEOUT)
+    except Exception as exc:  # also what answers there but is no scheduler (MemoryError)
+        raise SweepError("cannot reach the Dask scheduler %r: %s: %s"
+                         % (scheduler, type(exc).__name__, " ".join(str(exc).split())[:300])
+                         ) from None
+
+
+def _run_dask(config, batches, sink, workers, scheduler, client=None):
     from dask.distributed import Client, as_completed
 
     from .sweep import _run_batch, _worker_check  # what the workers run (pickled by name)
 
     cluster = None
-    if scheduler is None:
+    if client is not None:
+        pass
+    elif scheduler is None:
         cluster = start_local_cluster(workers)
         client = Client(cluster)
     else:
-        try:
-            client = Client(scheduler, timeout=30)
-        except (OSError, ValueError, TypeError) as exc:
-            raise SweepError("cannot reach the Dask scheduler %r: %s" % (scheduler, exc)) from None
+        client = connect(scheduler)
     futures = []
     try:
         n_workers = len(client.scheduler_info()["workers"])
@@ -192,4 +264,4 @@ def _run_dask(config, batches, sink, workers, scheduler):
             client.cancel(futures)
         client.close()
         if cluster is not None:
-            cluster.close()
+            _close_cluster(cluster)

@@ -218,11 +218,22 @@ def test_files_written(serial_mono):
     assert not (serial_mono.csv_path.parent / "g3.csv.partial").exists()
 
 
-def test_local_cluster_agrees_with_serial_and_monolithic(tmp_path, serial_cosim, serial_mono):
+def test_local_cluster_agrees_with_serial_and_monolithic(tmp_path, serial_cosim, serial_mono,
+                                                        monkeypatch):
     """The issue's test: 3 x 3 cosim sweep on a 2-worker LocalCluster."""
+    import tempfile
+
+    temp, cwd = tmp_path / "tmp", tmp_path / "cwd"
+    temp.mkdir()
+    cwd.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))
+    monkeypatch.chdir(cwd)
     dask = sweep.run_sweep(
-        _spec("g3", engine="cosim"), out=tmp_path, workers=2, progress=False, batch_size=4
+        _spec("g3", engine="cosim"), out=tmp_path / "out", workers=2, progress=False,
+        batch_size=4
     )
+    # issue 15: the cluster's scratch space (dask-scratch-space/) is removed with it
+    assert list(temp.iterdir()) == [] and list(cwd.iterdir()) == []
     assert dask.workers == 2
     # point by point equal to the serial run (every column but the wall time)
     assert _strip(dask.rows) == _strip(serial_cosim.rows)
@@ -552,3 +563,24 @@ def test_a_sweep_shows_its_progress_unless_quiet(capsys, tmp_path):
     assert "bar: 100%" in err and "2/2" in err  # the tqdm bar on stderr
     assert cli.main(argv + ["--name", "quiet", "--quiet"]) == 0
     assert capsys.readouterr().err == ""
+
+
+# ------------------------------------------------ a scheduler that is not there (issue 15)
+@pytest.mark.parametrize("address", ["tcp://127.0.0.1:1", "127.0.0.1:1", "tcp://nohost.invalid:1"])
+def test_an_unreachable_scheduler_fails_fast_in_one_line(capsys, tmp_path, address):
+    import time
+
+    t = time.perf_counter()
+    code = cli.main(["sweep", "--scheduler", address, "--controllers", "hinf", "--engine",
+                     "monolithic", "--alpha0=0", "--psi-alpha0=0", "--stop", "0.1",
+                     "--out", str(tmp_path)])
+    from moto_cosim import sweep_exec
+
+    assert time.perf_counter() - t < sweep_exec.CONNECT_TIMEOUT
+    assert code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("moto-cosim sweep: error: cannot reach the Dask scheduler %r: "
+                          % address)
+    assert err.count("\n") == 1  # before any work: no progress bar, no design
+    assert list(tmp_path.iterdir()) == []  # no partial file to --resume
+
