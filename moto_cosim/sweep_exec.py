@@ -12,12 +12,21 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
+import signal
 import sys
+import tempfile
+import threading
+import weakref
 from pathlib import Path
 
 from .errors import SweepError
 
-__all__ = ["start_local_cluster"]
+__all__ = ["start_local_cluster", "CONNECT_TIMEOUT"]
+
+#: Seconds to reach a running Dask scheduler (``scheduler=``, ``--scheduler``)
+#: before the sweep gives up with one line.
+CONNECT_TIMEOUT = 5.0
 
 
 def _default_workers():
@@ -37,11 +46,70 @@ def _batches(tasks, workers, batch_size):
     return out
 
 
+class _CtrlC:
+    """Ctrl-C during a serial sweep: a flag, read after every point.
+
+    While the points run, SIGINT only counts (:attr:`presses`) -- it never
+    raises inside an FMU's code or the master's clean-up, where an exception
+    would be taken for an FMU error (fmi2Error) and lost -- and the master,
+    seeing a handler that is not Python's default one, leaves the signal to
+    the sweep. The sweep stops after the point in progress; a second Ctrl-C
+    raises KeyboardInterrupt at once. Leaving the block puts the previous
+    handler back and raises KeyboardInterrupt if Ctrl-C was pressed, so that a
+    SIGINT is never swallowed, whenever it arrives. Only in the main thread,
+    and only when the handler is Python's default (a process that ignores
+    SIGINT keeps ignoring it).
+    """
+
+    def __init__(self):
+        self.presses = 0
+        self._installed = False
+
+    def _on_sigint(self, signum, frame):
+        self.presses += 1
+        if self.presses > 1:
+            raise KeyboardInterrupt("interrupted by the user (Ctrl-C twice)")
+
+    def __enter__(self):
+        if (threading.current_thread() is threading.main_thread()
+                and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
+            signal.signal(signal.SIGINT, self._on_sigint)
+            self._installed = True
+        return self
+
+    def __exit__(self, kind, value, tb):
+        if self._installed:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+            self._installed = False
+        if self.presses and kind is None:
+            raise KeyboardInterrupt("interrupted by the user (Ctrl-C)")
+        return False
+
+
 def _run_serial(config, batches, sink):
+    """Run the batches in this process; Ctrl-C stops after the point in progress.
+
+    The rows of a batch go to ``sink`` when it is complete, or -- after
+    Ctrl-C -- the finished points of the batch, before KeyboardInterrupt is
+    raised (the point during which a second Ctrl-C arrived is not kept).
+    """
     from .sweep import _run_batch
 
-    for batch in batches:
-        sink(_run_batch(config, batch))
+    with _CtrlC() as ctrl:
+        for batch in batches:
+            rows = []
+            try:
+                for task in batch:
+                    row = _run_batch(config, [task])
+                    if ctrl.presses < 2:  # not cut short by a second Ctrl-C
+                        rows.extend(row)
+                    if ctrl.presses:
+                        break
+            finally:
+                if rows:
+                    sink(rows)
+            if ctrl.presses:
+                raise KeyboardInterrupt("interrupted by the user (Ctrl-C)")
 
 
 def start_local_cluster(workers=None) -> object:
@@ -50,6 +118,11 @@ def start_local_cluster(workers=None) -> object:
     A ``LocalCluster`` of ``workers`` worker processes (default: one per
     core) with one thread each, on the loopback interface, the dashboard on
     a free loopback port, logs below ERROR silenced.
+
+    The cluster's files (the workers' scratch space, ``dask-scratch-space/``)
+    go to a temporary folder of its own, ``moto_cosim_dask_*``, removed when
+    the sweep closes the cluster (or when the cluster is garbage-collected,
+    at the latest at interpreter exit).
 
     The worker processes start with a copy of this process's ``sys.path``.
     A pythonfmu FMU instantiated in this process has put its ``resources/``
@@ -69,6 +142,7 @@ def start_local_cluster(workers=None) -> object:
     """
     import logging
 
+    import dask
     from dask.distributed import LocalCluster
 
     if workers is None:
@@ -76,34 +150,93 @@ def start_local_cluster(workers=None) -> object:
     if isinstance(workers, bool) or int(workers) != workers or workers < 1:
         raise SweepError("workers must be a whole number >= 1, got %r" % (workers,))
     root = str(Path(__file__).resolve().parent.parent)
+    scratch = tempfile.mkdtemp(prefix="moto_cosim_dask_")
     sys.path.insert(0, root)
     try:
-        return LocalCluster(
-            n_workers=int(workers),
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address="127.0.0.1:0",
-            silence_logs=logging.ERROR,
-        )
+        with dask.config.set({"temporary-directory": scratch}):  # the scheduler's too
+            cluster = LocalCluster(
+                n_workers=int(workers),
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address="127.0.0.1:0",
+                silence_logs=logging.ERROR,
+                local_directory=scratch,
+            )
+    except BaseException:
+        shutil.rmtree(scratch, ignore_errors=True)
+        raise
     finally:
         sys.path.remove(root)
+    cluster._moto_cosim_scratch = scratch
+    weakref.finalize(cluster, shutil.rmtree, scratch, True)
+    return cluster
 
 
-def _run_dask(config, batches, sink, workers, scheduler):
+def _close_cluster(cluster):
+    """Close a cluster of :func:`start_local_cluster` and remove its folder."""
+    try:
+        cluster.close()
+    finally:
+        scratch = getattr(cluster, "_moto_cosim_scratch", None)
+        if scratch is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _tcp_address(address):
+    """(host, port) of a ``tcp://host:port`` or ``host:port`` address, else None."""
+    from urllib.parse import urlsplit
+
+    text = address if "://" in address else "tcp://" + address
+    try:
+        parts = urlsplit(text)
+        port = parts.port
+    except ValueError:
+        return None
+    if parts.scheme != "tcp" or not parts.hostname or port is None:
+        return None
+    return parts.hostname, port
+
+
+def connect(scheduler):
+    """A Dask client of the scheduler at ``scheduler``, or SweepError within seconds.
+
+    A TCP address is tried with a plain socket first (a refused connection
+    fails at once); the client then has :data:`CONNECT_TIMEOUT` seconds.
+    """
+    import socket
+
+    from dask.distributed import Client
+
+    address = str(scheduler)
+    tcp = _tcp_address(address)
+    if tcp is not None:
+        try:
+            socket.create_connection(tcp, timeout=CONNECT_TIMEOUT).close()
+        except OSError as exc:
+            raise SweepError("cannot reach the Dask scheduler %r: %s"
+                             % (scheduler, exc.strerror or exc)) from None
+    try:
+        return Client(address, timeout=CONNECT_TIMEOUT)
+    except Exception as exc:  # also what answers there but is no scheduler (MemoryError)
+        raise SweepError("cannot reach the Dask scheduler %r: %s: %s"
+                         % (scheduler, type(exc).__name__, " ".join(str(exc).split())[:300])
+                         ) from None
+
+
+def _run_dask(config, batches, sink, workers, scheduler, client=None):
     from dask.distributed import Client, as_completed
 
     from .sweep import _run_batch, _worker_check  # what the workers run (pickled by name)
 
     cluster = None
-    if scheduler is None:
+    if client is not None:
+        pass
+    elif scheduler is None:
         cluster = start_local_cluster(workers)
         client = Client(cluster)
     else:
-        try:
-            client = Client(scheduler, timeout=30)
-        except (OSError, ValueError, TypeError) as exc:
-            raise SweepError("cannot reach the Dask scheduler %r: %s" % (scheduler, exc)) from None
+        client = connect(scheduler)
     futures = []
     try:
         n_workers = len(client.scheduler_info()["workers"])
@@ -131,4 +264,4 @@ def _run_dask(config, batches, sink, workers, scheduler):
             client.cancel(futures)
         client.close()
         if cluster is not None:
-            cluster.close()
+            _close_cluster(cluster)

@@ -548,6 +548,11 @@ def _unit_problem(system, md, var, unit):
     return ""
 
 
+def _a(noun):
+    """``'an input'``, ``'a parameter'``: the noun with its article."""
+    return ("an " if noun[:1] in "aeiou" else "a ") + noun
+
+
 def _resolve(system, overrides):
     problems = []
     components = {}
@@ -675,15 +680,15 @@ def _resolve(system, overrides):
                 ends.append(None)
                 continue
             if role == "from" and var.causality != "output":
-                problems.append(Problem(cname, vname, "connection %s: it starts at %s, an %s of "
+                problems.append(Problem(cname, vname, "connection %s: it starts at %s, %s of "
                                         "component %r; a connection must start at an output"
-                                        % (conn, conn.start, var.causality, cname)))
+                                        % (conn, conn.start, _a(var.causality), cname)))
                 ends.append(None)
                 continue
             if role == "to" and var.causality != "input":
-                problems.append(Problem(cname, vname, "connection %s: it ends at %s, an %s of "
+                problems.append(Problem(cname, vname, "connection %s: it ends at %s, %s of "
                                         "component %r; a connection must end at an input"
-                                        % (conn, conn.end, var.causality, cname)))
+                                        % (conn, conn.end, _a(var.causality), cname)))
                 ends.append(None)
                 continue
             ends.append((rc, var))

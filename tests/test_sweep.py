@@ -218,11 +218,22 @@ def test_files_written(serial_mono):
     assert not (serial_mono.csv_path.parent / "g3.csv.partial").exists()
 
 
-def test_local_cluster_agrees_with_serial_and_monolithic(tmp_path, serial_cosim, serial_mono):
+def test_local_cluster_agrees_with_serial_and_monolithic(tmp_path, serial_cosim, serial_mono,
+                                                        monkeypatch):
     """The issue's test: 3 x 3 cosim sweep on a 2-worker LocalCluster."""
+    import tempfile
+
+    temp, cwd = tmp_path / "tmp", tmp_path / "cwd"
+    temp.mkdir()
+    cwd.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))
+    monkeypatch.chdir(cwd)
     dask = sweep.run_sweep(
-        _spec("g3", engine="cosim"), out=tmp_path, workers=2, progress=False, batch_size=4
+        _spec("g3", engine="cosim"), out=tmp_path / "out", workers=2, progress=False,
+        batch_size=4
     )
+    # issue 15: the cluster's scratch space (dask-scratch-space/) is removed with it
+    assert list(temp.iterdir()) == [] and list(cwd.iterdir()) == []
     assert dask.workers == 2
     # point by point equal to the serial run (every column but the wall time)
     assert _strip(dask.rows) == _strip(serial_cosim.rows)
@@ -407,3 +418,169 @@ def test_hinf_loop_needs_a_step_below_3ms(h, stable):
     # the dominant mode: |x| changes by the factor rho per step
     assert norms[-1] / norms[-2] == pytest.approx(rho, rel=1e-3)
     assert (norms[-1] < norms[0]) == stable
+
+
+# ------------------------------------------------------------ Ctrl-C (issue 15)
+@pytest.fixture
+def default_sigint():
+    """Python's own SIGINT handler (a shell's background job ignores SIGINT)."""
+    import signal
+
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
+def _small_cosim(name="int", n=6):
+    points = sweep.make_points(tuple(math.radians(a) for a in np.linspace(-20, 20, n)), (0.0,))
+    return sweep.SweepSpec(name=name, points=points, controllers=("state-feedback",),
+                           engine="cosim", stop=0.5, step=0.01)
+
+
+def test_ctrl_c_at_the_end_of_a_point_stops_a_serial_sweep(fmus, tmp_path, monkeypatch,
+                                                          default_sigint):
+    """A SIGINT after the master's last check of a run (it used to be swallowed)."""
+    import os
+    import signal
+
+    from moto_cosim import master
+
+    loop = master._LOOPS["sampled"]
+    runs = []
+
+    def loop_then_ctrl_c(*args):
+        loop(*args)
+        runs.append(1)
+        if len(runs) == 3:  # the run is complete, the master is about to return
+            os.kill(os.getpid(), signal.SIGINT)
+
+    monkeypatch.setitem(master._LOOPS, "sampled", loop_then_ctrl_c)
+    spec = _small_cosim()
+    with pytest.raises(KeyboardInterrupt):
+        sweep.run_sweep(spec, out=tmp_path, serial=True, progress=False)
+    assert len(runs) == 3  # stopped after the point in progress
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    kept = sweep.read_rows(tmp_path / "int.csv.partial")
+    assert [r["id"] for r in kept] == [0, 1, 2]  # the points finished so far, all kept
+    assert all(r["outcome"] in ("converged", "moving") for r in kept)  # no error row
+    monkeypatch.setitem(master._LOOPS, "sampled", loop)
+    done = sweep.run_sweep(spec, out=tmp_path, serial=True, progress=False, resume=True)
+    assert done.reused == 3 and done.computed == 3
+
+
+def test_ctrl_c_always_stops_the_sweep_command(fmus, tmp_path):
+    """A real SIGINT at a random moment of `moto-cosim sweep --serial --quiet`: exit 130,
+    the rows so far kept, resumable; several tries, each bounded in time."""
+    import os
+    import random
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    rng = random.Random(15)
+    for attempt in range(5):
+        out = tmp_path / ("try%d" % attempt)
+        argv = [sys.executable, "-m", "moto_cosim.cli", "sweep", "--name", "s",
+                "--controllers", "state-feedback", "--alpha0=-40:40:400", "--psi-alpha0=0",
+                "--stop", "2", "--serial", "--quiet", "--out", str(out)]
+        proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+        partial = out / "s.csv.partial"
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None:
+            if partial.exists() and partial.stat().st_size > 400:  # some rows are on disk
+                break
+            time.sleep(0.02)
+        time.sleep(rng.uniform(0.0, 0.5))
+        proc.send_signal(signal.SIGINT)
+        try:
+            stdout, stderr = proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            pytest.fail("the sweep did not stop within 30 s of Ctrl-C")
+        assert proc.returncode == 130, (attempt, stdout, stderr)
+        assert b"Traceback" not in stderr
+        assert b"--resume" in stderr
+        rows = sweep.read_rows(partial, strict=False)
+        assert 0 < len(rows) < 400
+    spec_rows = len(rows)
+    proc = subprocess.run(argv + ["--resume"], env=env, capture_output=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert b"%d reused" % spec_rows in proc.stdout
+
+
+# ------------------------------------------------------- memory budget (issue 15)
+def test_a_sweep_above_the_memory_budget_is_refused_at_once(capsys, tmp_path):
+    """The issue's command: 10^9 points, refused in one line before anything is built."""
+    import time
+
+    t = time.perf_counter()
+    code = cli.main(["sweep", "--controllers", "state-feedback", "--alpha0=0:1:1000000000",
+                     "--psi-alpha0=0", "--serial", "--quiet", "--out", str(tmp_path)])
+    assert time.perf_counter() - t < 2.0
+    assert code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert "1000000000 runs (1 controller x 1000000000 points)" in err
+    assert "would need about 2.73 TiB" in err and "budget of 2 GiB" in err
+    assert list(tmp_path.iterdir()) == []  # nothing written
+    # --random, and a budget of one's own
+    assert cli.main(["sweep", "--random", "1000000000", "--quiet", "--out", str(tmp_path)]) == 2
+    assert "4000000000 runs (4 controllers x 1000000000 points)" in capsys.readouterr().err
+    assert cli.main(["sweep", "--alpha0=0:1:1000", "--max-memory", "1M", "--serial",
+                     "--out", str(tmp_path)]) == 2
+    assert "budget of 1 MiB" in capsys.readouterr().err
+    assert cli.main(["sweep", "--max-memory", "lots", "--out", str(tmp_path)]) == 2
+    assert "--max-memory must be a positive number" in capsys.readouterr().err
+
+
+def test_the_api_refuses_a_sweep_above_the_budget_before_building_it():
+    import time
+
+    t = time.perf_counter()
+    with pytest.raises(sweep.SweepError, match="would need about"):
+        sweep.make_points((0.0,), (0.0,), random=10 ** 9)
+    with pytest.raises(sweep.SweepError, match=r"1000000 runs"):
+        sweep.make_points([1e-3 * i for i in range(1000)], [0.0] * 1000, memory_budget=1e6)
+    assert time.perf_counter() - t < 1.0
+    points = sweep.make_points((0.0, 0.1), (0.0,))
+    with pytest.raises(sweep.SweepError, match=r"8 runs \(4 controllers x 2 points\)"):
+        sweep.SweepSpec(name="x", points=points, memory_budget=8 * sweep.BYTES_PER_ROW - 1)
+    spec = sweep.SweepSpec(name="x", points=points, memory_budget=8 * sweep.BYTES_PER_ROW)
+    assert spec.n_rows == 8 and "memory_budget" not in spec.identity()
+    assert sweep.parse_size("4G") == 4 * 1024 ** 3 and sweep.parse_size("512k") == 512 * 1024
+
+
+def test_a_sweep_shows_its_progress_unless_quiet(capsys, tmp_path):
+    argv = ["sweep", "--name", "bar", "--controllers", "hinf", "--engine", "monolithic",
+            "--alpha0=0:10:2", "--psi-alpha0=0", "--stop", "0.1", "--serial",
+            "--out", str(tmp_path)]
+    assert cli.main(argv) == 0
+    err = capsys.readouterr().err
+    assert "bar: 100%" in err and "2/2" in err  # the tqdm bar on stderr
+    assert cli.main(argv + ["--name", "quiet", "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
+
+
+# ------------------------------------------------ a scheduler that is not there (issue 15)
+@pytest.mark.parametrize("address", ["tcp://127.0.0.1:1", "127.0.0.1:1", "tcp://nohost.invalid:1"])
+def test_an_unreachable_scheduler_fails_fast_in_one_line(capsys, tmp_path, address):
+    import time
+
+    t = time.perf_counter()
+    code = cli.main(["sweep", "--scheduler", address, "--controllers", "hinf", "--engine",
+                     "monolithic", "--alpha0=0", "--psi-alpha0=0", "--stop", "0.1",
+                     "--out", str(tmp_path)])
+    from moto_cosim import sweep_exec
+
+    assert time.perf_counter() - t < sweep_exec.CONNECT_TIMEOUT
+    assert code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("moto-cosim sweep: error: cannot reach the Dask scheduler %r: "
+                          % address)
+    assert err.count("\n") == 1  # before any work: no progress bar, no design
+    assert list(tmp_path.iterdir()) == []  # no partial file to --resume
+
