@@ -902,7 +902,10 @@ def test_sigterm_during_a_sweep_leaves_no_extraction_folder(fmus, tmp_path, engi
     proc.send_signal(signal.SIGTERM)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 143, stderr
-    assert "Traceback" not in stderr and "--resume" in stderr
+    assert "Traceback" not in stderr and "terminated" in stderr
+    # the resume hint names the finished points, when some were finished
+    partial = glob.glob(str(tmp_path / "sweeps" / "*.partial"))
+    assert ("--resume" in stderr) == bool(partial), (stderr, partial)
     assert glob.glob(os.path.join(tmpdir, "moto_cosim_*")) == []
 
 
@@ -1031,7 +1034,10 @@ class Trap(importlib.abc.MetaPathFinder):
 
 sys.meta_path.insert(0, Trap())
 try:
-    master.simulate(sys.argv[1], stop_time=0.05, step=0.01)
+    if trap.startswith(("pyssp", "lxml")):  # on the chain of the first simulate
+        master.simulate(sys.argv[1], stop_time=0.05, step=0.01)
+    else:  # deeper chains of a large package: the first import of dask.config
+        import dask.config
     print("not interrupted")
 except KeyboardInterrupt:
     print("interrupted")
@@ -1044,12 +1050,13 @@ except BaseException as exc:
     print("broken: %s: %s" % (type(exc).__name__, str(exc)[:200]))
 '''
 
-#: modules on the chain of the first simulate of a system file:
-#: pyssp_standard -> pint -> dask -> yaml (0.4 s of imports)
-#: (without the guard of moto_cosim/imports.py the last three broke the process with
-#: "partially initialized module 'yaml' has no attribute 'error'")
-FIRST_IMPORTS = ("pyssp_standard.ssv", "pint", "dask.config", "yaml.reader", "yaml.cyaml",
-                 "yaml._yaml")
+#: modules on the chain of the first simulate of a system file (pyssp_standard, with
+#: lxml; pint and xmlschema are deferred by moto_cosim.ssp since issue 12), and on the
+#: chain dask.config -> yaml of a first Dask import, which before the guard of
+#: moto_cosim/imports.py broke the process ("partially initialized module 'yaml' has no
+#: attribute 'error'"; the issue's case, when pyssp_standard still imported pint -> dask)
+FIRST_IMPORTS = ("pyssp_standard.ssv", "pyssp_standard.ssd", "dask.config", "yaml.reader",
+                 "yaml.cyaml", "yaml._yaml")
 
 
 def first_import_runs(ssd, traps, mode="guarded"):
