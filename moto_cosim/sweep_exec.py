@@ -20,6 +20,8 @@ import threading
 import weakref
 from pathlib import Path
 
+from moto_cosim.imports import _Deferred
+
 from .errors import SweepError
 
 __all__ = ["start_local_cluster", "CONNECT_TIMEOUT"]
@@ -46,7 +48,7 @@ def _batches(tasks, workers, batch_size):
     return out
 
 
-class _CtrlC:
+class _CtrlC(_Deferred):
     """Ctrl-C during a serial sweep: a flag, read after every point.
 
     While the points run, SIGINT only counts (:attr:`presses`) -- it never
@@ -61,29 +63,16 @@ class _CtrlC:
     SIGINT keeps ignoring it).
     """
 
-    def __init__(self):
-        self.presses = 0
-        self._installed = False
-
     def _on_sigint(self, signum, frame):
         self.presses += 1
         if self.presses > 1:
             raise KeyboardInterrupt("interrupted by the user (Ctrl-C twice)")
 
-    def __enter__(self):
-        if (threading.current_thread() is threading.main_thread()
-                and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
-            signal.signal(signal.SIGINT, self._on_sigint)
-            self._installed = True
-        return self
-
     def __exit__(self, kind, value, tb):
-        if self._installed:
-            signal.signal(signal.SIGINT, signal.default_int_handler)
-            self._installed = False
+        super().__exit__(kind, value, tb)
+        self._installed = False
         if self.presses and kind is None:
             raise KeyboardInterrupt("interrupted by the user (Ctrl-C)")
-        return False
 
 
 def _run_serial(config, batches, sink):

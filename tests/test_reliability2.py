@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from moto_cosim import cli, master, overrides, reference, runs, ssp
+from test_reliability import loop_system  # plant + state-feedback controller
 
 STATES = ("beta", "psi_beta", "alpha", "psi_alpha")
 ROOT = Path(__file__).resolve().parents[1]
@@ -28,17 +29,6 @@ def run_cli(argv, capsys):
     code = cli.main(argv)
     captured = capsys.readouterr()
     return code, captured.out, captured.err
-
-
-def loop_system(fmus, plant=None, controller=None):
-    """Plant + state-feedback controller (u = -K x)."""
-    system = ssp.System("loop")
-    system.add_component("plant", fmus["MotorcyclePlant"], dict(plant or {}))
-    system.add_component("controller", fmus["StateFeedbackController"], dict(controller or {}))
-    for n in STATES:
-        system.connect("plant." + n, "controller." + n)
-    system.connect("controller.u", "plant.u")
-    return system
 
 
 # ------------------------------------------------------- the reference grid
