@@ -159,14 +159,7 @@ class _Instance:
                                fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions)
         from fmpy.logging import addLoggerProxy
 
-        self.index = index
-        self.name = rc.name
-        self.rc = rc
-        self.log = deque(maxlen=_LOG_KEEP)
-        self.fatal = False
-        self.instantiated = False
-        self.fmu = None
-        self.c = None
+        self._start(index, rc)
 
         # fmpy's logger proxy (which formats the variadic message) keeps ONE Python logger
         # for the whole process: a single module-level logger dispatches on the
@@ -182,19 +175,7 @@ class _Instance:
         self.callbacks = cb
 
         md = rc.md
-        cwd = os.getcwd()
-        try:
-            folder = _extract(rc.source)
-            self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder,
-                                 modelIdentifier=md.coSimulation.modelIdentifier,
-                                 instanceName=rc.name)
-        except Exception as exc:  # fmpy raises plain Exception for a missing binary
-            os.chdir(cwd)  # fmpy changes to the binary's folder and stays there on failure
-            _forget(rc.source)
-            _LOG_SINKS.pop(self.env, None)
-            raise _Stop(MasterError(self.name, "fmi2Instantiate", 3, self.log,
-                                    detail="cannot load the FMU %s: %s"
-                                    % (rc.source, " ".join(str(exc).split())))) from None
+        folder = self._load(FMU2Slave, "fmi2Instantiate")
         try:
             self.fmu.instantiate(callbacks=cb, loggingOn=log_on)
         except Exception:
@@ -220,6 +201,35 @@ class _Instance:
             self.get_state = _entry(dll, "fmi2GetFMUstate", _STATE)
             self.set_state = _entry(dll, "fmi2SetFMUstate", _STATE)
             self.free_state = _entry(dll, "fmi2FreeFMUstate", _STATE)
+
+    def _start(self, index, rc):
+        self.index = index
+        self.name = rc.name
+        self.rc = rc
+        self.log = deque(maxlen=_LOG_KEEP)
+        self.fatal = False
+        self.instantiated = False
+        self.fmu = None
+        self.c = None
+
+    def _load(self, slave_class, function):
+        """Extract the FMU and load its binary into ``self.fmu`` (an fmpy slave);
+        returns the folder. A binary that does not load is a _Stop naming ``function``."""
+        rc = self.rc
+        cwd = os.getcwd()
+        try:
+            folder = _extract(rc.source)
+            self.fmu = slave_class(guid=rc.md.guid, unzipDirectory=folder,
+                                   modelIdentifier=rc.md.coSimulation.modelIdentifier,
+                                   instanceName=rc.name)
+        except Exception as exc:  # fmpy raises plain Exception for a missing binary
+            os.chdir(cwd)  # fmpy changes to the binary's folder and stays there on failure
+            _forget(rc.source)
+            _LOG_SINKS.pop(self.env, None)
+            raise _Stop(MasterError(self.name, function, 3, self.log,
+                                    detail="cannot load the FMU %s: %s"
+                                    % (rc.source, " ".join(str(exc).split())))) from None
+        return folder
 
     def error(self, function, status, t, detail=None):
         if status >= 4:

@@ -25,12 +25,9 @@ restore, and systems that mix FMI 2.0 and FMI 3.0 FMUs run unchanged:
 from __future__ import annotations
 
 import ctypes
-import os
-from collections import deque
 
 from moto_cosim.errors import MasterError
-from moto_cosim.instances import (_LOG_KEEP, _LOG_REPORT, _STATE, _Instance, _Stop,
-                                  _dedupe_sys_path, _entry, _extract, _forget)
+from moto_cosim.instances import _LOG_REPORT, _STATE, _Instance, _Stop, _dedupe_sys_path, _entry
 
 __all__ = ["FMI3_FUNCTIONS"]
 
@@ -90,30 +87,12 @@ class _Instance3(_Instance):
     def __init__(self, index, rc, log_on):  # noqa: D107 - see the class
         from fmpy.fmi3 import FMU3Slave
 
-        self.index = index
-        self.name = rc.name
-        self.rc = rc
-        self.log = deque(maxlen=_LOG_KEEP)
-        self.fatal = False
-        self.instantiated = False
-        self.fmu = None
-        self.c = None
+        self._start(index, rc)
         self.env = None  # no logger proxy: FMI 3.0's logMessage is not variadic
         self.callbacks = None
         self._experiment = (None, 0.0, None)  # tolerance, start, stop
         md = rc.md
-        cwd = os.getcwd()
-        try:
-            folder = _extract(rc.source)
-            self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=folder,
-                                 modelIdentifier=md.coSimulation.modelIdentifier,
-                                 instanceName=rc.name)
-        except Exception as exc:
-            os.chdir(cwd)
-            _forget(rc.source)
-            raise _Stop(MasterError(self.name, "fmi3InstantiateCoSimulation", 3, self.log,
-                                    detail="cannot load the FMU %s: %s"
-                                    % (rc.source, " ".join(str(exc).split())))) from None
+        folder = self._load(FMU3Slave, "fmi3InstantiateCoSimulation")
         log = self.log
 
         def log_message(env, status, category, message):
