@@ -231,12 +231,14 @@ class _Instance:
                                     % (rc.source, " ".join(str(exc).split())))) from None
         return folder
 
-    def error(self, function, status, t, detail=None):
+    def error(self, function, status, t, detail=None, status_text=None):
+        """The MasterError of a call that returned ``status`` (and what it says of the instance)."""
         if status >= 4:
             self.fatal = True
         elif status == 3:
             self.errored = True
-        return MasterError(self.name, function, status, list(self.log)[-_LOG_REPORT:], t, detail)
+        return MasterError(self.name, function, status, list(self.log)[-_LOG_REPORT:], t, detail,
+                           status_text=status_text)
 
     def call(self, function, *args, t=None):
         """Call an fmpy high-level method; turn its exception into MasterError."""

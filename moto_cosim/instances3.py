@@ -27,7 +27,7 @@ from __future__ import annotations
 import ctypes
 
 from moto_cosim.errors import MasterError
-from moto_cosim.instances import _LOG_REPORT, _STATE, _Instance, _Stop, _dedupe_sys_path, _entry
+from moto_cosim.instances import _STATE, _Instance, _Stop, _dedupe_sys_path, _entry
 
 __all__ = ["FMI3_FUNCTIONS"]
 
@@ -145,18 +145,12 @@ class _Instance3(_Instance):
             return 2
         return status
 
-    def error(self, function, status, t, detail=None):
-        if status >= 4:
-            self.fatal = True
-        elif status == 3:
-            self.errored = True
+    def error(self, function, status, t, detail=None, status_text=None):
         name = FMI3_FUNCTIONS.get(function, function)
-        text = None
         if name == "fmi3DoStep" and status == 2 and self.terminated_at is not None:
-            text = "fmi3OK with terminateSimulation (lastSuccessfulTime = %.12g s)" \
+            status_text = "fmi3OK with terminateSimulation (lastSuccessfulTime = %.12g s)" \
                 % self.terminated_at
-        return MasterError(self.name, name, status, list(self.log)[-_LOG_REPORT:], t, detail,
-                           status_text=text)
+        return super().error(name, status, t, detail, status_text)
 
     def call(self, function, *args, t=None):
         """The master's fmpy-style calls, on fmpy's FMU3Slave."""
