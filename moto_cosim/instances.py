@@ -184,12 +184,7 @@ class _Instance:
             self.fmu = None
             raise _Stop(MasterError(self.name, "fmi2Instantiate", 3, self.log,
                                     detail="the FMU returned no instance")) from None
-        _dedupe_sys_path(folder)
-        self.instantiated = True
-        self.initialized = False
-        self.errored = False
-        self.c = self.fmu.component
-        dll = self.fmu.dll
+        dll = self._instantiated(folder)
         self.get = {}
         self.set = {}
         for vtype, (_, _, getter, setter) in _TYPES.items():
@@ -230,6 +225,15 @@ class _Instance:
                                     detail="cannot load the FMU %s: %s"
                                     % (rc.source, " ".join(str(exc).split())))) from None
         return folder
+
+    def _instantiated(self, folder):
+        """The state after a successful instantiation; returns the loaded library."""
+        _dedupe_sys_path(folder)
+        self.instantiated = True
+        self.initialized = False
+        self.errored = False
+        self.c = self.fmu.component
+        return self.fmu.dll
 
     def error(self, function, status, t, detail=None, status_text=None):
         """The MasterError of a call that returned ``status`` (and what it says of the instance)."""

@@ -27,7 +27,7 @@ from __future__ import annotations
 import ctypes
 
 from moto_cosim.errors import MasterError
-from moto_cosim.instances import _STATE, _Instance, _Stop, _dedupe_sys_path, _entry
+from moto_cosim.instances import _STATE, _Instance, _Stop, _entry
 
 __all__ = ["FMI3_FUNCTIONS"]
 
@@ -112,12 +112,7 @@ class _Instance3(_Instance):
             raise _Stop(MasterError(self.name, "fmi3InstantiateCoSimulation", 3, self.log,
                                     detail="the FMU returned no instance")) from None
         self.callbacks = self.fmu.logMessage
-        _dedupe_sys_path(folder)
-        self.instantiated = True
-        self.initialized = False
-        self.errored = False
-        self.c = self.fmu.component
-        dll = self.fmu.dll
+        dll = self._instantiated(folder)
         self.get, self.set = {}, {}
         for vtype, suffix in (("Real", "Float64"), ("Integer", "Int32"),
                               ("Enumeration", "Int32"), ("String", "String")):
