@@ -110,6 +110,31 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="output folder (default results/NAME)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
+    p = sub.add_parser("export", help="write a scenario as a self-contained .ssp package")
+    p.add_argument("name", help="scenario name (see 'moto-cosim list')")
+    p.add_argument("--out", default=None, metavar="FILE.ssp", help="default NAME.ssp")
+    p.add_argument("--step", type=_positive_float, help="macro step h, s")
+    p.add_argument("--stop", type=_positive_float, help="stop time, s")
+    p.add_argument("--algorithm", choices=("sampled", "jacobi", "gauss-seidel"),
+                   default="sampled", help="coupling scheme written for moto_cosim")
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version of the FMUs")
+    p.add_argument("--set", action="append", default=[], metavar="COMPONENT.PARAM=VALUE",
+                   help="override a parameter (repeatable)")
+
+    p = sub.add_parser("simulate", help="co-simulate any SSP system (.ssp, .ssd or folder)")
+    p.add_argument("path", help="an .ssp archive, an .ssd file or a folder with "
+                   "SystemStructure.ssd")
+    p.add_argument("--stop", type=_positive_float, help="stop time, s (default: the file's)")
+    p.add_argument("--step", type=_positive_float, help="macro step h, s (default: the file's)")
+    p.add_argument("--algorithm", choices=("sampled", "jacobi", "gauss-seidel", "adaptive"),
+                   default=None, help="coupling scheme (default: the file's, else sampled)")
+    p.add_argument("--set", action="append", default=[], metavar="COMPONENT.PARAM=VALUE",
+                   help="set a parameter (repeatable)")
+    p.add_argument("--out", default=None, help="output folder (default results/simulations/STEM)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--plot", nargs="+", metavar="VAR", help="draw these component.variable "
+                   "outputs in figure.png")
+
     p = sub.add_parser("report", help="write results/REPORT.md from the committed results")
     p.add_argument("--results", default="results",
                    help="folder of the scenario results (default results)")
@@ -740,7 +765,15 @@ _HANDLERS = {
     "report": cli_report,
     "crosscheck": cli_crosscheck,
     "sweep": cli_sweep,
+    "export": lambda args: _portable().cli_export(args),
+    "simulate": lambda args: _portable().cli_simulate(args),
 }
+
+
+def _portable():
+    from moto_cosim import portable
+
+    return portable
 
 
 if __name__ == "__main__":  # pragma: no cover

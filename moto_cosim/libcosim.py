@@ -1,9 +1,9 @@
 """Running a moto_cosim system in libcosim, the Open Simulation Platform engine.
 
 libcosim (DNV, PyPI package ``libcosimpy``) loads the SSP system description
-that :func:`moto_cosim.ssp.write_system` writes (the ``.ssd`` file, or the
-folder that holds it as ``SystemStructure.ssd``) directly: no
-``OspSystemStructure.xml`` is needed. :func:`simulate` loads it with a fixed
+that :func:`moto_cosim.ssp.write_system` writes (the ``.ssd`` file, the
+folder that holds it as ``SystemStructure.ssd``, or the ``.ssp`` archive with
+the FMUs inside) directly: no ``OspSystemStructure.xml`` is needed. :func:`simulate` loads it with a fixed
 communication step, runs it and returns the trajectories of the requested
 variables on the grid ``t0 + k h``.
 
@@ -17,9 +17,10 @@ it while :meth:`CosimExecution.step` runs.
 
 libcosim counts time in integer nanoseconds: the step must be a whole number
 of nanoseconds and the stop time a whole number of steps. The step is always
-passed to libcosim: the SSD's macro step is moto_cosim's own annotation,
-which libcosim does not read, and libcosimpy 0.0.6 crashes on a system
-without a step.
+passed to libcosim (the files of :func:`moto_cosim.ssp.write_system` also
+carry it as libcosim's ``osp:FixedStepAlgorithm baseStepSize``, which
+libcosim reads when no step is given; libcosimpy 0.0.6 crashes on a system
+with neither).
 
 A step that fails (an FMU returns fmi2Discard or fmi2Error, e.g. the plant
 when the motorcycle fell) ends the run with status ``"error"`` and
@@ -106,8 +107,9 @@ def _ssd_path(path):
         return path
     if not os.path.isfile(path):
         raise LibcosimError("SSP system %s does not exist" % path)
-    if not path.endswith(".ssd"):
-        raise LibcosimError("%s is not an .ssd file or a folder holding one" % path)
+    if not path.endswith((".ssd", ".ssp")):
+        raise LibcosimError("%s is not an .ssd file, an .ssp archive or a folder holding "
+                            "SystemStructure.ssd" % path)
     return path
 
 
@@ -142,8 +144,9 @@ def simulate(system_path, stop_time=None, step=None, outputs=None, log_level="wa
     Parameters
     ----------
     system_path : str or path
-        The ``.ssd`` file written by :func:`moto_cosim.ssp.write_system`, or
-        the folder that holds it as ``SystemStructure.ssd``. The FMUs are
+        The ``.ssd`` file or ``.ssp`` archive written by
+        :func:`moto_cosim.ssp.write_system`, or the folder that holds the
+        system as ``SystemStructure.ssd``. The FMUs are
         found through the components' ``source`` attributes, relative to it.
     stop_time : float or None
         Stop time, s: a whole number of steps after the start time t0, which

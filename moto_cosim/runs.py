@@ -742,7 +742,7 @@ def _owned_names(out):
     """Which entries of an existing result folder belong to an earlier run's set."""
     from .scenarios import SCENARIOS
 
-    names = set(_RUN_FILES) | {"%s.png" % n for n in SCENARIOS}
+    names = set(_RUN_FILES) | {"%s.%s" % (n, ext) for n in SCENARIOS for ext in ("png", "ssp")}
     try:
         with open(Path(out) / "summary.json", encoding="utf-8") as fh:
             files = json.load(fh).get("files") or {}
@@ -753,7 +753,12 @@ def _owned_names(out):
 
 
 def write_run(run, out_dir, partner=None) -> Dict[str, Path]:
-    """Write ``result.csv``, ``system.ssd``, ``NAME.png`` and ``summary.json`` as one set.
+    """Write ``result.csv``, ``system.ssd``, ``NAME.ssp``, ``NAME.png`` and ``summary.json``.
+
+    ``system.ssd`` is the system read as it ran (its FMU sources relative to
+    the folder, so it opens where the FMUs were built); ``NAME.ssp`` is the
+    same system as a self-contained SSP archive with its FMUs (what
+    ``moto-cosim export NAME`` writes), which other SSP tools open as it is.
 
     The files are written into a temporary folder next to ``out_dir`` and put
     in place as a whole (:func:`moto_cosim.files.atomic_folder`): a reader
@@ -776,7 +781,7 @@ def write_run(run, out_dir, partner=None) -> Dict[str, Path]:
     Returns
     -------
     dict
-        {"csv", "ssd", "figure", "summary": Path} (in ``out_dir``).
+        {"csv", "ssd", "ssp", "figure", "summary": Path} (in ``out_dir``).
     """
     from . import ssp
 
@@ -785,12 +790,14 @@ def write_run(run, out_dir, partner=None) -> Dict[str, Path]:
     names = {
         "csv": "result.csv",
         "ssd": "system.ssd",
+        "ssp": "%s.ssp" % name,
         "figure": "%s.png" % name,
         "summary": "summary.json",
     }
     with atomic_folder(out, owned=_owned_names(out)) as tmp:
         columns = write_csv(run, tmp / names["csv"])
         ssp.write_system(run.system, tmp / names["ssd"])
+        ssp.write_system(run.system, tmp / names["ssp"])
         write_figure(run, tmp / names["figure"], partner)
         summary = dict(run.summary)
         summary["columns"] = columns

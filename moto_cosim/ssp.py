@@ -31,8 +31,13 @@ nested systems, system-level connectors, signal dictionaries, connection
 transformations and parameter mappings.
 
 The macro step and coupling scheme have no place in SSP 1.0; they are written
-as an annotation of the default experiment (type :data:`ANNOTATION_TYPE`)
-that other tools ignore.
+as annotations of the default experiment: moto_cosim's own (type
+:data:`ANNOTATION_TYPE`: step and algorithm) and the Open Simulation
+Platform's (type :data:`OSP_ANNOTATION_TYPE`: ``osp:FixedStepAlgorithm
+baseStepSize``), which libcosim reads. Every component's parameter values are
+one inline ``ssv:ParameterSet`` named :data:`PARAMETER_SET`, so that a tool
+that applies one named set (ecos: ``--parameterSet default``) applies all of
+them, and a tool that applies each component's first set (libcosim) too.
 """
 
 from __future__ import annotations
@@ -63,7 +68,7 @@ from moto_cosim.system import (  # noqa: F401 - re-exported: the data model of t
 )
 
 __all__ = _system.__all__ + ["read_system", "write_system", "NAMESPACES", "ANNOTATION_TYPE",
-                            "FMU_TYPE"]
+                            "OSP_ANNOTATION_TYPE", "PARAMETER_SET", "FMU_TYPE"]
 
 #: The SSP 1.0 namespaces.
 NAMESPACES = {
@@ -75,6 +80,15 @@ NAMESPACES = {
 #: Type of the DefaultExperiment annotation holding the macro step.
 ANNOTATION_TYPE = "org.moto-cosim.experiment"
 _ANNOTATION_NS = "urn:moto-cosim:experiment:1"
+
+#: Type of the Open Simulation Platform's DefaultExperiment annotation
+#: (``osp:Algorithm/osp:FixedStepAlgorithm baseStepSize``, read by libcosim).
+OSP_ANNOTATION_TYPE = "com.opensimulationplatform"
+_OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+
+#: Name of the one parameter set that :func:`write_system` writes: every
+#: component's inline ``ssv:ParameterSet`` has it.
+PARAMETER_SET = "default"
 
 #: MIME type of an FMU component (the SSP default).
 FMU_TYPE = "application/x-fmu-sharedlibrary"
@@ -461,7 +475,7 @@ def read_system(path, validate=True) -> System:
                                              conn.end_element, conn.end_connector))
 
     de = root.find("ssd:DefaultExperiment", ns)
-    start, stop, step, algorithm = 0.0, None, None, None
+    start, stop, step, algorithm, osp_step = 0.0, None, None, None, None
     if de is not None:
         start = float(de.get("startTime", 0.0))
         stop = de.get("stopTime")
@@ -471,6 +485,12 @@ def read_system(path, validate=True) -> System:
                 if exp is not None:
                     step = exp.get("stepSize")
                     algorithm = exp.get("algorithm")
+            elif ann.get("type") == OSP_ANNOTATION_TYPE:
+                fixed = ann.find("{%s}Algorithm/{%s}FixedStepAlgorithm" % (_OSP_NS, _OSP_NS))
+                if fixed is not None:
+                    osp_step = fixed.get("baseStepSize")
+    if step is None:  # a file of another tool: libcosim's macro step
+        step = osp_step
     try:
         system.experiment = Experiment(start, stop, step, algorithm)
     except SystemDefinitionError as exc:
@@ -596,7 +616,7 @@ def write_system(system, path, experiment=None) -> Path:
                 continue
             comp.connectors.append(SspConnector(name=var.name, kind=var.causality, type_=type_))
         if rc.parameters:
-            ssv_elem = SSVElem(name="%s.parameters" % name)
+            ssv_elem = SSVElem(name=PARAMETER_SET)
             for var, value in rc.parameters:
                 ptype = _SSC_TYPE[var.type]
                 attrs = {"value": _format_value(var, value)}
@@ -621,7 +641,8 @@ def write_system(system, path, experiment=None) -> Path:
     from moto_cosim import __version__
 
     root = etree.Element(QName(ns["ssd"], "SystemStructureDescription"),
-                         nsmap={"ssd": ns["ssd"], "ssc": ns["ssc"], "ssv": ns["ssv"]},
+                         nsmap={"ssd": ns["ssd"], "ssc": ns["ssc"], "ssv": ns["ssv"],
+                                "osp": _OSP_NS},
                          version="1.0", name=system.name,
                          generationTool="moto_cosim %s" % __version__)
     root.append(ssp_system.as_element())
@@ -654,7 +675,16 @@ def write_system(system, path, experiment=None) -> Path:
                                              nsmap={"mc": _ANNOTATION_NS}, **attrs))
         annotations = ssc.Annotations(namespace="ssd")
         annotations.add_annotation(annotation)
-        de_el.append(annotations.element())
+        annotations_el = annotations.element()
+        if experiment.step is not None:  # the same step for libcosim (the prefix must be osp)
+            osp = etree.SubElement(annotations_el, QName(ns["ssc"], "Annotation"),
+                                   type=OSP_ANNOTATION_TYPE)
+            # (xmlns:osp on the root: libcosim takes an attribute of osp:Algorithm
+            # for an algorithm)
+            algorithm_el = etree.SubElement(osp, QName(_OSP_NS, "Algorithm"))
+            etree.SubElement(algorithm_el, QName(_OSP_NS, "FixedStepAlgorithm"),
+                             baseStepSize=repr(float(experiment.step)))
+        de_el.append(annotations_el)
 
     xsd = _schema("ssd")
     if not xsd.validate(root):  # an error here is a bug of this module

@@ -1,0 +1,495 @@
+"""Portable systems: self-contained ``.ssp`` packages, and running any SSP system.
+
+:func:`export_scenario` writes a thesis scenario as an SSP 1.0 archive that
+other SSP tools open as it is: ``SystemStructure.ssd`` at its root, every FMU
+inside it under ``resources/`` (relative sources), the default experiment's
+start and stop time, the macro step for moto_cosim and for libcosim
+(``osp:FixedStepAlgorithm baseStepSize``), and all parameter values in one
+parameter set named :data:`moto_cosim.ssp.PARAMETER_SET` (``default``), so
+that libcosim (each component's first set) and ecos (``--parameterSet
+default``) apply every one of them.
+
+:func:`plan_simulation`, :func:`run_simulation` and :func:`write_simulation`
+co-simulate any SSP 1.0 system of FMI co-simulation FMUs -- an ``.ssp``, an
+``.ssd`` or a folder holding ``SystemStructure.ssd``, ours or not -- with the
+master (:func:`moto_cosim.master.simulate`): everything the user asked for is
+checked against the system and its FMUs before the first FMU is
+instantiated; the result folder (``result.csv``, ``summary.json`` and, with
+``plot``, ``figure.png``) is written as a whole, also for a run that failed
+or was interrupted (every row up to the end is kept).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Dict, Iterable, List, Optional, Sequence
+
+from moto_cosim.errors import ScenarioError, SystemDefinitionError, UsageError
+
+__all__ = [
+    "ALGORITHMS",
+    "SimulationPlan",
+    "SimulationRun",
+    "export_scenario",
+    "plan_simulation",
+    "run_simulation",
+    "write_simulation",
+]
+
+#: Coupling schemes of ``moto-cosim simulate`` (``adaptive``: the sampled
+#: scheme with an error-controlled macro step).
+ALGORITHMS = ("sampled", "jacobi", "gauss-seidel", "adaptive")
+
+#: Files of a simulation folder.
+_FILES = {"csv": "result.csv", "summary": "summary.json", "figure": "figure.png"}
+
+
+def export_scenario(name: str, out=None, step: Optional[float] = None,
+                    stop: Optional[float] = None, algorithm: str = "sampled",
+                    overrides=None, fmi: int = 2) -> Path:
+    """Write a scenario as a self-contained SSP 1.0 archive.
+
+    Parameters
+    ----------
+    name : str
+        Scenario name (``moto-cosim list``).
+    out : str or Path or None
+        The ``.ssp`` file to write (default ``NAME.ssp`` in the working
+        folder).
+    step, stop : float or None
+        Macro step and stop time, s (default: the scenario's), written as the
+        default experiment.
+    algorithm : str
+        Coupling scheme written for moto_cosim (``sampled``, ``jacobi`` or
+        ``gauss-seidel``); libcosim and ecos always run their own Jacobi
+        scheme.
+    overrides : dict or iterable of str or None
+        ``COMPONENT.PARAM=VALUE`` overrides, as for ``moto-cosim run``.
+    fmi : {2, 3}
+        Package the FMI 2.0 FMUs or their FMI 3.0 versions.
+
+    Returns
+    -------
+    Path
+        The archive written (atomically).
+
+    Raises
+    ------
+    ScenarioError
+        For an unknown scenario, a bad override or grid, before any file is
+        written.
+    """
+    from moto_cosim import runs, scenarios, ssp
+
+    plan = runs.plan_run(name, step=step, stop=stop, algorithm=algorithm,
+                         overrides=overrides, fmi=fmi, references=())
+    out = Path(out) if out is not None else Path("%s.ssp" % plan.scenario.name)
+    if out.suffix.lower() != ".ssp":
+        raise ScenarioError("--out %s: the file name must end in .ssp" % out)
+    system = scenarios.to_system(plan.scenario, plan.overrides, stop=plan.stop, step=plan.step,
+                                 algorithm=plan.algorithm, files=plan.files,
+                                 parameters=plan.parameters)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return ssp.write_system(system, out)
+
+
+# ---------------------------------------------------------------------------
+# simulating any SSP system
+
+
+@dataclass(frozen=True)
+class SimulationPlan:
+    """A checked simulation of an SSP system: nothing is checked again when it runs.
+
+    Attributes
+    ----------
+    path : Path
+        The ``.ssp``, ``.ssd`` or folder given.
+    system : moto_cosim.system.System
+        The system read from it, with the overrides applied.
+    start, stop, step : float
+        Start time, stop time and macro step, s (``stop - start`` a whole
+        number ``n`` of steps).
+    n : int
+    algorithm : str
+        One of :data:`ALGORITHMS`.
+    overrides : dict
+        {'component.parameter': value} applied (converted to the FMU
+        variables' types).
+    plot : tuple of str
+        'component.variable' names to draw.
+    """
+
+    path: Path
+    system: object
+    start: float
+    stop: float
+    step: float
+    n: int
+    algorithm: str
+    overrides: dict
+    plot: tuple = ()
+
+
+@dataclass
+class SimulationRun:
+    """What :func:`run_simulation` produced.
+
+    Attributes
+    ----------
+    plan : SimulationPlan
+    result : moto_cosim.result.Result
+        The master's result: one row at t0 and one per communication point
+        up to the stop time or the end of the run.
+    wall_time : float
+        Seconds the co-simulation took.
+    """
+
+    plan: SimulationPlan
+    result: object
+    wall_time: float
+    summary: dict = field(default_factory=dict)
+
+
+def _parse_set(items, system) -> Dict[str, object]:
+    """``COMPONENT.PARAM=VALUE`` strings -> {'component.param': value} checked on the FMUs."""
+    from moto_cosim.overrides import parse_value
+    from moto_cosim.system import model_description, _FMI3_TYPES
+
+    out = {}
+    for item in items:
+        text = str(item)
+        target, sep, value = text.partition("=")
+        comp, dot, param = target.strip().partition(".")
+        if not sep or not dot or not comp or not param:
+            raise UsageError("--set %r: expected COMPONENT.PARAM=VALUE, e.g. controller.K1=-10"
+                             % text)
+        if comp not in system.components:
+            raise UsageError("--set %r: no component %r in the system (components: %s)"
+                             % (text, comp, ", ".join(system.components)))
+        md = model_description(system.components[comp].source)
+        variables = {v.name: v for v in md.modelVariables}
+        var = variables.get(param)
+        settable = sorted(v.name for v in md.modelVariables if v.causality == "parameter"
+                          and v.variability in ("fixed", "tunable"))
+        if var is None or var.name not in settable:
+            what = "no parameter" if var is None else "%s variable %r, not a parameter:" % (
+                var.causality, param)
+            raise UsageError("--set %r: component %r has %s %s (parameters: %s)"
+                             % (text, comp, what, "" if var is not None else repr(param),
+                                ", ".join(settable) or "none"))
+        kind = _FMI3_TYPES.get(var.type, var.type)
+        if kind not in ("Real", "Integer", "Boolean", "String"):
+            raise UsageError("--set %r: parameter %r is of type %s, which --set cannot set"
+                             % (text, param, var.type))
+        try:
+            out["%s.%s" % (comp, param)] = parse_value(kind, value, text)
+        except ScenarioError as exc:
+            raise UsageError(str(exc)) from None
+    return out
+
+
+def _time_argument(name, value) -> float:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise UsageError("%s must be a finite number of seconds, got %r" % (name, value))
+    return float(value)
+
+
+def plan_simulation(path, stop: Optional[float] = None, step: Optional[float] = None,
+                    algorithm: Optional[str] = None, overrides: Iterable[str] = (),
+                    plot: Sequence[str] = ()) -> SimulationPlan:
+    """Read and check a simulation of an SSP system, before anything runs.
+
+    Parameters
+    ----------
+    path : str or Path
+        An ``.ssp`` archive, an ``.ssd`` file or a folder holding
+        ``SystemStructure.ssd``.
+    stop, step : float or None
+        Stop time and macro step, s (default: the file's default experiment;
+        moto_cosim's step annotation, else libcosim's ``baseStepSize``).
+    algorithm : str or None
+        One of :data:`ALGORITHMS` (default: the file's, else ``sampled``).
+    overrides : iterable of str
+        ``COMPONENT.PARAM=VALUE``: parameter values on top of the file's,
+        parsed by the FMU variable's type.
+    plot : sequence of str
+        'component.variable' names to draw in ``figure.png``.
+
+    Returns
+    -------
+    SimulationPlan
+
+    Raises
+    ------
+    UsageError
+        (a ValueError) naming what is wrong: a missing or unreadable file,
+        a system that cannot run (a missing FMU, an unknown connector,
+        ...), an unknown component, parameter or variable, a bad value, no
+        stop time or step in the file or the arguments, a stop time that is
+        not a whole number of steps, or an unknown algorithm.
+    """
+    from moto_cosim import ssp
+
+    path = Path(path)
+    if algorithm is not None and algorithm not in ALGORITHMS:
+        raise UsageError("unknown algorithm %r: use %s" % (algorithm, ", ".join(ALGORITHMS)))
+    stop, step = _time_argument("--stop", stop), _time_argument("--step", step)
+    if not path.exists():
+        raise UsageError("%s does not exist (give an .ssp, an .ssd or a folder holding "
+                         "SystemStructure.ssd)" % path)
+    if path.is_dir() and not (path / "SystemStructure.ssd").is_file():
+        raise UsageError("%s: the folder holds no SystemStructure.ssd" % path)
+    if path.suffix.lower() == ".ssp" and path.is_file():
+        import zipfile
+
+        if not zipfile.is_zipfile(path):
+            raise UsageError("%s: not an SSP archive (an .ssp file is a zip archive)" % path)
+    if not os.access(path, os.R_OK):
+        raise UsageError("%s: permission denied" % path)
+    try:
+        system = ssp.read_system(path)
+    except SystemDefinitionError as exc:
+        raise UsageError(_problems(exc)) from None
+    except OSError as exc:
+        raise UsageError("%s: cannot read it: %s" % (path, exc.strerror or exc)) from None
+    values = _parse_set(overrides, system)
+    system = system.copy()
+    for key, value in values.items():
+        system.set_parameter(key, value)
+    exp = system.experiment
+    start = float(exp.start_time)
+    if stop is None:
+        stop = exp.stop_time
+        if stop is None:
+            raise UsageError("%s has no stop time (no DefaultExperiment stopTime): give --stop"
+                             % path)
+    if step is None:
+        step = exp.step
+        if step is None:
+            raise UsageError("%s has no macro step (neither moto_cosim's nor libcosim's "
+                             "annotation of the DefaultExperiment): give --step" % path)
+    if not step > 0:
+        raise UsageError("--step must be > 0, got %r" % step)
+    if not stop > start:
+        raise UsageError("stop time %r s must be after the start time %r s" % (stop, start))
+    n = int(round((stop - start) / step))
+    if n < 1 or abs(start + n * step - stop) > 1e-9 * max(1.0, abs(stop)):
+        raise UsageError("stop time %r s is not a whole number of steps of %r s after the "
+                         "start time %r s" % (stop, step, start))
+    algorithm = algorithm or exp.algorithm or "sampled"
+    if algorithm not in ALGORITHMS:
+        raise UsageError("%s: the file's algorithm %r is not one of %s: give --algorithm"
+                         % (path, algorithm, ", ".join(ALGORITHMS)))
+    plot = tuple(plot or ())
+    if plot:
+        recordable = _recordable(system)
+        for name in plot:
+            if name not in recordable:
+                comp = name.partition(".")[0]
+                if comp not in system.components:
+                    raise UsageError("--plot %s: no component %r in the system (components: %s)"
+                                     % (name, comp, ", ".join(system.components)))
+                raise UsageError("--plot %s: component %r has no output %r (outputs: %s)"
+                                 % (name, comp, name.partition(".")[2], ", ".join(
+                                     k.partition(".")[2] for k in recordable
+                                     if k.startswith(comp + "."))))
+    from moto_cosim import master
+
+    try:  # rows x columns x 8 bytes, refused before anything is instantiated
+        master.check_memory(n + 1, 1 + len(_recordable(system)),
+                            what="%s with step %r s and stop %r s" % (path, step, stop))
+    except master.MemoryBudgetError as exc:
+        raise UsageError("%s; use a larger --step or a shorter --stop" % exc) from None
+    return SimulationPlan(path, system, start, float(stop), float(step), n, algorithm,
+                          values, plot)
+
+
+def _problems(exc) -> str:
+    """Every problem of a SystemDefinitionError on one line."""
+    where = "%s: " % exc.source if getattr(exc, "source", None) else ""
+    problems = getattr(exc, "problems", None) or [str(exc)]
+    return where + "; ".join(" ".join(str(p).split()) for p in problems)
+
+
+def _recordable(system) -> List[str]:
+    """The 'component.variable' names the master records by default (every output)."""
+    resolved = system.resolve()
+    return ["%s.%s" % (name, v.name) for name, rc in resolved.components.items()
+            for v in rc.outputs]
+
+
+def run_simulation(plan: SimulationPlan, progress=False) -> SimulationRun:
+    """Co-simulate a :class:`SimulationPlan` with the master.
+
+    The run records every output of every component. It ends as the master
+    says (``Result.status``: completed, fell, diverged, discarded, error or
+    interrupted) and keeps every row up to its end; Ctrl-C stops it at the
+    next communication point (status ``interrupted``).
+    """
+    from moto_cosim import master
+
+    adaptive = plan.algorithm == "adaptive"
+    t = time.perf_counter()
+    try:
+        result = master.simulate(plan.system, stop_time=plan.stop, step=plan.step,
+                                 start_time=plan.start,
+                                 algorithm="sampled" if adaptive else plan.algorithm,
+                                 adaptive=adaptive, on_error="return", progress=progress)
+    except (SystemDefinitionError, ValueError) as exc:  # refused before any FMU ran
+        raise UsageError(_problems(exc) if isinstance(exc, SystemDefinitionError)
+                         else str(exc)) from None
+    run = SimulationRun(plan, result, time.perf_counter() - t)
+    run.summary = _summary(run)
+    return run
+
+
+def _summary(run) -> dict:
+    plan, result = run.plan, run.result
+    rows = len(result.data)
+    return {
+        "system": plan.system.name,
+        "source": str(plan.path),
+        "status": result.status,
+        "message": result.message,
+        "start_time": plan.start,
+        "stop_time": plan.stop,
+        "stop_time_reached": float(result.data["time"][-1]) if rows else None,
+        "step": plan.step,
+        "algorithm": plan.algorithm,
+        "rows": rows,
+        "wall_time": round(run.wall_time, 6),
+        "overrides": {k: v for k, v in sorted(plan.overrides.items())},
+        "parameters": {k: v for k, v in plan.system.parameters.items()
+                       if isinstance(v, (int, float, str, bool))},
+        "columns": {name: col.unit for name, col in result.columns.items()},
+        "units": {"start_time": "s", "stop_time": "s", "stop_time_reached": "s", "step": "s",
+                  "wall_time": "s"},
+    }
+
+
+def write_simulation(run: SimulationRun, out_dir) -> Dict[str, Path]:
+    """Write ``result.csv``, ``summary.json`` (and ``figure.png``) as one set.
+
+    ``result.csv``: ``time`` then one ``component.variable`` column per
+    recorded variable, 17 significant digits (the units are in
+    ``summary.json`` under ``columns``, and in ``result.csv.json``).
+    The folder is written whole or not at all
+    (:func:`moto_cosim.files.atomic_folder`); earlier files of a simulation
+    in it are replaced, other files are kept.
+
+    Returns
+    -------
+    dict
+        {"csv", "summary"[, "figure"]: Path}.
+    """
+    from moto_cosim.files import atomic_folder
+    from moto_cosim.result import write_csv
+
+    out = Path(out_dir)
+    names = {"csv": _FILES["csv"], "summary": _FILES["summary"]}
+    if run.plan.plot:
+        names["figure"] = _FILES["figure"]
+    owned = set(_FILES.values()) | {_FILES["csv"] + ".json"}
+    with atomic_folder(out, owned=owned.__contains__) as tmp:
+        write_csv(run.result, tmp / names["csv"])
+        if run.plan.plot:
+            _plot(run, tmp / names["figure"])
+        summary = dict(run.summary, files=dict(names, sidecar=_FILES["csv"] + ".json"))
+        with open(tmp / names["summary"], "w", encoding="utf-8") as fh:
+            json.dump(summary, fh, indent=2)
+            fh.write("\n")
+    run.summary = summary
+    return {k: out / v for k, v in names.items()}
+
+
+def _plot(run, path) -> Path:
+    """One panel per chosen variable against time."""
+    from moto_cosim.plots import _figure
+
+    data, columns = run.result.data, run.result.columns
+    names = run.plan.plot
+    fig = _figure(figsize=(8, 1.0 + 2.0 * len(names)))
+    axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)
+    for ax, name in zip(axes[:, 0], names):
+        ax.plot(data["time"], data[name], lw=1.2)
+        unit = columns[name].unit
+        ax.set_ylabel("%s%s" % (name, " (%s)" % unit if unit else ""), fontsize=8)
+        ax.grid(True, alpha=0.3)
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.suptitle("%s: %s, h = %g s, %s (%s)" % (
+        run.plan.system.name, run.plan.algorithm, run.plan.step, run.result.status,
+        run.plan.path.name), fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return path
+
+
+# ---------------------------------------------------------------------------
+# the commands
+
+
+def cli_export(args) -> int:
+    """``moto-cosim export NAME [--out FILE.ssp]``: a scenario as a portable .ssp."""
+    from moto_cosim.cli import _check_out, _one_line
+    from moto_cosim.errors import BuildError
+
+    out = Path(args.out) if args.out else None
+    if out is not None and out.suffix.lower() != ".ssp":
+        raise UsageError("--out %s: the file name must end in .ssp" % out)
+    _check_out(out.parent if out is not None else Path("."),
+               "--out folder" if out is not None else "working folder")
+    try:
+        path = export_scenario(args.name, out, step=args.step, stop=args.stop,
+                               algorithm=args.algorithm, overrides=args.set, fmi=args.fmi)
+    except ScenarioError as exc:
+        raise UsageError(str(exc)) from None
+    except BuildError as exc:
+        raise UsageError("cannot build the FMUs: %s" % _one_line(exc)) from None
+    print("%s written (SystemStructure.ssd and the FMUs under resources/); run it with "
+          "'moto-cosim simulate %s'" % (path, path))
+    return 0
+
+
+def cli_simulate(args) -> int:
+    """``moto-cosim simulate PATH ...``: co-simulate any SSP system, write the folder."""
+    import sys
+
+    from moto_cosim.cli import _check_out, _os_error
+
+    plan = plan_simulation(args.path, stop=args.stop, step=args.step,
+                           algorithm=args.algorithm, overrides=args.set, plot=args.plot or ())
+    stem = plan.path.name if plan.path.is_dir() else plan.path.stem
+    out = Path(args.out) if args.out else Path("results") / "simulations" / stem
+    _check_out(out, "--out" if args.out else "result folder")  # before the first step
+    run = run_simulation(plan, progress=True)
+    try:
+        paths = write_simulation(run, out)
+    except OSError as exc:
+        raise UsageError("cannot write the results to %s/: %s (the previous files are kept)"
+                         % (out, _os_error(exc))) from None
+    s = run.summary
+    report = sys.stderr if args.json else sys.stdout
+    if s["status"] not in ("completed", "interrupted"):
+        print("moto-cosim simulate: warning: the run ended %s: %s" % (s["status"], s["message"]),
+              file=sys.stderr)
+    print("%s: %s at t = %s s (%d rows, %s, h = %g s), wall time %.2f s"
+          % (plan.system.name, s["status"], s["stop_time_reached"], s["rows"], s["algorithm"],
+             s["step"], s["wall_time"]), file=report)
+    print("results written to %s/ (%s)" % (out, ", ".join(p.name for p in paths.values())),
+          file=report)
+    if args.json:
+        json.dump(s, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    if s["status"] == "interrupted":
+        print("moto-cosim simulate: interrupted at t = %s s; the rows so far are in %s/"
+              % (s["stop_time_reached"], out), file=sys.stderr)
+        return 130
+    return 0
