@@ -88,7 +88,7 @@ def test_run_json_prints_the_summary(fmus, tmp_path, capsys):
     assert sm["fall_time"] == pytest.approx(0.316, abs=0.01)  # thesis fig. 4.10: falls
     assert "results written to %s" % tmp_path in captured.err
     assert sorted(p.name for p in tmp_path.iterdir()) == [
-        "ch4-case4.png", "result.csv", "summary.json", "system.ssd"]
+        "ch4-case4.png", "ch4-case4.ssp", "result.csv", "summary.json", "system.ssd"]
 
 
 def test_report_runs_on_the_committed_results(tmp_path, capsys):

@@ -571,6 +571,20 @@ def _ecos_installation():
     return binaries, libtbb[0].resolve().parent
 
 
+def ecos_command(bin_dir):
+    """(a folder with ecos's `ecos` and `proxyfmu` commands, folder of libtbb.so.12), or a skip.
+
+    The wheel's binaries lack the execute bit: they are copied into
+    ``bin_dir`` with it.
+    """
+    binaries, tbb_dir = _ecos_installation()
+    bin_dir.mkdir()
+    for exe in ("ecos", "proxyfmu"):
+        shutil.copyfile(binaries / exe, bin_dir / exe)
+        (bin_dir / exe).chmod(0o755)
+    return bin_dir, tbb_dir
+
+
 @pytest.fixture(scope="module")
 def ecos_case(fmus, tmp_path_factory):
     """An SSP folder for ecos, the System and the master's jacobi reference.
@@ -638,15 +652,10 @@ def test_ecos_command_gives_the_master_jacobi_trajectories(ecos_case, tmp_path):
     """
     import csv
 
-    binaries, tbb_dir = _ecos_installation()
     folder, _, ours = ecos_case
     _, h, stop = ECOS_CASE
     n = int(round(stop / h))
-    bin_dir = tmp_path / "bin"  # the wheel's binaries lack the execute bit
-    bin_dir.mkdir()
-    for exe in ("ecos", "proxyfmu"):
-        shutil.copyfile(binaries / exe, bin_dir / exe)
-        (bin_dir / exe).chmod(0o755)
+    bin_dir, tbb_dir = ecos_command(tmp_path / "bin")
     run = tmp_path / "run"
     run.mkdir()
     proc = subprocess.run(

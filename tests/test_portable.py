@@ -243,15 +243,12 @@ def test_ecos_command_runs_the_archive_as_run_jacobi(exported, name, tmp_path):
     while t + h <= stopTime with t accumulated (hence + h/2). It prints 6
     decimals: each printed value is the master's value printed the same way.
     """
-    binaries, tbb_dir = _ecos()
+    from test_interop import ecos_command
+
     path, ours, stop = exported[name]
     h = scenarios.get_scenario(name).step
     n = int(round(stop / h))
-    bin_dir = tmp_path / "bin"  # the wheel's binaries lack the execute bit
-    bin_dir.mkdir()
-    for exe in ("ecos", "proxyfmu"):
-        shutil.copyfile(binaries / exe, bin_dir / exe)
-        (bin_dir / exe).chmod(0o755)
+    bin_dir, tbb_dir = ecos_command(tmp_path / "bin")
     proc = subprocess.run(
         [str(bin_dir / "ecos"), "simulate", "--path", str(path), "--stepSize", repr(h),
          "--stopTime", repr(stop + h / 2), "--parameterSet", ssp.PARAMETER_SET],
@@ -272,6 +269,23 @@ def test_ecos_command_runs_the_archive_as_run_jacobi(exported, name, tmp_path):
     _ecos_vs_master(ecos, ours, 5e-7)
     if name == "ch3-state-feedback-set1":
         _applied_gains(ecos, exported, _default_gains_run(exported))
+
+
+def test_ecos_freezes_a_fallen_plant(fmus, tmp_path):
+    # ch4-case4 falls at t = 0.317 s. The master (and libcosim) end the run there; ecos
+    # ignores the plant's fmi2Discard: it goes on, and the discarded steps leave the
+    # plant's outputs at the last accepted state (what the README says).
+    path = portable.export_scenario("ch4-case4", tmp_path / "falls.ssp", stop=1.0,
+                                    algorithm="jacobi")
+    ours = runs.run_scenario("ch4-case4", stop=1.0, algorithm="jacobi", references=())
+    assert ours.result.status == "fell"
+    data, m = ours.result.data, len(ours.result.data)
+    ecos = _ecospy(path, 0.001, 1000, tmp_path)
+    assert len(ecos["time"]) == 1001  # ecos ran to the stop time
+    for k in STATES:
+        np.testing.assert_allclose(ecos[k][:m], data[k], rtol=0, atol=SAME, err_msg=k)
+        assert np.all(ecos[k][m:] == data[k][-1]), k  # frozen at the fall
+    assert abs(data["plant.alpha"][-1]) > 1.5
 
 
 # ------------------------------------------------------------------ simulate

@@ -497,7 +497,7 @@ def test_result_files_are_replaced_atomically(short_runs, tmp_path, monkeypatch)
     with pytest.raises(OSError, match="No space left"):
         runs.write_run(second, out)
     # written into a temporary folder next to the target: the failure leaves the old set
-    assert written == [["result.csv", "system.ssd"]]
+    assert written == [sorted(["result.csv", "system.ssd", ONE + ".ssp"])]
     assert file_contents(out) == before
     assert our_temp_folders(out) == []
     monkeypatch.setattr(runs, "write_figure", real_write_figure)
@@ -836,7 +836,7 @@ def test_result_folder_keeps_foreign_files_and_drops_the_old_set(short_runs, tmp
     runs.write_run(second, out)
     names = sorted(p.name for p in out.iterdir())
     assert names == sorted(["notes.txt", "result.csv", "system.ssd", "summary.json",
-                            ONE + ".png"])
+                            ONE + ".png", ONE + ".ssp"])
     assert (out / "notes.txt").read_text() == "mine"
     assert len((out / "result.csv").read_text().splitlines()) == len(second.result) + 1
 
@@ -943,7 +943,7 @@ def test_result_folder_that_is_a_link_or_the_working_directory_stays_what_it_is(
     runs.write_run(second, ".")
     assert os.stat(".").st_ino == inode == cwd.stat().st_ino  # filled in place, not swapped
     assert sorted(os.listdir(".")) == sorted(["result.csv", "system.ssd", "summary.json",
-                                              ONE + ".png"])
+                                              ONE + ".png", ONE + ".ssp"])
 
 
 def test_run_all_refuses_a_scenario_folder_that_is_a_file_before_the_first_step(

@@ -313,7 +313,7 @@ def smoke_runs(fmus, tmp_path_factory):
 @pytest.mark.parametrize("name", list(SCENARIOS))
 def test_every_scenario_runs_and_writes_its_files(smoke_runs, name):
     folder = smoke_runs / name
-    for f in ("result.csv", "system.ssd", "%s.png" % name, "summary.json"):
+    for f in ("result.csv", "system.ssd", "%s.ssp" % name, "%s.png" % name, "summary.json"):
         assert (folder / f).stat().st_size > 0, f
     sm = json.loads((folder / "summary.json").read_text())
     for key in ("outcome", "fall_time", "settling_time", "peak_abs_u", "final_state",
