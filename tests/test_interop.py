@@ -546,8 +546,9 @@ def test_python_host_with_pythonmalloc_debug(fmus, tmp_path):
 
 # ---------------------------------------------------------------------- ecos
 ECOS_CASE = ("ch3-state-feedback-set2-nonlinear", 0.01, 2.0)  # plant + StateFeedbackController
-#: The one parameter set (ecos applies one, by name): every component's values.
-ECOS_PARAMETER_SET = "moto"
+#: The one parameter set (ecos applies one, by name) that ssp.write_system writes:
+#: every component's values.
+ECOS_PARAMETER_SET = ssp.PARAMETER_SET
 
 
 def _ecos_installation():
@@ -604,12 +605,8 @@ def ecos_case(fmus, tmp_path_factory):
         shutil.copyfile(fmus[cls], files[comp])
     system = scenarios.to_system(name, files=files, stop=stop, step=h, algorithm="jacobi")
     ssd = ssp.write_system(system, root / "SystemStructure.ssd")
-    tree = etree.parse(str(ssd))
-    sets = tree.findall(".//{%s}ParameterSet" % ssp.NAMESPACES["ssv"])
-    assert len(sets) == 2
-    for s in sets:
-        s.set("name", ECOS_PARAMETER_SET)
-    tree.write(str(ssd), xml_declaration=True, encoding="UTF-8")
+    sets = etree.parse(str(ssd)).findall(".//{%s}ParameterSet" % ssp.NAMESPACES["ssv"])
+    assert [s.get("name") for s in sets] == [ECOS_PARAMETER_SET] * 2
     ours = master.simulate(system, stop_time=stop, step=h, algorithm="jacobi",
                            outputs=OUTPUTS)
     assert ours.status == "completed", ours.message

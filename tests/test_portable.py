@@ -502,3 +502,31 @@ def test_plan_simulation_is_importable_api(user_loop):
     assert plan.system.components["pd"].parameters["kd"] == 2.0
     with pytest.raises(UsageError, match="no component 'x'"):
         portable.plan_simulation(user_loop, overrides=["x.y=1"])
+
+
+@pytest.mark.parametrize("sigint", ["default", "ignored"])
+def test_sigterm_during_simulate_keeps_the_rows_and_exits_143(fmus, tmp_path, sigint):
+    import glob
+    import os
+    import time
+
+    from test_reliability import start_cli, wait_for_extraction
+
+    path = portable.export_scenario("ch3-state-feedback-set2", tmp_path / "long.ssp",
+                                    step=0.0001, stop=20.0)
+    tmpdir = tmp_path / "tmp"
+    tmpdir.mkdir()
+    out = tmp_path / "out"
+    proc = start_cli(["simulate", str(path), "--out", str(out)], tmpdir, sigint)
+    wait_for_extraction(proc, tmpdir, 2)  # plant and controller: the run has begun
+    time.sleep(0.5)
+    proc.send_signal(__import__("signal").SIGTERM)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 143, stderr
+    assert "Traceback" not in stderr and "interrupted" in stderr
+    summary = json.loads((out / "summary.json").read_text())
+    header, table = _read_csv(out / "result.csv")
+    assert summary["status"] == "interrupted" and 0 < summary["stop_time_reached"] < 20
+    assert summary["rows"] == len(table) and table[-1, 0] == summary["stop_time_reached"]
+    np.testing.assert_allclose(table[:, 0], np.arange(len(table)) * 1e-4, rtol=0, atol=1e-12)
+    assert glob.glob(os.path.join(tmpdir, "moto_cosim_*")) == []  # no extraction folder left
