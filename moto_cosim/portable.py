@@ -178,11 +178,11 @@ def _parse_set(items, system) -> Dict[str, object]:
         settable = sorted(v.name for v in md.modelVariables if v.causality == "parameter"
                           and v.variability in ("fixed", "tunable"))
         if var is None or var.name not in settable:
-            what = "no parameter" if var is None else "%s variable %r, not a parameter:" % (
-                var.causality, param)
-            raise UsageError("--set %r: component %r has %s %s (parameters: %s)"
-                             % (text, comp, what, "" if var is not None else repr(param),
-                                ", ".join(settable) or "none"))
+            what = ("no parameter %r" % param if var is None else
+                    "%r as a %s %s variable, not a parameter" % (param, var.variability,
+                                                                  var.causality))
+            raise UsageError("--set %r: component %r has %s (parameters: %s)"
+                             % (text, comp, what, ", ".join(settable) or "none"))
         kind = _FMI3_TYPES.get(var.type, var.type)
         if kind not in ("Real", "Integer", "Boolean", "String"):
             raise UsageError("--set %r: parameter %r is of type %s, which --set cannot set"

@@ -428,7 +428,8 @@ def test_simulate_a_user_controller_on_our_plant(user_loop, tmp_path):
 @pytest.mark.parametrize("argv, words", [
     (["--set", "nobody.kp=1"], ["no component 'nobody'", "plant, pd"]),
     (["--set", "pd.kq=1"], ["component 'pd' has no parameter 'kq'", "kp"]),
-    (["--set", "pd.steer_rate=1"], ["output variable 'steer_rate', not a parameter"]),
+    (["--set", "pd.steer_rate=1"], ["has 'steer_rate' as a continuous output variable, "
+                                    "not a parameter (parameters: kc, kd, kp)"]),
     (["--set", "pd.kp=fast"], ["'fast' is not a number"]),
     (["--set", "pd.kp"], ["expected COMPONENT.PARAM=VALUE"]),
     (["--plot", "pd.torque"], ["--plot pd.torque", "no output 'torque'", "steer_rate"]),
