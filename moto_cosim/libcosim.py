@@ -113,6 +113,27 @@ def _ssd_path(path):
     return path
 
 
+def _osp_step(path):
+    """libcosim's own macro step in the system file (``osp:FixedStepAlgorithm``), or None."""
+    import zipfile
+
+    from lxml import etree
+
+    if os.path.isdir(path):
+        path = os.path.join(path, "SystemStructure.ssd")
+    try:
+        if path.endswith(".ssp"):
+            with zipfile.ZipFile(path) as zf:
+                root = etree.fromstring(zf.read("SystemStructure.ssd"))
+        else:
+            root = etree.parse(path).getroot()
+    except (OSError, KeyError, zipfile.BadZipFile, etree.XMLSyntaxError):
+        return None  # libcosim says what is wrong with it
+    osp = "{http://opensimulationplatform.com/SSP/OSPAnnotations}"
+    fixed = root.find(".//%sAlgorithm/%sFixedStepAlgorithm" % (osp, osp))
+    return None if fixed is None else fixed.get("baseStepSize")
+
+
 def _samples(observer, slave, ref, n):
     """Real samples of steps 0..n of one variable from a time-series observer.
 
@@ -154,8 +175,10 @@ def simulate(system_path, stop_time=None, step=None, outputs=None, log_level="wa
         experiment's stop time.
     step : float or None
         Fixed communication step h, s (> 0, a whole number of nanoseconds).
-        None: the experiment's macro step (moto_cosim's annotation, read
-        with :func:`moto_cosim.ssp.read_system`).
+        None: the experiment's macro step; libcosim then reads it itself
+        when the file has libcosim's annotation (``osp:FixedStepAlgorithm
+        baseStepSize``, written by :func:`moto_cosim.ssp.write_system`), and
+        the time it reaches is checked against it.
     outputs : sequence of str or None
         Variables to record, as ``"component.variable"`` (Real variables).
         None records every Real output of every component.
@@ -178,6 +201,8 @@ def simulate(system_path, stop_time=None, step=None, outputs=None, log_level="wa
         for an invalid file when its experiment is read.
     """
     path = _ssd_path(system_path)
+    # no step given and the file has libcosim's own: libcosim reads it (checked below)
+    own_step = step is None and _osp_step(path) is not None
     if stop_time is None or step is None:
         from . import ssp
 
@@ -199,7 +224,8 @@ def simulate(system_path, stop_time=None, step=None, outputs=None, log_level="wa
 
     log_output_level(CosimLogLevel[log_level.upper()])
     try:
-        execution = CosimExecution.from_ssp_file(path, step_size=step_ns)
+        execution = (CosimExecution.from_ssp_file(path) if own_step else
+                     CosimExecution.from_ssp_file(path, step_size=step_ns))
     except AssertionError:
         raise LibcosimError(
             "libcosim cannot load %s: %s" % (path, get_last_error_message())
@@ -245,6 +271,12 @@ def simulate(system_path, stop_time=None, step=None, outputs=None, log_level="wa
                 status, message = "error", get_last_error_message()
                 break
             done += 1
+        reached = execution.status().current_time
+        t0_ns = int(round(t0 / NANOSECOND))
+        if reached != t0_ns + done * step_ns:  # libcosim stepped with another step
+            raise LibcosimError(
+                "%s: libcosim reached t = %r s after %d steps, not %r s: its macro step is not "
+                "%r s" % (path, reached * NANOSECOND, done, t0 + done * step, step))
 
         dtype = [("time", "f8")] + [(key, "f8") for key in outputs]
         columns = {}

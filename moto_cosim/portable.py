@@ -32,6 +32,7 @@ from typing import Dict, Iterable, List, Optional, Sequence
 from moto_cosim.errors import ScenarioError, SystemDefinitionError, UsageError
 
 __all__ = [
+    "ADAPTIVE_MIN_STEP_DIVISOR",
     "ALGORITHMS",
     "SimulationPlan",
     "SimulationRun",
@@ -44,6 +45,12 @@ __all__ = [
 #: Coupling schemes of ``moto-cosim simulate`` (``adaptive``: the sampled
 #: scheme with an error-controlled macro step).
 ALGORITHMS = ("sampled", "jacobi", "gauss-seidel", "adaptive")
+
+#: ``adaptive``: the smallest macro step is the step H divided by this. The
+#: first step is H, the tolerances are the master's (rtol 1e-6, atol 1e-8), a
+#: step of H/10 is accepted whatever its error, so a run keeps at most 10 times
+#: the rows of the fixed step H.
+ADAPTIVE_MIN_STEP_DIVISOR = 10
 
 #: Files of a simulation folder.
 _FILES = {"csv": "result.csv", "summary": "summary.json", "figure": "figure.png"}
@@ -81,8 +88,9 @@ def export_scenario(name: str, out=None, step: Optional[float] = None,
     Raises
     ------
     ScenarioError
-        For an unknown scenario, a bad override or grid, before any file is
-        written.
+        For an unknown scenario, a bad override or grid, or a value an FMU
+        refuses when it is initialized (the system is initialized and
+        stepped once first), before any file is written.
     """
     from moto_cosim import runs, scenarios, ssp
 
@@ -94,8 +102,22 @@ def export_scenario(name: str, out=None, step: Optional[float] = None,
     system = scenarios.to_system(plan.scenario, plan.overrides, stop=plan.stop, step=plan.step,
                                  algorithm=plan.algorithm, files=plan.files,
                                  parameters=plan.parameters)
+    _check_initialization(system, plan.step)
     out.parent.mkdir(parents=True, exist_ok=True)
     return ssp.write_system(system, out)
+
+
+def _check_initialization(system, step) -> None:
+    """One macro step of the system: its FMUs accept every parameter value (else ScenarioError)."""
+    from moto_cosim import master
+
+    result = master.simulate(system, stop_time=system.experiment.start_time + step, step=step,
+                             algorithm="jacobi", on_error="return", fmu_logging=True)
+    if len(result.data) == 0:
+        reason = getattr(result.failure, "reason", None) or ""
+        if reason.startswith("FmuParameterError: "):
+            raise ScenarioError(reason[len("FmuParameterError: "):])
+        raise ScenarioError("%s: %s" % (system.name, result.message))
 
 
 # ---------------------------------------------------------------------------
@@ -257,7 +279,7 @@ def plan_simulation(path, stop: Optional[float] = None, step: Optional[float] = 
     try:
         system = ssp.read_system(path)
     except SystemDefinitionError as exc:
-        raise UsageError(_problems(exc)) from None
+        raise UsageError(_in_archive(_problems(exc), path)) from None
     except OSError as exc:
         raise UsageError("%s: cannot read it: %s" % (path, exc.strerror or exc)) from None
     values = _parse_set(overrides, system)
@@ -303,13 +325,32 @@ def plan_simulation(path, stop: Optional[float] = None, step: Optional[float] = 
                                      if k.startswith(comp + "."))))
     from moto_cosim import master
 
+    rows = n * (ADAPTIVE_MIN_STEP_DIVISOR if algorithm == "adaptive" else 1) + 2
     try:  # rows x columns x 8 bytes, refused before anything is instantiated
-        master.check_memory(n + 1, 1 + len(_recordable(system)),
+        master.check_memory(rows, 1 + len(_recordable(system)),
                             what="%s with step %r s and stop %r s" % (path, step, stop))
     except master.MemoryBudgetError as exc:
         raise UsageError("%s; use a larger --step or a shorter --stop" % exc) from None
     return SimulationPlan(path, system, start, float(stop), float(step), n, algorithm,
                           values, plot)
+
+
+def _rows(plan) -> int:
+    """The most rows a run of the plan keeps (t0, and the adaptive step's shortest steps)."""
+    return plan.n * (ADAPTIVE_MIN_STEP_DIVISOR if plan.algorithm == "adaptive" else 1) + 2
+
+
+def _in_archive(text, path) -> str:
+    """Name the members of an .ssp archive as ``ARCHIVE:member``, not by their extraction folder."""
+    if path.is_file() and path.suffix.lower() == ".ssp":
+        from moto_cosim import ssp
+
+        try:
+            folder = str(ssp._unpack_archive(path.resolve()))
+        except SystemDefinitionError:
+            return text
+        text = text.replace(folder + os.sep, "%s:" % path).replace(folder, str(path))
+    return text
 
 
 def _problems(exc) -> str:
@@ -342,10 +383,20 @@ def run_simulation(plan: SimulationPlan, progress=False) -> SimulationRun:
         result = master.simulate(plan.system, stop_time=plan.stop, step=plan.step,
                                  start_time=plan.start,
                                  algorithm="sampled" if adaptive else plan.algorithm,
-                                 adaptive=adaptive, on_error="return", progress=progress)
+                                 adaptive=adaptive, on_error="return", progress=progress,
+                                 **(dict(min_step=plan.step / ADAPTIVE_MIN_STEP_DIVISOR,
+                                         initial_step=plan.step,
+                                         max_rows=_rows(plan)) if adaptive else {}))
     except (SystemDefinitionError, ValueError) as exc:  # refused before any FMU ran
         raise UsageError(_problems(exc) if isinstance(exc, SystemDefinitionError)
                          else str(exc)) from None
+    if len(result.data) == 0:
+        # nothing was computed: an FMU refused its parameters at initialization (a
+        # user error, in the FMU's words) or could not start
+        reason = getattr(result.failure, "reason", None) or ""
+        if reason.startswith("FmuParameterError: "):
+            raise UsageError(reason[len("FmuParameterError: "):])
+        raise UsageError(_in_archive("%s: %s" % (plan.path, result.message), plan.path))
     run = SimulationRun(plan, result, time.perf_counter() - t)
     run.summary = _summary(run)
     return run
@@ -365,6 +416,8 @@ def _summary(run) -> dict:
         "step": plan.step,
         "algorithm": plan.algorithm,
         "rows": rows,
+        "steps": {"accepted": result.accepted_steps, "rejected": result.rejected_steps,
+                  "forced": result.forced_steps},
         "wall_time": round(run.wall_time, 6),
         "overrides": {k: v for k, v in sorted(plan.overrides.items())},
         "parameters": {k: v for k, v in plan.system.parameters.items()
@@ -436,6 +489,28 @@ def _plot(run, path) -> Path:
 # the commands
 
 
+def _folder_name(name) -> str:
+    """A file-system-safe folder name for a system name."""
+    import re
+
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._") or "system"
+
+
+def _check_not_foreign(out) -> None:
+    """Refuse an output folder that holds the results of another command (``run``)."""
+    summary = Path(out) / _FILES["summary"]
+    if not summary.is_file():
+        return
+    try:
+        with open(summary, encoding="utf-8") as fh:
+            previous = json.load(fh)
+    except (OSError, ValueError):
+        previous = None
+    if not (isinstance(previous, dict) and "source" in previous and "rows" in previous):
+        raise UsageError("--out %s holds the results of another command (its summary.json is "
+                         "not one of 'moto-cosim simulate'): choose another folder" % out)
+
+
 def cli_export(args) -> int:
     """``moto-cosim export NAME [--out FILE.ssp]``: a scenario as a portable .ssp."""
     from moto_cosim.cli import _check_out, _one_line
@@ -462,13 +537,14 @@ def cli_simulate(args) -> int:
     """``moto-cosim simulate PATH ...``: co-simulate any SSP system, write the folder."""
     import sys
 
-    from moto_cosim.cli import _check_out, _os_error
+    from moto_cosim.cli import _check_out, _fmt_time, _os_error
 
     plan = plan_simulation(args.path, stop=args.stop, step=args.step,
                            algorithm=args.algorithm, overrides=args.set, plot=args.plot or ())
-    stem = plan.path.name if plan.path.is_dir() else plan.path.stem
-    out = Path(args.out) if args.out else Path("results") / "simulations" / stem
+    out = Path(args.out) if args.out else Path("results") / "simulations" / _folder_name(
+        plan.system.name)
     _check_out(out, "--out" if args.out else "result folder")  # before the first step
+    _check_not_foreign(out)
     run = run_simulation(plan, progress=True)
     try:
         paths = write_simulation(run, out)
@@ -480,16 +556,16 @@ def cli_simulate(args) -> int:
     if s["status"] not in ("completed", "interrupted"):
         print("moto-cosim simulate: warning: the run ended %s: %s" % (s["status"], s["message"]),
               file=sys.stderr)
-    print("%s: %s at t = %s s (%d rows, %s, h = %g s), wall time %.2f s"
-          % (plan.system.name, s["status"], s["stop_time_reached"], s["rows"], s["algorithm"],
-             s["step"], s["wall_time"]), file=report)
+    print("%s: %s at t = %s (%d rows, %s, h = %g s), wall time %.2f s"
+          % (plan.system.name, s["status"], _fmt_time(s["stop_time_reached"]), s["rows"],
+             s["algorithm"], s["step"], s["wall_time"]), file=report)
     print("results written to %s/ (%s)" % (out, ", ".join(p.name for p in paths.values())),
           file=report)
     if args.json:
         json.dump(s, sys.stdout, indent=2)
         sys.stdout.write("\n")
     if s["status"] == "interrupted":
-        print("moto-cosim simulate: interrupted at t = %s s; the rows so far are in %s/"
-              % (s["stop_time_reached"], out), file=sys.stderr)
+        print("moto-cosim simulate: interrupted at t = %s; the rows so far are in %s/"
+              % (_fmt_time(s["stop_time_reached"]), out), file=sys.stderr)
         return 130
     return 0

@@ -94,7 +94,7 @@ def test_the_archive_holds_its_fmus_and_one_parameter_set(exported, name):
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_fmpy_reads_the_archive(exported, name):
+def test_fmpy_reads_the_archive(fmus, exported, name):
     # fmpy's own SSP reader validates the file against the SSP 1.0 schema and reads
     # the components, their sources, the connections and the parameter values
     from fmpy.ssp.ssd import read_ssd
@@ -105,18 +105,32 @@ def test_fmpy_reads_the_archive(exported, name):
     assert [c.name for c in sd.system.elements] == list(system.components)
     with zipfile.ZipFile(path) as zf:
         assert all(c.source in zf.namelist() for c in sd.system.elements)
+    # against the scenario's own definition (not the file read back by us)
+    files = {c: fmus[cls] for c, cls in scenarios.fmu_names(name).items()}
+    defined = scenarios.to_system(name, files=files)
     theirs = sorted((c.startElement, c.startConnector, c.endElement, c.endConnector)
                     for c in sd.system.connections)
     ours = sorted((c.start_component, c.start_connector, c.end_component, c.end_connector)
-                  for c in system.connections)
+                  for c in defined.connections)
     assert theirs == ours and len(ours) >= 5
     for c in sd.system.elements:
         (ps,) = c.parameterBindings[0].parameterValues
         assert ps.name == ssp.PARAMETER_SET
-        values = {p.name: p.value for p in ps.parameters}
-        for key, value in system.components[c.name].parameters.items():
-            if isinstance(value, float):
-                assert float(values[key]) == value, (c.name, key)
+        values = {p.name: (p.type, p.value) for p in ps.parameters}
+        expected = system.components[c.name].parameters
+        assert set(values) == set(expected) and set(defined.components[c.name].parameters) <= \
+            set(expected), c.name
+        for key, value in expected.items():
+            kind, text = values[key]
+            if isinstance(value, bool):
+                assert (kind, text) == ("Boolean", "true" if value else "false"), key
+            elif isinstance(value, int):
+                assert (kind, int(text)) == ("Integer", value), key
+            elif isinstance(value, float):
+                assert (kind, float(text)) == ("Real", value), key
+            else:
+                assert (kind, text) == ("String", value), key
+    assert values  # the last component had parameters
 
 
 # ------------------------------------------------------------------ libcosim
@@ -387,15 +401,16 @@ def user_loop(fmus, tmp_path_factory):
     return ssp.write_system(system, out / "user-loop.ssp")
 
 
-def _user_reference(kp, kd=-8.0, kc=6.0, alpha0=0.2, psi_alpha0=-0.1, h=0.01, n=300):
+def _user_reference(kp, kd=-8.0, kc=6.0, alpha0=0.2, psi_alpha0=-0.1, h=0.01, n=300,
+                    model_name="reduced", x0=None):
     """The loop by hand: u held over each step, the plant's RK4 with its 4 substeps."""
     params = model.Params()
-    x = (0.0, 0.0, alpha0, psi_alpha0)
+    dynamics = {"reduced": model.reduced_dynamics, "linear": model.linear_dynamics}[model_name]
+    x = tuple(x0) if x0 is not None else (0.0, 0.0, alpha0, psi_alpha0)
     rows = [x]
     for k in range(n):
         u = kp * x[2] + kd * x[3] + kc * x[1]
-        x = tuple(model.rk4_step(lambda t, y: model.reduced_dynamics(t, y, u, params),
-                                 k * h, x, h, 4))
+        x = tuple(model.rk4_step(lambda t, y: dynamics(t, y, u, params), k * h, x, h, 4))
         rows.append(x)
     return np.array(rows)
 
@@ -531,3 +546,169 @@ def test_sigterm_during_simulate_keeps_the_rows_and_exits_143(fmus, tmp_path, si
     assert summary["rows"] == len(table) and table[-1, 0] == summary["stop_time_reached"]
     np.testing.assert_allclose(table[:, 0], np.arange(len(table)) * 1e-4, rtol=0, atol=1e-12)
     assert glob.glob(os.path.join(tmpdir, "moto_cosim_*")) == []  # no extraction folder left
+
+
+# ------------------------------------------------------ what the review found
+def test_simulate_json_prints_only_the_summary(exported, tmp_path, capsys):
+    path, ours, _ = exported["ch3-state-feedback-set1"]
+    assert cli.main(["simulate", str(path), "--stop", "0.5", "--json", "--out",
+                     str(tmp_path / "s")]) == 0
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out)  # stdout is the JSON alone
+    assert summary["rows"] == 501 and summary["status"] == "completed"
+    assert summary["steps"] == {"accepted": 500, "rejected": 0, "forced": 0}
+    assert "results written to" in captured.err
+
+
+def test_a_value_the_fmu_refuses_is_bad_input(exported, tmp_path, capsys):
+    path, _, _ = exported["ch3-state-feedback-set1"]
+    out = tmp_path / "never"
+    expected = "parameter 'model' must be one of 'reduced', 'full', 'linear', got 'banana'"
+    assert cli.main(["simulate", str(path), "--set", "plant.model=banana", "--out",
+                     str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and expected in err
+    assert cli.main(["export", "ch4-case1", "--set", "plant.model=banana", "--out",
+                     str(out / "x.ssp")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and expected in err
+    assert not out.exists()
+
+
+def test_errors_in_an_archive_name_the_archive(exported, tmp_path, capsys):
+    path, _, _ = exported["ch3-state-feedback-set1"]
+    with zipfile.ZipFile(path) as zf:
+        members = {m: zf.read(m) for m in zf.namelist()}
+    cases = {
+        "no-ssd.ssp": ({m: d for m, d in members.items() if m != "SystemStructure.ssd"},
+                       "has no SystemStructure.ssd"),
+        "bad-xml.ssp": (dict(members, **{"SystemStructure.ssd": b"<ssd:System"}),
+                        "bad-xml.ssp:SystemStructure.ssd: cannot parse XML"),
+        "no-fmu.ssp": ({m: d for m, d in members.items() if "StateFeedback" not in m},
+                       "no-fmu.ssp:resources/StateFeedbackController.fmu does not exist"),
+    }
+    for name, (content, words) in cases.items():
+        archive = tmp_path / name
+        with zipfile.ZipFile(archive, "w") as zf:
+            for member, data in content.items():
+                zf.writestr(member, data)
+        assert cli.main(["simulate", str(archive), "--out", str(tmp_path / "never")]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and words in err, err
+        assert "moto_cosim_ssp_" not in err, err  # not the extraction folder
+    assert not (tmp_path / "never").exists()
+
+
+def test_the_readme_recipe_swaps_in_a_users_controller(exported, user_loop, tmp_path):
+    """README "Put your own FMU in the loop": unpack, add the FMU, edit the SSD."""
+    from lxml import etree
+
+    path, _, _ = exported["ch3-state-feedback-set1"]
+    folder = _unpacked(path, tmp_path / "swap")
+    with zipfile.ZipFile(user_loop) as zf:
+        (folder / "resources" / "RollPD.fmu").write_bytes(zf.read("resources/RollPD.fmu"))
+    ssd = folder / "SystemStructure.ssd"
+    tree = etree.parse(str(ssd))
+    ns = dict(ssp.NAMESPACES)
+    comp = tree.find(".//ssd:Component[@name='controller']", ns)
+    comp.set("source", "resources/RollPD.fmu")  # 1. the component's source
+    connectors = comp.find("ssd:Connectors", ns)  # 2. its connectors
+    for c in list(connectors):
+        connectors.remove(c)
+    for name, kind in (("roll", "input"), ("roll_rate", "input"), ("curvature", "input"),
+                       ("steer_rate", "output")):
+        c = etree.SubElement(connectors, "{%s}Connector" % ns["ssd"], name=name, kind=kind)
+        etree.SubElement(c, "{%s}Real" % ns["ssc"])
+    comp.remove(comp.find("ssd:ParameterBindings", ns))  # 3. its parameters (the FMU's own)
+    rename = {"alpha": "roll", "psi_alpha": "roll_rate", "psi_beta": "curvature",
+              "u": "steer_rate"}
+    connections = tree.find(".//ssd:Connections", ns)  # 4. the connections
+    for c in list(connections):
+        if c.get("endElement") == "controller":
+            if c.get("endConnector") == "beta":
+                connections.remove(c)  # the user's law has no yaw input
+            else:
+                c.set("endConnector", rename[c.get("endConnector")])
+        if c.get("startElement") == "controller":
+            c.set("startConnector", rename[c.get("startConnector")])
+    tree.write(str(ssd), xml_declaration=True, encoding="UTF-8")
+    plan = portable.plan_simulation(folder, stop=1.0, algorithm="sampled")  # step 1 ms
+    res = portable.run_simulation(plan).result
+    x0 = plan.system.components["plant"].parameters
+    assert plan.system.components["controller"].parameters == {}
+    ref = _user_reference(kp=-30.0, alpha0=x0["alpha0"], psi_alpha0=x0["psi_alpha0"],
+                          h=0.001, n=1000, model_name=x0["model"],
+                          x0=[x0[s + "0"] for s in model.STATE_NAMES])
+    for i, s in enumerate(model.STATE_NAMES):
+        np.testing.assert_allclose(res.data["plant." + s], ref[:, i], rtol=0, atol=1e-12,
+                                   err_msg=s)
+    from moto_cosim import libcosim  # and libcosim opens the edited folder too
+
+    lc = libcosim.simulate(folder, stop_time=1.0, outputs=STATES)
+    plan_j = portable.plan_simulation(folder, stop=1.0, algorithm="jacobi")
+    ours = portable.run_simulation(plan_j).result
+    for k in STATES:
+        assert float(np.max(np.abs(lc.data[k] - ours.data[k]))) <= SAME, k
+
+
+def test_ctrl_c_during_simulate_keeps_the_rows_and_exits_130(exported, tmp_path, capsys,
+                                                              monkeypatch):
+    import os
+    import signal
+
+    propagate = master._Run.propagate
+    sent = []
+
+    def propagate_and_press_ctrl_c(self, t, *args, **kwargs):
+        if t >= 0.5 - 1e-9 and not sent:  # the user presses Ctrl-C at t = 0.5 s
+            sent.append(t)
+            os.kill(os.getpid(), signal.SIGINT)
+        return propagate(self, t, *args, **kwargs)
+
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        monkeypatch.setattr(master._Run, "propagate", propagate_and_press_ctrl_c)
+        path, ours, _ = exported["ch3-state-feedback-set1"]
+        out = tmp_path / "out"
+        assert cli.main(["simulate", str(path), "--out", str(out), "--algorithm",
+                         "sampled"]) == 130
+    finally:
+        signal.signal(signal.SIGINT, old)
+    assert "interrupted at t = 0.50" in capsys.readouterr().err
+    summary = json.loads((out / "summary.json").read_text())
+    header, table = _read_csv(out / "result.csv")
+    assert summary["status"] == "interrupted" and summary["rows"] == len(table) < len(ours)
+    assert summary["stop_time_reached"] == table[-1, 0]
+    assert 0.5 - 1e-12 <= table[-1, 0] <= 0.501 + 1e-12
+    np.testing.assert_allclose(table[:, 0], np.arange(len(table)) * 1e-3, rtol=0, atol=1e-12)
+
+
+def test_simulate_adaptive_and_the_default_folder(exported, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    path, ours, _ = exported["ch3-state-feedback-set1"]
+    assert cli.main(["simulate", str(path), "--algorithm", "adaptive", "--stop", "1"]) == 0
+    out = tmp_path / "results" / "simulations" / "ch3-state-feedback-set1"  # the system's name
+    summary = json.loads((out / "summary.json").read_text())
+    header, table = _read_csv(out / "result.csv")
+    steps = summary["steps"]
+    assert summary["status"] == "completed" and summary["stop_time_reached"] == 1.0
+    assert steps["accepted"] == len(table) - 1 and steps["rejected"] > 0
+    assert np.min(np.diff(table[:-1, 0])) >= 1e-4 * (1 - 1e-9)  # at least H/10 (but the last)
+    # closer to the continuous loop than the fixed step H = 1 ms of the same scheme
+    run = runs.run_scenario("ch3-state-feedback-set1", stop=1.0, references=("continuous",))
+    cont = run.continuous
+    k = model.STATE_NAMES.index("alpha")
+    fixed = float(np.max(np.abs(run.cosim.states[:, k] - cont.states[:, k])))
+    on_grid = np.interp(table[:, 0], cont.time, cont.states[:, k])
+    adaptive = float(np.max(np.abs(table[:, header.index("plant.alpha")] - on_grid)))
+    assert adaptive < 0.5 * fixed, (adaptive, fixed)
+
+
+def test_simulate_does_not_write_into_a_run_folder(fmus, exported, tmp_path, capsys):
+    out = tmp_path / "run"
+    assert cli.main(["run", "ch3-state-feedback-set2", "--stop", "0.2", "--out", str(out)]) == 0
+    before = sorted(p.name for p in out.iterdir())
+    path, _, _ = exported["ch3-state-feedback-set1"]
+    assert cli.main(["simulate", str(path), "--out", str(out)]) == 2
+    assert "holds the results of another command" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == before
