@@ -34,6 +34,7 @@ __all__ = [
     "cli_report",
     "cli_crosscheck",
     "cli_sweep",
+    "cli_recovery",
     "designs_text",
 ]
 
@@ -185,6 +186,14 @@ def make_parser() -> argparse.ArgumentParser:
                    help="memory the sweep may need, e.g. 4G (default 2G, about 700,000 "
                    "runs); a larger sweep is refused before any work")
     p.add_argument("--out", default=None, help="output folder (default results/sweeps)")
+
+    p = sub.add_parser("recovery", help="the limit: which initial states any steering "
+                       "recovers (trajectory optimisation), against the sweep controllers")
+    p.add_argument("--points", type=int, default=300, help="points per case (300)")
+    p.add_argument("--seed", type=int, default=7, help="seed of the point set (7)")
+    p.add_argument("--stop", type=float, default=20.0, help="stop time, s (20)")
+    p.add_argument("--out", default="results/recovery", help="folder (results/recovery)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
 
 
@@ -731,6 +740,13 @@ def cli_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def cli_recovery(args: argparse.Namespace) -> int:
+    """``moto-cosim recovery``: the recovery study (:func:`moto_cosim.recovery.cli_recovery`)."""
+    from moto_cosim import recovery
+
+    return recovery.cli_recovery(args)
+
+
 #: sub-command -> handler
 _HANDLERS = {
     "design": cli_design,
@@ -740,6 +756,7 @@ _HANDLERS = {
     "report": cli_report,
     "crosscheck": cli_crosscheck,
     "sweep": cli_sweep,
+    "recovery": cli_recovery,
 }
 
 

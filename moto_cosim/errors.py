@@ -31,6 +31,7 @@ __all__ = [
     "MasterError",
     "ScenarioError",
     "SweepError",
+    "RecoveryError",
     "BuildError",
     "NoCompilerError",
     "CrosscheckError",
@@ -69,6 +70,10 @@ class ScenarioError(MotoCosimError, ValueError):
 
 class SweepError(MotoCosimError, ValueError):
     """A sweep argument is invalid, or a partial file does not match."""
+
+
+class RecoveryError(MotoCosimError, ValueError):
+    """An argument of the recovery study (points, bounds, optimiser settings) is invalid."""
 
 
 class CrosscheckError(MotoCosimError, ValueError):

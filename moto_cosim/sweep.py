@@ -378,10 +378,14 @@ class _ReferenceRunner:
         states = [d["beta"], d["psi_beta"], d["alpha"], d["psi_alpha"]]
         import numpy as np
 
-        return _trajectory_row(
+        row = _trajectory_row(
             d["time"], np.column_stack(states) if len(d) else [], d["u"],
             res.status, res.message, cfg["stop"], cfg["tol"],
         )
+        if cfg.get("keep_trajectory"):  # the recovery study: warm starts, the steering limit
+            row["trajectory"] = {"time": np.array(d["time"]), "u": np.array(d["u"]),
+                                 "states": np.column_stack(states) if len(d) else None}
+        return row
 
 
 def _gains(setup):
