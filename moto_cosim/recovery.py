@@ -287,7 +287,7 @@ def recover_point(problem, x0: Sequence[float], psi_beta_max: float, K: Sequence
 
     The attempts, in order: every warm start given (a controller's
     trajectory), then the default guesses (the state decaying linearly to 0
-    by 1.5 s, then by 0.5 s and 4 s), until one re-simulation converges.
+    by 1.5 s, then by 0.5 s), until one re-simulation converges.
 
     Parameters
     ----------
@@ -315,7 +315,7 @@ def recover_point(problem, x0: Sequence[float], psi_beta_max: float, K: Sequence
     """
     guesses = [(name, lambda t=t, s=s, u=u: recovery_opt.guess_from_trajectory(
         problem, t, s, u)) for name, t, s, u in warm_starts]
-    for settle in (1.5, 0.5, 4.0):
+    for settle in (1.5, 0.5):
         guesses.append(("decay-%gs" % settle,
                         lambda settle=settle: recovery_opt.default_guess(problem, x0, settle)))
     if max_attempts is not None:
@@ -498,6 +498,11 @@ def _summary(rows, n, seed, stop, controllers, missed, settings, wall, params):
         "not_found_unexplained": {
             c: sum(1 for r in rows if r["case"] == c and r["optimizer"] != "recovered"
                    and not r["ruled_out_by"]) for c in CASES},
+        "not_found_unexplained_throwing_curvature": {
+            c: sum(1 for r in rows if r["case"] == c and r["optimizer"] != "recovered"
+                   and not r["ruled_out_by"]
+                   and params.p * r["psi_beta0 [1/m]"] * math.sin(r["alpha0 [rad]"]) < -1.0)
+            for c in CASES},
         "critical_angle_deg": {c: math.degrees(critical_angle(PSI_BETA_MAX[c], params))
                                for c in CASES},
         "engine": "continuous (controllers: solve_ivp LSODA rtol 1e-8, atol 1e-10 as the "
@@ -508,7 +513,7 @@ def _summary(rows, n, seed, stop, controllers, missed, settings, wall, params):
                       "u = U_k - K (x - x_ref(t)) on [0, horizon], then u = -K x (pole set 2)",
             "settings": settings.as_dict(),
             "attempts": "warm starts from every converging controller trajectory, then the "
-                        "state decaying linearly to 0 by 1.5 s, 0.5 s, 4 s (one attempt for "
+                        "state decaying linearly to 0 by 1.5 s, then 0.5 s (one attempt for "
                         "a point the necessary condition rules out)",
         },
         "classification": "converged: max(|beta|, |psi_beta|, |alpha|, |psi_alpha|)(t_stop) "

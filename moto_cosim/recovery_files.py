@@ -90,8 +90,10 @@ def plot_case(rows: Sequence[dict], case: str, controllers: Sequence[str], path:
             if case == "limited":
                 deg, low, high = _boundary(summary, params)
                 for sgn in (1, -1):
-                    ax.plot(sgn * deg, sgn * low, "k:", lw=0.8)
-                    ax.plot(sgn * deg, sgn * high, "k--", lw=0.8)
+                    ax.plot(sgn * deg, sgn * low, "k:", lw=0.8,
+                            label="bound, psi_beta0 = -B" if sgn > 0 else None)
+                    ax.plot(sgn * deg, sgn * high, "k--", lw=0.8,
+                            label="bound, psi_beta0 = +B" if sgn > 0 else None)
         else:
             kept = np.array([r[name] == "converged" for r in rows])
             only = rec & ~kept
@@ -157,8 +159,14 @@ def section_text(summary: dict, params: model.Params) -> str:
         "",
         "Points a controller keeps and the optimiser misses: %d (unlimited), %d (limited). "
         "Not found and not ruled out: %d (unlimited), %d (limited) -- for these the study "
-        "proves nothing either way. Run time %.0f s (one process, 2 shared cores)."
-        % (miss["unlimited"], miss["limited"], nf["unlimited"], nf["limited"], s["wall_s"]),
+        "proves nothing either way; %d and %d of them start steered so far into the lean "
+        "that the centrifugal term (1 + p psi_beta sin(alpha)) cos(alpha) psi_beta v^2 of "
+        "(2.2) has turned over and throws the motorcycle away from upright "
+        "(p psi_beta0 sin(alpha0) < -1), which is why the unlimited set, whose |psi_beta0| "
+        "reaches 5 1/m, has more of them than the limited one. Run time %.0f s (one process, 2 shared cores)."
+        % (miss["unlimited"], miss["limited"], nf["unlimited"], nf["limited"],
+           s["not_found_unexplained_throwing_curvature"]["unlimited"],
+           s["not_found_unexplained_throwing_curvature"]["limited"], s["wall_s"]),
         "",
         "![unlimited](unlimited.png)",
         "",

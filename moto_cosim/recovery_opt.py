@@ -109,7 +109,7 @@ class Settings:
     beta_max: float = 50.0
     q_weights: tuple = (1.0, 1.0, 1.0, 0.1)
     r_weight: float = 1e-3
-    max_iter: int = 300
+    max_iter: int = 200
     ipopt_tol: float = 1e-8
 
     def as_dict(self) -> dict:

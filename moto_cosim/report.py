@@ -736,19 +736,22 @@ def render_report(summaries, results_dir, link_base=None,
     lines.append("")
     lines += _corrections_section(summaries, alt, checks["linear"], checks["transform"])
     lines.append("")
-    lines += _sweep_section(results_dir, results_dir if link_base is None else link_base)
+    base = results_dir if link_base is None else link_base
+    lines += _sweep_section(results_dir, base)
+    lines += _sweep_section(results_dir, base, "recovery/SECTION.md")
     return "\n".join(lines)
 
 
-def _sweep_section(results_dir, link_base):
+def _sweep_section(results_dir, link_base, name="sweeps/DISCUSSION.md"):
     """The domain-of-attraction discussion written next to the sweep results.
 
     ``moto-cosim sweep`` runs take minutes to hours, so the report does not
     rerun them: it includes ``sweeps/DISCUSSION.md`` (written with the
     committed sweep figures and summaries), with its figure links made
-    relative to the report.
+    relative to the report; the same for ``recovery/SECTION.md``, written
+    by ``moto-cosim recovery``.
     """
-    path = Path(results_dir) / "sweeps" / "DISCUSSION.md"
+    path = Path(results_dir) / name
     if not path.is_file():
         return []
     rel = os.path.relpath(path.parent, link_base).replace(os.sep, "/")
