@@ -62,6 +62,7 @@ import numpy as np
 
 from . import model, recovery_opt
 from .errors import RecoveryError
+from .outcomes import FALL_THRESHOLD
 
 __all__ = [
     "RecoveryError",
@@ -239,7 +240,7 @@ def _limited_outcome(row, psi_beta_max):
     peak = float(np.max(np.abs(st[:, 1])))
     if over.size == 0:
         return row["outcome"], peak
-    fell = np.nonzero(np.abs(st[:, 2]) >= model.FALL_ANGLE - 1e-3)[0]
+    fell = np.nonzero(np.abs(st[:, 2]) >= FALL_THRESHOLD)[0]
     if row["outcome"] == "fell" and fell.size and fell[0] < over[0]:
         return "fell", peak
     return "diverged", peak

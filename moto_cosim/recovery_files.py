@@ -163,7 +163,8 @@ def section_text(summary: dict, params: model.Params) -> str:
         "that the centrifugal term (1 + p psi_beta sin(alpha)) cos(alpha) psi_beta v^2 of "
         "(2.2) has turned over and throws the motorcycle away from upright "
         "(p psi_beta0 sin(alpha0) < -1), which is why the unlimited set, whose |psi_beta0| "
-        "reaches 5 1/m, has more of them than the limited one. Run time %.0f s (one process, 2 shared cores)."
+        "reaches 5 1/m, has more of them than the limited one. Run time %.0f s (one "
+        "process, 2 shared cores)."
         % (miss["unlimited"], miss["limited"], nf["unlimited"], nf["limited"],
            s["not_found_unexplained_throwing_curvature"]["unlimited"],
            s["not_found_unexplained_throwing_curvature"]["limited"], s["wall_s"]),

@@ -24,7 +24,8 @@ upright and to rest (``max_i |x_i(t_stop)| < tol``) without a fall and with
    :func:`moto_cosim.reference.simulate_continuous`. The run is classified as
    a sweep classifies one (:func:`moto_cosim.sweep.classify`), and a crossing
    of ``|psi_beta| = psi_beta_max`` (an event of the solver) ends it as
-   ``diverged``. An input is an input: only the re-simulation counts.
+   ``diverged`` (as does ``|psi_alpha| = 1e3`` rad/s, the plant's bound). An input is
+   an input: only the re-simulation counts.
 
 State order and units are those of :mod:`moto_cosim.model`:
 ``x = (beta, psi_beta, alpha, psi_alpha)`` in (rad, 1/m, rad, rad/s),
@@ -33,7 +34,10 @@ State order and units are those of :mod:`moto_cosim.model`:
 
 from __future__ import annotations
 
+import contextlib
 import math
+import signal
+import threading
 from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
@@ -41,7 +45,7 @@ import numpy as np
 
 from . import model
 from .errors import RecoveryError
-from .outcomes import FALL_THRESHOLD, STATE_BOUND
+from .outcomes import FALL_THRESHOLD, RATE_BOUND, STATE_BOUND
 
 __all__ = [
     "Settings",
@@ -355,7 +359,7 @@ def _unpack(w, n):
     return X, U
 
 
-def default_guess(problem: Problem, x0: Sequence[float], settle: float = 1.5):
+def default_guess(problem: Problem, x0: Sequence[float], settle: float = 1.5) -> tuple:
     """A guess without a controller: the state decays linearly to 0 by ``settle`` s.
 
     Returns ``(X, U)`` with shapes (N+1, 4) and (N,); ``U`` is the slope of
@@ -368,7 +372,7 @@ def default_guess(problem: Problem, x0: Sequence[float], settle: float = 1.5):
     return X, U
 
 
-def guess_from_trajectory(problem: Problem, time, states, u):
+def guess_from_trajectory(problem: Problem, time, states, u) -> tuple:
     """A guess from a sampled trajectory (e.g. a controller's run).
 
     Parameters
@@ -420,6 +424,35 @@ def _bounds(problem: Problem, x0, psi_beta_max):
     return lo, hi
 
 
+@contextlib.contextmanager
+def _signals_seen():
+    """Record SIGINT and SIGTERM while IPOPT runs (casadi swallows the exception they raise).
+
+    Yields a list that gets the signal numbers; the previous handlers still
+    run (the command line's SIGTERM handler marks the run as terminated).
+    """
+    seen = []
+    if threading.current_thread() is not threading.main_thread():
+        yield seen
+        return
+    previous = {}
+
+    def handler(signum, frame):
+        seen.append(signum)
+        prev = previous.get(signum)
+        if callable(prev):
+            prev(signum, frame)
+        raise KeyboardInterrupt
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        previous[sig] = signal.signal(sig, handler)
+    try:
+        yield seen
+    finally:
+        for sig, prev in previous.items():
+            signal.signal(sig, prev)
+
+
 def solve(problem: Problem, x0: Sequence[float], psi_beta_max: float, guess) -> OptResult:
     """Solve the recovery NLP from ``x0`` with the bound ``psi_beta_max``.
 
@@ -449,9 +482,12 @@ def solve(problem: Problem, x0: Sequence[float], psi_beta_max: float, guess) -> 
     X, U = guess
     w0 = np.clip(_pack(np.asarray(X, float), np.asarray(U, float)), lo, hi)
     w0[0:4] = x0
-    sol = problem.solver(x0=w0, lbx=lo, ubx=hi, lbg=0.0, ubg=0.0)
+    with _signals_seen() as seen:
+        sol = problem.solver(x0=w0, lbx=lo, ubx=hi, lbg=0.0, ubg=0.0)
     stats = problem.solver.stats()
     status = str(stats.get("return_status", "unknown"))
+    if seen or status == "User_Requested_Stop":  # casadi swallows a Ctrl-C inside IPOPT
+        raise KeyboardInterrupt("IPOPT interrupted")
     Xo, Uo = _unpack(sol["x"], problem.n)
     return OptResult(
         success=status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"),
@@ -526,8 +562,8 @@ def resimulate(opt: OptResult, x0: Sequence[float], K: Sequence[float], psi_beta
     def fell(tt, z, k):
         return FALL_THRESHOLD - abs(z[2])
 
-    def over(tt, z, k):
-        return psi_beta_max - abs(z[1])
+    def over(tt, z, k):  # the steering limit, and the plant's bound on the roll rate
+        return min(psi_beta_max - abs(z[1]), RATE_BOUND - abs(z[3]))
 
     def huge(tt, z, k):
         return STATE_BOUND - float(np.max(np.abs(z)))
@@ -559,7 +595,8 @@ def resimulate(opt: OptResult, x0: Sequence[float], K: Sequence[float], psi_beta
             which = [i for i in range(3) if sol.t_events[i].size][0]
             status = "fell" if which == 0 else "diverged"
             message = ("fell at t = %.6g s" % sol.t[-1], "|psi_beta| reached psi_beta_max "
-                       "%g 1/m at t = %.6g s" % (psi_beta_max, sol.t[-1]),
+                       "%g 1/m (or |psi_alpha| %g rad/s) at t = %.6g s"
+                       % (psi_beta_max, RATE_BOUND, sol.t[-1]),
                        "a state beyond %g" % STATE_BOUND)[which]
         if not np.all(np.isfinite(z)):
             status, message = "failed", "non-finite state at t = %g s" % sol.t[-1]

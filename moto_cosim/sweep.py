@@ -521,7 +521,9 @@ def run_point(config, controller, x0) -> dict:
     dict
         The columns ``outcome`` .. ``message`` of :data:`COLUMNS` (without
         ``wall_s``). An exception of the engine becomes ``outcome='error'``
-        with the message.
+        with the message. With ``config["keep_trajectory"]`` (the recovery
+        study) a reference engine adds ``trajectory``: ``{"time", "states",
+        "u"}`` arrays of the run (s; (n, 4) states; 1/(m s)).
     """
     try:
         return _runner(config, controller).run(tuple(float(v) for v in x0))
