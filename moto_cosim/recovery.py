@@ -367,6 +367,12 @@ def _check_args(n, seed, stop):
     steps = stop / STEP
     if abs(steps - round(steps)) > 1e-9 * steps:
         raise RecoveryError("--stop must be a whole multiple of %g s, got %r" % (STEP, stop))
+    from .sweep_points import BYTES_PER_ROW, MEMORY_BUDGET
+
+    most = MEMORY_BUDGET // (5 * BYTES_PER_ROW)  # a row per point and controller, and its own
+    if n > most:
+        raise RecoveryError("--points %d is more than the memory budget allows (at most %d)"
+                            % (n, most))
 
 
 def run_study(n: int = DEFAULT_POINTS, seed: int = DEFAULT_SEED, stop: float = DEFAULT_STOP,

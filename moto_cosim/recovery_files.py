@@ -174,21 +174,30 @@ def section_text(summary: dict, params: model.Params) -> str:
         "![limited](limited.png)",
         "",
         "**The necessary condition** (column `ruled_out_by` of `points.csv`). For alpha0 >= 0 "
-        "(alpha0 < 0 is the mirror image), with k = c v / p and B = psi_beta_max, write "
-        "psi_alpha = q + k cos(alpha) psi_beta. The steering rate u moves psi_beta only, so "
-        "r = q - k B cos(alpha), the smallest roll rate that steering to full lock could give "
-        "at once, obeys r' >= G(alpha) while psi_alpha >= 0, with "
-        "G(alpha) = (g sin(alpha) + v^2 cos(alpha) min_{|s| <= B} s (1 + p s sin(alpha))) / p, "
-        "the largest restoring roll acceleration the steering can produce against gravity "
-        "(from (2.2): r' = G-part + (c v / p) sin(alpha) psi_alpha (psi_beta + B)); and "
-        "psi_alpha >= r. So d(r^2/2)/d alpha >= min(G, 0) while r > 0: if "
-        "r0 = psi_alpha0 - k cos(alpha0) (psi_beta0 + B) > 0 and "
-        "r0^2 / 2 > -integral from alpha0 to alpha1 of min(G, 0) d alpha, where alpha1 is the "
-        "largest zero of G (%.1f deg for B = 0.83 1/m, %.1f deg for B = 1e3 1/m), the roll "
-        "rate never turns negative, alpha never decreases and the motorcycle falls, whatever "
-        "the steering. In the limited map the dotted and dashed lines are this bound for "
-        "psi_beta0 = -B and +B. With B = 1e3 1/m the bound rules out nothing in the box: "
-        "a large steering jump can reverse any roll rate." % (a1["limited"], a1["unlimited"]),
+        "(alpha0 < 0 is the mirror image: (2.2) is odd in (x, u)), with k = c v / p and "
+        "B = psi_beta_max, let q = psi_alpha - k cos(alpha) psi_beta: by (2.2) its derivative "
+        "does not contain the steering rate u, which moves psi_beta alone. Then "
+        "r = q - k B cos(alpha) -- the smallest roll rate that steering to full lock could "
+        "give at once -- has r' = (g sin(alpha) + v^2 cos(alpha) psi_beta (1 + p psi_beta "
+        "sin(alpha))) / p + (c v / p) sin(alpha) psi_alpha (psi_beta + B), whose last term is "
+        ">= 0 while psi_alpha >= 0; so r' >= G(alpha) = (g sin(alpha) + v^2 cos(alpha) "
+        "min_{|s| <= B} s (1 + p s sin(alpha))) / p, the largest restoring roll acceleration "
+        "the steering can produce against gravity, and psi_alpha >= r. Hence "
+        "d(r^2/2)/d alpha >= min(G, 0) while r > 0: if r0 = psi_alpha0 - k cos(alpha0) "
+        "(psi_beta0 + B) > 0 and r0^2 / 2 > -(integral from alpha0 to alpha1 of min(G, 0) "
+        "d alpha), where alpha1 is the largest zero of G (%.1f deg for B = 0.83 1/m), r "
+        "never reaches 0, the roll rate stays positive, alpha never decreases, passes alpha1, "
+        "above which gravity beats every admissible steering, and the motorcycle falls "
+        "whatever the steering. In the limited map the dotted and dashed lines are this "
+        "bound for psi_beta0 = -B and +B (a point above the dashed line is ruled out for "
+        "every psi_beta0). With B = 1e3 1/m the bound rules out nothing in the box: a "
+        "large steering jump can reverse any roll rate for a moment, so the unlimited case "
+        "has no proof of a fall here." % a1["limited"],
+        "",
+        "In the limited case a controller run counts as diverged when |psi_beta| > 0.83 1/m "
+        "at one of its 0.01 s output samples (the plant with psi_beta_max = 0.83); the "
+        "controllers' fractions of the two cases differ also because the limited set's "
+        "psi_beta0 is drawn in [-0.83, 0.83] 1/m.",
         "",
     ]
     return "\n".join(lines)

@@ -93,7 +93,9 @@ def test_run_json_prints_the_summary(fmus, tmp_path, capsys):
 
 def test_report_runs_on_the_committed_results(tmp_path, capsys):
     results = REPO / "results"
-    summaries = sorted(results.glob("*/summary.json"))
+    # every scenario has its summary (results/recovery/ holds a study's, not a scenario's)
+    summaries = sorted(p for p in results.glob("*/summary.json")
+                       if p.parent.name != "recovery")
     assert len(summaries) == len(scenarios.SCENARIOS)
     out = tmp_path / "REPORT.md"
     assert cli.main(["report", "--results", str(results), "--out", str(out)]) == 0
@@ -123,12 +125,15 @@ def test_report_includes_the_sweep_discussion_with_its_figures(tmp_path, capsys)
     (tmp_path / "sweeps").mkdir()
     (tmp_path / "sweeps" / "DISCUSSION.md").write_text(
         "## Domains of attraction\n\n![map](default.png), [web](https://example.org/x.png)\n")
+    (tmp_path / "recovery").mkdir()  # the section `moto-cosim recovery` writes
+    (tmp_path / "recovery" / "SECTION.md").write_text("## The limit\n\n![l](limited.png)\n")
     out = tmp_path / "doc" / "REPORT.md"
     assert cli.main(["report", "--results", str(tmp_path), "--out", str(out)]) == 0
     text = out.read_text()
     assert "## Domains of attraction" in text
     assert "![map](../sweeps/default.png)" in text  # relative to the report
     assert "[web](https://example.org/x.png)" in text
+    assert "## The limit" in text and "![l](../recovery/limited.png)" in text
 
 
 def test_report_without_results_is_a_usage_error(tmp_path, capsys):

@@ -130,6 +130,7 @@ def test_bound_is_not_vacuous_near_its_edge():
 
 @pytest.mark.parametrize("argv, words", [
     (["--points", "0"], "--points"),
+    (["--points", "1000000000"], "--points"),
     (["--seed", "-1"], "--seed"),
     (["--stop", "5"], "--stop"),
     (["--stop", "nan"], "--stop"),
@@ -148,3 +149,4 @@ def test_cli_refuses_a_file_as_out(capsys, tmp_path):
     assert cli.main(["recovery", "--quiet", "--out", str(f)]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "--out" in err
+
