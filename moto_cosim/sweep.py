@@ -378,10 +378,14 @@ class _ReferenceRunner:
         states = [d["beta"], d["psi_beta"], d["alpha"], d["psi_alpha"]]
         import numpy as np
 
-        return _trajectory_row(
+        row = _trajectory_row(
             d["time"], np.column_stack(states) if len(d) else [], d["u"],
             res.status, res.message, cfg["stop"], cfg["tol"],
         )
+        if cfg.get("keep_trajectory"):  # the recovery study: warm starts, the steering limit
+            row["trajectory"] = {"time": np.array(d["time"]), "u": np.array(d["u"]),
+                                 "states": np.column_stack(states) if len(d) else None}
+        return row
 
 
 def _gains(setup):
@@ -517,7 +521,9 @@ def run_point(config, controller, x0) -> dict:
     dict
         The columns ``outcome`` .. ``message`` of :data:`COLUMNS` (without
         ``wall_s``). An exception of the engine becomes ``outcome='error'``
-        with the message.
+        with the message. With ``config["keep_trajectory"]`` (the recovery
+        study) a reference engine adds ``trajectory``: ``{"time", "states",
+        "u"}`` arrays of the run (s; (n, 4) states; 1/(m s)).
     """
     try:
         return _runner(config, controller).run(tuple(float(v) for v in x0))
