@@ -80,13 +80,14 @@ FMU_NAMES = (
     "StateFeedbackController",
     "HinfController",
     "ForwardingController",
+    "RecoveryController",
     "LuenbergerObserver",
     "Disturbance",
 )
 
 _BASE_MODULE = "moto_cosim_fmu.py"
 _EMBEDDED = ("__init__.py", "errors.py", "model.py", "signals.py")
-_HASHED = _EMBEDDED + ("design.py", "build.py", "loops.py", "norms.py")
+_HASHED = _EMBEDDED + ("design.py", "build.py", "loops.py", "norms.py", "recovery_design.py")
 _VERSIONED = ("pythonfmu", "numpy", "scipy", "control", "cvxpy")
 _DEFAULTS_FILE = "defaults.json"
 

@@ -53,11 +53,13 @@ __all__ = [
     "closed_loop_reference",
 ]
 
-#: Control laws: ``state-feedback`` (u = -K x), ``hinf`` (u = +K x), ``forwarding`` (5.43).
-LAWS = ("state-feedback", "hinf", "forwarding")
+#: Control laws: ``state-feedback`` (u = -K x), ``hinf`` (u = +K x), ``forwarding`` (5.43),
+#: ``recovery`` (:func:`moto_cosim.model.recovery_control`, issue 16).
+LAWS = ("state-feedback", "hinf", "forwarding", "recovery")
 #: Where gains come from: pole set 1 (3.4), pole set 2 (3.5), the LMI (4.25),
-#: the forwarding design of section 5.3.3.
-GAIN_SOURCES = ("pole-set1", "pole-set2", "hinf", "forwarding")
+#: the forwarding design of section 5.3.3, the recovery design
+#: (:mod:`moto_cosim.recovery_design`).
+GAIN_SOURCES = ("pole-set1", "pole-set2", "hinf", "forwarding", "recovery")
 #: Observer pole sets: (3.11) and (3.12).
 OBSERVER_SETS = ("set1", "set2")
 
@@ -66,6 +68,7 @@ CONTROLLER_FMUS = {
     "state-feedback": "StateFeedbackController",
     "hinf": "HinfController",
     "forwarding": "ForwardingController",
+    "recovery": "RecoveryController",
 }
 PLANT_FMU = "MotorcyclePlant"
 OBSERVER_FMU = "LuenbergerObserver"
@@ -81,6 +84,7 @@ BAKED = {
     "StateFeedbackController": ("pole-set2", "pole-set1"),
     "HinfController": ("hinf",),
     "ForwardingController": ("forwarding",),
+    "RecoveryController": ("recovery",),
     "LuenbergerObserver": ("set2", "set1"),
 }
 
@@ -88,6 +92,8 @@ BAKED = {
 PHYSICAL = ("p", "c", "b", "v", "g")
 #: The constants of the controller and observer FMUs.
 _LAW_CONSTANTS = ("p", "c", "v", "g")
+#: The constants of the recovery controller FMU (it does not use g).
+_RECOVERY_CONSTANTS = ("p", "c", "v")
 
 _FORWARDING_SCALARS = ("L1", "L2", "lambda1", "lambda2")
 
@@ -97,6 +103,8 @@ OBSERVER_GAIN_NAMES = tuple("Ke%d%d" % (i, j) for i in (1, 2, 3, 4) for j in (1,
 
 def gain_names(law: str) -> Tuple[str, ...]:
     """The FMU parameters that hold the gains of a control law (see :data:`LAWS`)."""
+    if law == "recovery":
+        return model.RECOVERY_GAINS
     if law == "forwarding":
         return (_FORWARDING_SCALARS + tuple("k2_%d" % i for i in (1, 2, 3))
                 + tuple("k3_%d" % i for i in (1, 2, 3, 4)))
@@ -123,11 +131,15 @@ class Gains:
         :func:`moto_cosim.model.forwarding_control`.
     Ke : tuple of 4 tuples of 2 floats or None
         Observer gain (3.10), shape (4, 2).
+    recovery : dict or None
+        The recovery law: {name: float} for every name of
+        :data:`moto_cosim.model.RECOVERY_GAINS`.
     """
 
     K: Optional[Tuple[float, ...]] = None
     forwarding: Optional[Dict[str, object]] = None
     Ke: Optional[Tuple[Tuple[float, ...], ...]] = None
+    recovery: Optional[Dict[str, float]] = None
 
     def __post_init__(self) -> None:
         if self.K is not None:
@@ -148,6 +160,12 @@ class Gains:
             if len(Ke) != 4 or any(len(row) != 2 for row in Ke):
                 raise DesignError("Ke must have shape (4, 2)")
             object.__setattr__(self, "Ke", Ke)
+        if self.recovery is not None:
+            missing = [k for k in model.RECOVERY_GAINS if k not in self.recovery]
+            if missing:
+                raise DesignError("recovery gains: missing %s" % ", ".join(missing))
+            object.__setattr__(self, "recovery", {k: float(self.recovery[k])
+                                                  for k in model.RECOVERY_GAINS})
 
     # ------------------------------------------------------------ sources
     @classmethod
@@ -175,16 +193,18 @@ class Gains:
         ``gains`` and ``observer`` name the gain set of the controller and of
         the observer (see :data:`BAKED`; None: the FMU's default set).
         """
-        K = forwarding = Ke = None
+        K = forwarding = Ke = recovery = None
         for name, entry in defaults.items():
             entry = _gain_set(name, entry, observer if name == OBSERVER_FMU else gains)
             if name == "ForwardingController" and entry:
                 forwarding = entry
+            elif name == "RecoveryController" and entry:
+                recovery = {k: entry[k] for k in model.RECOVERY_GAINS}
             elif name in ("StateFeedbackController", "HinfController") and entry:
                 K = entry["K"]
             elif name == OBSERVER_FMU and entry:
                 Ke = entry["Ke"]
-        return cls(K=K, forwarding=forwarding, Ke=Ke)
+        return cls(K=K, forwarding=forwarding, Ke=Ke, recovery=recovery)
 
     @classmethod
     def from_fmu(cls, *paths: "os.PathLike[str] | str", gains: Optional[str] = None,
@@ -216,7 +236,9 @@ class Gains:
     def from_parameters(cls, law: str, controller: Mapping[str, float],
                         observer: Optional[Mapping[str, float]] = None) -> "Gains":
         """Decode FMU parameters (``K1..K4`` or ``L1 .. k3_4``, ``Ke11..Ke42``)."""
-        if law == "forwarding":
+        if law == "recovery":
+            gains = cls(recovery={k: controller[k] for k in model.RECOVERY_GAINS})
+        elif law == "forwarding":
             fw = {k: controller[k] for k in _FORWARDING_SCALARS}
             fw["k2"] = tuple(controller["k2_%d" % (i + 1)] for i in range(3))
             fw["k3"] = tuple(controller["k3_%d" % (i + 1)] for i in range(4))
@@ -226,12 +248,15 @@ class Gains:
         if observer is not None:
             gains = cls(gains.K, gains.forwarding, tuple(
                 tuple(observer["Ke%d%d" % (i + 1, j + 1)] for j in range(2))
-                for i in range(4)))
+                for i in range(4)), gains.recovery)
         return gains
 
     # ------------------------------------------------------------ mappings
     def controller_parameters(self) -> Dict[str, float]:
-        """The control law gains as FMU parameters (``K1..K4`` or ``L1 .. k3_4``)."""
+        """The control law gains as FMU parameters (``K1..K4``, ``L1 .. k3_4`` or
+        :data:`moto_cosim.model.RECOVERY_GAINS`)."""
+        if self.recovery is not None:
+            return dict(self.recovery)
         if self.forwarding is not None:
             f = self.forwarding
             out = {k: f[k] for k in _FORWARDING_SCALARS}
@@ -252,6 +277,8 @@ class Gains:
         """The ``defaults.json`` entry of FMU ``fmu`` (JSON-compatible; {} if none)."""
         if fmu in ("StateFeedbackController", "HinfController"):
             return {"K": list(self.K)}
+        if fmu == "RecoveryController":
+            return dict(self.recovery)
         if fmu == "ForwardingController":
             f = self.forwarding
             out = {k: f[k] for k in _FORWARDING_SCALARS}
@@ -271,6 +298,8 @@ class Gains:
                                  for k, v in self.forwarding.items()}
         if self.Ke is not None:
             out["Ke"] = [list(row) for row in self.Ke]
+        if self.recovery is not None:
+            out["recovery"] = dict(self.recovery)
         return out
 
 
@@ -282,7 +311,7 @@ def _designed(gains: Optional[str], observer: Optional[str], params: model.Param
         raise DesignError("unknown gains %r: use one of %s" % (gains, ", ".join(GAIN_SOURCES)))
     if observer is not None and observer not in OBSERVER_SETS:
         raise DesignError("unknown observer set %r: use set1 or set2" % (observer,))
-    K = forwarding = Ke = None
+    K = forwarding = Ke = recovery = None
     if gains == "pole-set1":
         K = design.place_state_feedback(params, design.POLES_SET1)
     elif gains == "pole-set2":
@@ -293,10 +322,14 @@ def _designed(gains: Optional[str], observer: Optional[str], params: model.Param
         f = design.design_forwarding(params)
         forwarding = {"L1": f.L1, "L2": f.L2, "lambda1": f.lambda1, "lambda2": f.lambda2,
                       "k2": f.k2, "k3": f.k3}
+    elif gains == "recovery":
+        from . import recovery_design
+
+        recovery = recovery_design.design_recovery(params).gains
     if observer is not None:
         poles = design.OBSERVER_POLES_SET1 if observer == "set1" else design.OBSERVER_POLES_SET2
         Ke = design.place_observer(params, poles)
-    return Gains(K=K, forwarding=forwarding, Ke=Ke)
+    return Gains(K=K, forwarding=forwarding, Ke=Ke, recovery=recovery)
 
 
 @functools.lru_cache(maxsize=None)
@@ -380,11 +413,17 @@ def controller_parameters(law: str, gains: Gains,
     """The parameters of the controller FMU of ``law``.
 
     The forwarding controller carries the constants ``p, c, v, g`` (from
-    ``params``, a ``Params.as_dict()``; default nominal) and its gains; the
-    linear laws their gain ``K1..K4`` and ``u_max = 0`` (no saturation).
+    ``params``, a ``Params.as_dict()``; default nominal) and its gains, the
+    recovery controller ``p, c, v`` and its gains; the linear laws their gain
+    ``K1..K4`` and ``u_max = 0`` (no saturation).
     """
     if law not in LAWS:
         raise DesignError("unknown control law %r: use one of %s" % (law, ", ".join(LAWS)))
+    if law == "recovery":
+        nominal = model.Params().as_dict() if params is None else params
+        out = {k: nominal[k] for k in _RECOVERY_CONSTANTS}
+        out.update(gains.controller_parameters())
+        return out
     if law == "forwarding":
         nominal = model.Params().as_dict() if params is None else params
         out = {k: nominal[k] for k in _LAW_CONSTANTS}
@@ -520,6 +559,8 @@ def closed_loop_reference(plant: str, law: str, gains: Gains,
         kwargs["params"] = params
     if law == "forwarding":
         kwargs["forwarding"] = dict(gains.forwarding)
+    elif law == "recovery":
+        kwargs["recovery"] = dict(gains.recovery)
     else:
         kwargs["K"] = gains.K
         kwargs["u_max"] = u_max

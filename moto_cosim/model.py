@@ -51,6 +51,8 @@ __all__ = [
     "forwarding_transform",
     "forwarding_input",
     "forwarding_control",
+    "RECOVERY_GAINS",
+    "recovery_control",
     "MEASURED",
 ]
 
@@ -491,3 +493,88 @@ def forwarding_input(x, u2, params):
     return (p * u1 - g * sa - (1.0 + p * psi_b * sa) * ca * psi_b * v * v) / (
         c * v * ca
     )
+
+
+#: The gains of :func:`recovery_control`, in the order of its arguments (and
+#: the FMU parameters of ``RecoveryController``).
+RECOVERY_GAINS = ("k_psi", "k_alpha", "k_beta", "k_psib", "alpha_max", "omega_max",
+                  "k_fast", "omega_s", "psi_beta_limit", "escape_margin")
+
+
+def recovery_control(x, params, k_psi, k_alpha, k_beta, k_psib, alpha_max, omega_max,
+                     k_fast, omega_s, psi_beta_limit=1e3, escape_margin=0.5):
+    """The recovery law of moto_cosim (issue 16): psi_beta as the roll input.
+
+    A cascade of three loops, each saturated, on the reduced model (2.2)::
+
+        alpha_ref = alpha_max tanh((k_beta beta + k_psib psi_beta) / alpha_max)
+        omega_d   = -omega_max tanh(k_alpha (alpha - alpha_ref) / omega_max)
+        r         = psi_beta + p (omega_d - psi_alpha) / (c v cos(alpha))
+        r_s       = clip(r, [lo, hi])      # |r_s| <= psi_beta_limit, no escape
+        k         = k_psi + (k_fast - k_psi) s^4 / (1 + s^4),
+                    s = (omega_d - psi_alpha) / omega_s
+        u         = k (r_s - psi_beta)
+
+    ``r`` is the curvature that, reached at once, gives the roll rate
+    ``omega_d`` (z = p psi_alpha - c v cos(alpha) psi_beta does not jump
+    when psi_beta does); psi_beta follows ``r_s`` at the rate ``k``. The
+    clip keeps ``1 + p r sin(alpha) >= escape_margin`` (away from the finite
+    escape of psi_beta the forwarding law runs into) and ``|r| <=
+    psi_beta_limit``; as u = d psi_beta/dt = k (r_s - psi_beta), psi_beta
+    never leaves the limit once inside (with a held u over a step h too,
+    while ``k h <= 1``). Near the origin ``tanh``, ``cos`` and the clip are
+    inactive and ``k = k_psi`` to second order, so the linearization is
+    ``u = -K x`` with ``K = G (-k_alpha k_beta, -k_alpha k_psib, k_alpha,
+    1)``, ``G = k_psi p / (c v)`` (see :mod:`moto_cosim.recovery_design`).
+
+    Parameters
+    ----------
+    x : sequence of 4 floats
+        State (beta, psi_beta, alpha, psi_alpha) in (rad, 1/m, rad, rad/s),
+        |alpha| < pi/2.
+    params : Params
+        Motorcycle constants (p, c, v are used).
+    k_psi : float
+        Rate of the curvature loop near the origin, 1/s (> 0).
+    k_alpha : float
+        Roll loop gain, 1/s (> 0).
+    k_beta : float
+        Lean reference per yaw angle, rad/rad.
+    k_psib : float
+        Lean reference per curvature, rad m.
+    alpha_max : float
+        Largest lean reference, rad (> 0).
+    omega_max : float
+        Largest roll rate asked for, rad/s (> 0).
+    k_fast : float
+        Rate of the curvature loop far from the roll-rate target, 1/s.
+    omega_s : float
+        Roll-rate error at which the rate is half-way to ``k_fast``, rad/s (> 0).
+    psi_beta_limit : float
+        Steering limit the law respects, |psi_beta| <= psi_beta_limit, 1/m
+        (> 0; 1e3: none).
+    escape_margin : float
+        Smallest ``1 + p r sin(alpha)`` allowed (< 1).
+
+    Returns
+    -------
+    float
+        The steering input u, 1/(m s).
+    """
+    _, psi_b, alpha, psi_a = x
+    p, c, v = params.p, params.c, params.v
+    sa = math.sin(alpha)
+    ca = math.cos(alpha)
+    alpha_ref = alpha_max * math.tanh((k_beta * x[0] + k_psib * psi_b) / alpha_max)
+    omega_d = -omega_max * math.tanh(k_alpha * (alpha - alpha_ref) / omega_max)
+    err = omega_d - psi_a
+    r = psi_b + p * err / (c * v * ca)
+    lo, hi = -psi_beta_limit, psi_beta_limit
+    if sa > 0.0:
+        lo = max(lo, -(1.0 - escape_margin) / (p * sa))
+    elif sa < 0.0:
+        hi = min(hi, (1.0 - escape_margin) / (-p * sa))
+    r = min(max(r, lo), hi)
+    s2 = (err / omega_s) ** 2
+    k = k_psi + (k_fast - k_psi) * (s2 * s2 / (1.0 + s2 * s2))
+    return k * (r - psi_b)

@@ -79,8 +79,8 @@ PLANTS = {
 }
 
 #: Control laws of the thesis: chapter 3 (u = -K x), chapter 4 (u = +K x),
-#: chapter 5 (nested saturations (5.43)).
-CONTROLLERS = ("state-feedback", "hinf", "forwarding")
+#: chapter 5 (nested saturations (5.43)), and the recovery law of issue 16.
+CONTROLLERS = ("state-feedback", "hinf", "forwarding", "recovery")
 
 #: The default ``solve_ivp`` method of :func:`simulate_continuous`. Measured
 #: on this project's loops at rtol 1e-10, atol 1e-12 (20 s runs): LSODA was
@@ -170,10 +170,11 @@ class ClosedLoop:
         speed-varying linearization (2.5) (see :data:`PLANTS`).
     params : model.Params
         Motorcycle constants of plant, controller and observer.
-    controller : {'state-feedback', 'hinf', 'forwarding'}
+    controller : {'state-feedback', 'hinf', 'forwarding', 'recovery'}
         ``'state-feedback'``: ``u = -K x`` (chapter 3); ``'hinf'``:
         ``u = +K x`` (chapter 4, ERRATA 2); ``'forwarding'``: the nested
-        saturation law :func:`moto_cosim.model.forwarding_control`.
+        saturation law :func:`moto_cosim.model.forwarding_control`;
+        ``'recovery'``: :func:`moto_cosim.model.recovery_control`.
     K : array_like, shape (4,), or None
         Gain of the linear laws, required for them; must be None for
         ``'forwarding'``.
@@ -184,6 +185,9 @@ class ClosedLoop:
         Required for ``'forwarding'``: ``L1, L2, lambda1, lambda2`` (floats,
         lambdas > 0), ``k2`` (3 floats), ``k3`` (4 floats), the arguments of
         :func:`moto_cosim.model.forwarding_control`.
+    recovery : dict or None
+        Required for ``'recovery'``: {name: float} for every name of
+        :data:`moto_cosim.model.RECOVERY_GAINS`.
     Ke : array_like, shape (4, 2), or None
         Observer gain. If given, a Luenberger observer
         (:func:`moto_cosim.model.observer_dynamics`) measuring
@@ -224,6 +228,7 @@ class ClosedLoop:
     use_dv: bool = False
     use_w: bool = True
     use_n: bool = True
+    recovery: object = None
 
     def __post_init__(self):
         def put(name, value):
@@ -242,7 +247,16 @@ class ClosedLoop:
                 "unknown controller %r: use one of %s"
                 % (self.controller, ", ".join(CONTROLLERS))
             )
-        if self.controller == "forwarding":
+        if self.controller == "recovery":
+            if self.K is not None or self.forwarding is not None or self.u_max is not None:
+                raise LoopError("K, forwarding and u_max are not used by 'recovery'")
+            if not isinstance(self.recovery, dict) or set(self.recovery) != set(
+                    model.RECOVERY_GAINS):
+                raise LoopError("recovery must be a dict with keys %s, got %r"
+                                % (", ".join(model.RECOVERY_GAINS), self.recovery))
+            put("recovery", {k: _real("recovery %s" % k, self.recovery[k])
+                             for k in model.RECOVERY_GAINS})
+        elif self.controller == "forwarding":
             if self.K is not None:
                 raise LoopError("K must be None for the 'forwarding' controller")
             if self.u_max is not None:
@@ -349,6 +363,8 @@ class ClosedLoop:
             return model.linear_feedback(xc, self.K, -1.0, self.u_max)
         if self.controller == "hinf":
             return model.linear_feedback(xc, self.K, 1.0, self.u_max)
+        if self.controller == "recovery":
+            return model.recovery_control(xc, self.params, **self.recovery)
         return model.forwarding_control(xc, self.params, **self.forwarding)
 
     def measure(self, x, xhat, d):
