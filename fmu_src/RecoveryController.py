@@ -32,7 +32,8 @@ class RecoveryController(base.StaticController):
         "psi_alpha)/(c v cos alpha), clipped to |r| <= psi_beta_limit and 1 + p r sin(alpha) "
         ">= escape_margin -> u = k (r - psi_beta), k from k_psi (near the target) to k_fast. "
         "Its linearization at the origin has the poles of moto_cosim.recovery_design "
-        "(-20 +- 4j, -5, -1.2). Defined for |alpha| < pi/2. u is computed from the current "
+        "(-20 +- 4j, -5, -1.2). Defined for every alpha (cos alpha >= 1e-3 in r), so a "
+        "noisy alpha beyond pi/2 is no error. u is computed from the current "
         "inputs when it is read (direct feedthrough)."
     )
 
@@ -61,11 +62,5 @@ class RecoveryController(base.StaticController):
         return params, tuple(v[k] for k in model.RECOVERY_GAINS)
 
     def _law(self, x, config):
-        if not abs(x[2]) < model.FALL_ANGLE:
-            raise base.FmuInputError(
-                "RecoveryController '%s': input 'alpha' = %r rad at t = %r s: "
-                "the recovery law is defined for |alpha| < pi/2"
-                % (self.instance_name, x[2], self._time)
-            )
         params, gains = config
         return model.recovery_control(x, params, *gains)

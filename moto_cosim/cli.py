@@ -131,7 +131,8 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--controllers",
         default="state-feedback,observer,hinf,forwarding",
-        help="comma-separated controllers",
+        help="comma-separated controllers (of state-feedback, observer, hinf, forwarding, "
+        "recovery)",
     )
     p.add_argument(
         "--alpha0",
@@ -156,6 +157,9 @@ def make_parser() -> argparse.ArgumentParser:
         help="N seeded random points in the box of the ranges instead of the grid",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of --random")
+    p.add_argument("--psi-beta-max", type=_positive_float, default=None, metavar="LIMIT",
+                   help="steering limit on |psi_beta|, 1/m (default none): a run beyond it "
+                   "diverged; the recovery law respects LIMIT - 0.03")
     p.add_argument("--stop", type=_positive_float, default=10.0, help="stop time, s (10)")
     p.add_argument("--step", type=_positive_float, default=0.01, help="macro step h, s (0.01)")
     p.add_argument(
@@ -696,6 +700,7 @@ def cli_sweep(args: argparse.Namespace) -> int:
             tol=args.tol,
             grid=args.random is None,
             memory_budget=budget,
+            psi_beta_max=args.psi_beta_max,
         )
         result = sweep.run_sweep(
             spec,

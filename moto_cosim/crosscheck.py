@@ -34,7 +34,8 @@ host holds them) and by the plain functions of :mod:`moto_cosim.model` and
 * ``MotorcyclePlant``: inputs the loop's u and w1..w4 (dv, tau, n1..n4 are
   0), reference the loop's states and the steering angle;
 * ``StateFeedbackController``: inputs the loop's estimates, reference the
-  loop's u; ``HinfController`` and ``ForwardingController``: inputs the
+  loop's u; ``HinfController``, ``ForwardingController`` and
+  ``RecoveryController``: inputs the
   loop's states, reference u = law(x) at each ``t_k`` with their default
   gains;
 * ``LuenbergerObserver``: inputs the loop's u and measured (beta, alpha),
@@ -104,6 +105,7 @@ REFERENCE_OUTPUTS = {
     "StateFeedbackController": ("u",),
     "HinfController": ("u",),
     "ForwardingController": ("u",),
+    "RecoveryController": ("u",),
     "LuenbergerObserver": _HAT,
     "Disturbance": signals.CHANNELS,
 }
@@ -255,6 +257,15 @@ def _forwarding_case(starts, loop):
     return inputs, {"u": u}
 
 
+def _recovery_case(starts, loop):
+    name = "RecoveryController"
+    params = _params(name, starts, ("p", "c", "v"))
+    r = _gains(name, starts, "recovery").recovery
+    inputs = {s: loop[s] for s in model.STATE_NAMES}
+    u = [model.recovery_control(x, params, **r) for x in _states(loop)]
+    return inputs, {"u": u}
+
+
 def _observer_case(starts, loop):
     inputs = {"u": loop["u"], "y1": loop["beta"], "y2": loop["alpha"]}
     return inputs, {h: loop[h] for h in _HAT}
@@ -274,6 +285,7 @@ _CASES = {
     "StateFeedbackController": _state_feedback_case,
     "HinfController": _hinf_case,
     "ForwardingController": _forwarding_case,
+    "RecoveryController": _recovery_case,
     "LuenbergerObserver": _observer_case,
     "Disturbance": _disturbance_case,
 }
@@ -286,6 +298,8 @@ _DESCRIPTIONS = {
     "HinfController": "u = +K x at every t_k for the states x of the driving loop",
     "ForwardingController": "the forwarding law (5.43) at every t_k for the states of "
     "the driving loop",
+    "RecoveryController": "the recovery law (model.recovery_control) at every t_k for the "
+    "states of the driving loop",
     "LuenbergerObserver": "the estimates of the driving loop, for the loop's u and "
     "measured (beta, alpha) as inputs",
     "Disturbance": "signals.evaluate of the default profile at every t_k (no inputs)",
@@ -299,7 +313,7 @@ def reference_results(model_descriptions) -> dict:
     ----------
     model_descriptions : dict
         FMU name -> :class:`fmpy.model_description.ModelDescription`, for all
-        six FMUs of :data:`REFERENCE_OUTPUTS` (the defaults of the plant, the
+        seven FMUs of :data:`REFERENCE_OUTPUTS` (the defaults of the plant, the
         observer and the state feedback define the driving loop).
 
     Returns

@@ -52,6 +52,7 @@ __all__ = [
     "forwarding_input",
     "forwarding_control",
     "RECOVERY_GAINS",
+    "RECOVERY_COS_MIN",
     "recovery_control",
     "MEASURED",
 ]
@@ -495,6 +496,10 @@ def forwarding_input(x, u2, params):
     )
 
 
+#: Smallest cos(alpha) the recovery law divides by: the law is defined for every
+#: alpha (a noisy measurement may read |alpha| >= pi/2 before the plant falls).
+RECOVERY_COS_MIN = 1e-3
+
 #: The gains of :func:`recovery_control`, in the order of its arguments (and
 #: the FMU parameters of ``RecoveryController``).
 RECOVERY_GAINS = ("k_psi", "k_alpha", "k_beta", "k_psib", "alpha_max", "omega_max",
@@ -502,14 +507,14 @@ RECOVERY_GAINS = ("k_psi", "k_alpha", "k_beta", "k_psib", "alpha_max", "omega_ma
 
 
 def recovery_control(x, params, k_psi, k_alpha, k_beta, k_psib, alpha_max, omega_max,
-                     k_fast, omega_s, psi_beta_limit=1e3, escape_margin=0.5):
+                     k_fast, omega_s, psi_beta_limit=1e3, escape_margin=0.3):
     """The recovery law of moto_cosim (issue 16): psi_beta as the roll input.
 
     A cascade of three loops, each saturated, on the reduced model (2.2)::
 
         alpha_ref = alpha_max tanh((k_beta beta + k_psib psi_beta) / alpha_max)
         omega_d   = -omega_max tanh(k_alpha (alpha - alpha_ref) / omega_max)
-        r         = psi_beta + p (omega_d - psi_alpha) / (c v cos(alpha))
+        r         = psi_beta + p (omega_d - psi_alpha) / (c v max(cos(alpha), 1e-3))
         r_s       = clip(r, [lo, hi])      # |r_s| <= psi_beta_limit, no escape
         k         = k_psi + (k_fast - k_psi) s^4 / (1 + s^4),
                     s = (omega_d - psi_alpha) / omega_s
@@ -530,8 +535,9 @@ def recovery_control(x, params, k_psi, k_alpha, k_beta, k_psib, alpha_max, omega
     Parameters
     ----------
     x : sequence of 4 floats
-        State (beta, psi_beta, alpha, psi_alpha) in (rad, 1/m, rad, rad/s),
-        |alpha| < pi/2.
+        State (beta, psi_beta, alpha, psi_alpha) in (rad, 1/m, rad, rad/s);
+        defined for every alpha (cos(alpha) is bounded below by
+        :data:`RECOVERY_COS_MIN`).
     params : Params
         Motorcycle constants (p, c, v are used).
     k_psi : float
@@ -564,7 +570,7 @@ def recovery_control(x, params, k_psi, k_alpha, k_beta, k_psib, alpha_max, omega
     _, psi_b, alpha, psi_a = x
     p, c, v = params.p, params.c, params.v
     sa = math.sin(alpha)
-    ca = math.cos(alpha)
+    ca = max(math.cos(alpha), RECOVERY_COS_MIN)
     alpha_ref = alpha_max * math.tanh((k_beta * x[0] + k_psib * psi_b) / alpha_max)
     omega_d = -omega_max * math.tanh(k_alpha * (alpha - alpha_ref) / omega_max)
     err = omega_d - psi_a

@@ -323,6 +323,7 @@ def _mapped_parameters():
         "HinfController": linear,
         "ForwardingController": ("p", "c", "v", "g", "L1", "L2", "lambda1", "lambda2")
         + tuple("k2_%d" % i for i in (1, 2, 3)) + tuple("k3_%d" % i for i in (1, 2, 3, 4)),
+        "RecoveryController": ("p", "c", "v") + model.RECOVERY_GAINS,
         "LuenbergerObserver": ("p", "c", "v", "g", "substeps")
         + tuple("Ke%d%d" % (i, j) for i in (1, 2, 3, 4) for j in (1, 2))
         + tuple(n + "_hat0" for n in model.STATE_NAMES),
@@ -403,7 +404,7 @@ def reference_setup(scenario, overrides=None, parameters=None) -> ReferenceSetup
     try:
         loop = loops.closed_loop_reference(
             kind if kind in _REFERENCE_MODELS else s.plant, s.controller, gains, params,
-            u_max=None if s.controller == "forwarding" or not ctl["u_max"] > 0
+            u_max=None if s.controller in ("forwarding", "recovery") or not ctl["u_max"] > 0
             else ctl["u_max"],
             xhat0=None if obs is None else tuple(obs[n + "_hat0"] for n in model.STATE_NAMES),
             disturbance=eff.get("disturbance"),

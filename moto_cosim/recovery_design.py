@@ -52,7 +52,7 @@ RECOVERY_SHAPE = {
     "k_fast": 90.0,
     "omega_s": 2.0,
     "psi_beta_limit": 1e3,
-    "escape_margin": 0.5,
+    "escape_margin": 0.3,
 }
 
 

@@ -694,7 +694,7 @@ def write_figure(run, path, partner=None) -> Path:
         if r.scenario.observer is not None:
             label = "output feedback"
         else:
-            label = {"forwarding": "forwarding", "hinf": "H-infinity",
+            label = {"forwarding": "forwarding", "hinf": "H-infinity", "recovery": "recovery",
                      "state-feedback": "linear" if r.scenario.chapter == 5
                      else "state feedback"}[r.scenario.controller]
         runs.append({

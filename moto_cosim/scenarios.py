@@ -11,6 +11,12 @@ The components of a scenario carry the same names everywhere: ``plant``,
 scenarios (``ch5-caseN-forwarding`` and ``ch5-caseN-linear``) whose figure
 overlays both, as the thesis's figures do.
 
+The recovery controller of issue 16 (``recovery``, not in the thesis) runs the
+same cases: ``ch3-recovery`` (x0 = (0.1, 0.1, 0.1, 0.1) on the nonlinear
+plant, the counterpart of ``ch3-state-feedback-set2-nonlinear``) and
+``ch5-caseN-recovery`` (the initial states, speed change and noise of
+``ch5-caseN-forwarding``); their ``thesis_claim`` is the issue's target.
+
 How a run ends (its outcome, fall and settling time) is defined once, in
 :mod:`moto_cosim.outcomes`; running a scenario, its summary and its files are
 in :mod:`moto_cosim.runs`. This module is the table and the translation of a
@@ -87,11 +93,12 @@ class Scenario:
         Plant model: ``"linear"`` (2.5) or ``"reduced"`` (the nonlinear
         model (2.2)).
     controller : str
-        ``"state-feedback"`` (u = -K x), ``"hinf"`` (u = +K x) or
-        ``"forwarding"`` (5.43).
+        ``"state-feedback"`` (u = -K x), ``"hinf"`` (u = +K x),
+        ``"forwarding"`` (5.43) or ``"recovery"`` (issue 16).
     gains : str
         Where the gains come from: ``"pole-set1"`` (3.4), ``"pole-set2"``
-        (3.5), ``"hinf"`` (LMI (4.25)) or ``"forwarding"`` (section 5.3.3),
+        (3.5), ``"hinf"`` (LMI (4.25)), ``"forwarding"`` (section 5.3.3) or
+        ``"recovery"`` (:mod:`moto_cosim.recovery_design`),
         designed by :mod:`moto_cosim.design` at the nominal parameters.
     x0 : tuple of 4 floats
         Initial state (beta, psi_beta, alpha, psi_alpha) in
@@ -247,6 +254,19 @@ def _ch3():
             **common,
         ),
     ]
+    recovery = Scenario(
+        name="ch3-recovery",
+        case="recovery controller (issue 16), nonlinear plant",
+        title="recovery controller, nonlinear plant (2.2), x0 = (0.1, 0.1, 0.1, 0.1)",
+        figures=("3.3",),
+        thesis_claim="Issue 16 target (not a thesis claim): near upright the recovery "
+        "controller is as good as pole set 2 (ch3-state-feedback-set2-nonlinear): it "
+        "converges, with a settling time and a peak |u| no worse.",
+        expected=_CONVERGED,
+        plant="reduced",
+        gains="recovery",
+        **dict(common, controller="recovery"),
+    )
     obs = [
         ("set1", "i", "3.13", "3.11", "3.4", "linear"),
         ("set1", "ii", "3.13", "3.11", "3.5", "linear"),
@@ -296,7 +316,7 @@ def _ch3():
                 **common,
             )
         )
-    return out
+    return out + [recovery]
 
 
 def _ch4():
@@ -494,7 +514,35 @@ def _ch5():
                     notes=c["notes"],
                 )
             )
-    return out
+    return out + [_ch5_recovery(c) for c in cases]
+
+
+def _ch5_recovery(c):
+    """The recovery controller (issue 16) in chapter 5 case ``c`` (no partner)."""
+    profile = c.get("profile", "none")
+    noisy = profile != "none"
+    up = "converges" if c["expected"]["forwarding"] == _CONVERGED else (
+        "keeps the motorcycle up (bounded, near the origin)")
+    return Scenario(
+        name="ch5-%s-recovery" % c["key"],
+        chapter=5,
+        case=c["case"],
+        title="recovery controller, nonlinear plant, %s" % c["title"],
+        figures=c["figures"],
+        thesis_claim="Issue 16 target (not a thesis claim): from the initial state of "
+        "ch5-%s-forwarding%s the recovery controller %s." % (
+            c["key"], ", with its speed change and noise," if noisy else "", up),
+        expected=c["expected"]["forwarding"],
+        plant="reduced",
+        controller="recovery",
+        gains="recovery",
+        x0=tuple(c["x0"]),
+        stop=20.0,
+        profile=profile,
+        use_dv=noisy,
+        use_n=noisy,
+        notes=c["notes"],
+    )
 
 
 def _table():

@@ -15,6 +15,15 @@ without disturbance:
     ``u = +K x`` with the H-infinity gain of chapter 4.
 ``forwarding``
     the nested-saturation law (5.43) of chapter 5.
+``recovery``
+    the recovery law of issue 16 (:func:`moto_cosim.model.recovery_control`,
+    :mod:`moto_cosim.recovery_design`).
+
+A steering limit (``psi_beta_max`` of :class:`SweepSpec`, 1/m, default none):
+a run whose ``|psi_beta|`` exceeds it is ``diverged`` (cosim: the plant FMU's
+``psi_beta_max``, checked at every RK4 substep; references: at every output
+sample), and the recovery law is told to respect ``psi_beta_max -``
+:data:`PSI_BETA_MARGIN` (its ``psi_beta_limit``).
 
 Engines (``engine``):
 
@@ -95,6 +104,7 @@ from .sweep_files import (
 
 __all__ = [
     "CONTROLLERS",
+    "PSI_BETA_MARGIN",
     "ENGINES",
     "OUTCOMES",
     "COLUMNS",
@@ -120,7 +130,9 @@ __all__ = [
     "plot_sweep",
 ]
 
-CONTROLLERS = ("state-feedback", "observer", "hinf", "forwarding")
+CONTROLLERS = ("state-feedback", "observer", "hinf", "forwarding", "recovery")
+#: What the recovery law keeps below a sweep's steering limit ``psi_beta_max``, 1/m.
+PSI_BETA_MARGIN = 0.03
 ENGINES = ("cosim", "monolithic", "continuous")
 #: The outcomes of a point (:data:`moto_cosim.outcomes.SWEEP_OUTCOMES`).
 OUTCOMES = SWEEP_OUTCOMES
@@ -160,6 +172,11 @@ class SweepSpec:
         Bytes the sweep may need (:func:`check_memory`, default
         :data:`MEMORY_BUDGET`); a larger sweep is refused here, before any
         work. Not part of the sweep's identity.
+    psi_beta_max : float or None
+        Steering limit on ``|psi_beta|``, 1/m (> :data:`PSI_BETA_MARGIN`), or
+        None (the plant's default bound, 1e3): a run beyond it is
+        ``diverged``; the recovery law respects ``psi_beta_max -
+        PSI_BETA_MARGIN``.
     """
 
     name: str
@@ -175,6 +192,7 @@ class SweepSpec:
     params: model.Params = field(default_factory=model.Params)
     grid: bool = True
     memory_budget: float = None
+    psi_beta_max: float = None
 
     def __post_init__(self):
         name = str(self.name)
@@ -232,6 +250,13 @@ class SweepSpec:
         object.__setattr__(self, "substeps", int(self.substeps))
         for key in ("stop", "step", "tol", "rtol", "atol"):
             object.__setattr__(self, key, float(getattr(self, key)))
+        if self.psi_beta_max is not None:
+            value = self.psi_beta_max
+            if not (isinstance(value, (int, float)) and math.isfinite(value)
+                    and value > PSI_BETA_MARGIN):
+                raise SweepError("psi_beta_max must be a finite number > %g 1/m, got %r"
+                                 % (PSI_BETA_MARGIN, value))
+            object.__setattr__(self, "psi_beta_max", float(value))
 
     @property
     def n_rows(self) -> int:
@@ -249,7 +274,7 @@ class SweepSpec:
 
     def identity(self) -> dict:
         """JSON-able dict of everything that determines the rows."""
-        return {
+        out = {
             "format": _FORMAT,
             "controllers": list(self.controllers),
             "engine": self.engine,
@@ -263,6 +288,9 @@ class SweepSpec:
             "grid": self.grid,
             "points": [list(p) for p in self.points],
         }
+        if self.psi_beta_max is not None:  # absent: the identity of earlier sweeps
+            out["psi_beta_max"] = self.psi_beta_max
+        return out
 
 
 # --------------------------------------------------------------------------
@@ -283,9 +311,10 @@ def controller_setup(name, params=None) -> dict:
     -------
     dict
         ``{"controller": law, "K": [4 floats] or None, "Ke": [[2 floats] x 4]
-        or None, "forwarding": {L1, L2, lambda1, lambda2, k2, k3} or None}``
-        where ``law`` is ``state-feedback`` (u = -K x), ``hinf`` (u = +K x)
-        or ``forwarding``.
+        or None, "forwarding": {L1, L2, lambda1, lambda2, k2, k3} or None,
+        "recovery": {name: float} or None}`` where ``law`` is
+        ``state-feedback`` (u = -K x), ``hinf`` (u = +K x), ``forwarding`` or
+        ``recovery``.
     """
     if name not in CONTROLLERS:
         raise SweepError("unknown controller %r: use one of %s" % (name, ", ".join(CONTROLLERS)))
@@ -296,12 +325,13 @@ def controller_setup(name, params=None) -> dict:
         "K": gains.get("K"),
         "Ke": gains.get("Ke"),
         "forwarding": gains.get("forwarding"),
+        "recovery": gains.get("recovery"),
     }
 
 
 #: The gains of each sweep controller (:data:`moto_cosim.loops.GAIN_SOURCES`).
 _GAINS = {"state-feedback": "pole-set2", "observer": "pole-set2", "hinf": "hinf",
-          "forwarding": "forwarding"}
+          "forwarding": "forwarding", "recovery": "recovery"}
 
 
 def classify(status, final_state, tol) -> str:
@@ -309,13 +339,25 @@ def classify(status, final_state, tol) -> str:
     return sweep_outcome(status, final_state, tol)
 
 
-def _trajectory_row(time, states, u, status, message, t_stop, tol):
-    """The result columns of one run from its trajectory (numpy arrays)."""
+def _trajectory_row(time, states, u, status, message, t_stop, tol, psi_beta_max=None):
+    """The result columns of one run from its trajectory (numpy arrays).
+
+    With ``psi_beta_max`` (1/m) the run ends, ``diverged``, at the first
+    sample beyond it.
+    """
     import numpy as np
 
     time = np.asarray(time, dtype=float)
     states = np.asarray(states, dtype=float).reshape(-1, 4)
     u = np.asarray(u, dtype=float)
+    if psi_beta_max is not None and len(time):
+        beyond = np.nonzero(np.abs(states[:, 1]) > psi_beta_max)[0]
+        if beyond.size:
+            k = int(beyond[0])
+            status = "diverged"
+            message = "|psi_beta| = %r 1/m > psi_beta_max = %r 1/m at t = %r s" % (
+                float(abs(states[k, 1])), psi_beta_max, float(time[k]))
+            time, states, u = time[:k + 1], states[:k + 1], u[:k + 1]
     if time.size == 0:
         return {
             "outcome": "error", "t_end": float("nan"),
@@ -380,13 +422,14 @@ class _ReferenceRunner:
 
         return _trajectory_row(
             d["time"], np.column_stack(states) if len(d) else [], d["u"],
-            res.status, res.message, cfg["stop"], cfg["tol"],
+            res.status, res.message, cfg["stop"], cfg["tol"], cfg.get("psi_beta_max"),
         )
 
 
 def _gains(setup):
     """The :class:`moto_cosim.loops.Gains` of a :func:`controller_setup`."""
-    return loops.Gains(K=setup["K"], forwarding=setup["forwarding"], Ke=setup["Ke"])
+    return loops.Gains(K=setup["K"], forwarding=setup["forwarding"], Ke=setup["Ke"],
+                       recovery=setup.get("recovery"))
 
 
 def _fmu_files(controllers):
@@ -425,6 +468,8 @@ class _CosimRunner:
         params = config["params"]
         plant = dict(params)
         plant.update(model="reduced", substeps=config["substeps"])
+        if config.get("psi_beta_max") is not None:
+            plant["psi_beta_max"] = config["psi_beta_max"]
         law = setup["controller"]
         gains = _gains(setup)
         parameters = {"plant": plant,
@@ -464,6 +509,7 @@ class _CosimRunner:
         states = np.column_stack([d[c] for c in self._outputs[:4]]) if len(d) else []
         return _trajectory_row(
             d["time"], states, d["controller.u"], status, res.message, cfg["stop"], cfg["tol"],
+            cfg.get("psi_beta_max"),
         )
 
 
@@ -615,6 +661,8 @@ def make_worker_config(spec) -> dict:
         The argument ``config`` of :func:`run_point`.
     """
     setups = {c: controller_setup(c, spec.params) for c in spec.controllers}
+    if spec.psi_beta_max is not None and setups.get("recovery"):
+        setups["recovery"]["recovery"]["psi_beta_limit"] = spec.psi_beta_max - PSI_BETA_MARGIN
     config = {
         "engine": spec.engine,
         "stop": spec.stop,
@@ -627,6 +675,8 @@ def make_worker_config(spec) -> dict:
         "setups": setups,
         "fmus": {},
     }
+    if spec.psi_beta_max is not None:
+        config["psi_beta_max"] = spec.psi_beta_max
     if spec.engine == "cosim":
         config["fmus"] = _fmu_files(spec.controllers)
     stamp = {k: v for k, v in config.items()}
