@@ -555,6 +555,14 @@ def _why(sm, alt):
                 "holds." % (_num(sm["peak_abs_u"]), _time(sm["final_time"]),
                             cont.get("outcome", "-"),
                             cont.get("message", "-").split(": ", 1)[-1]))
+    if name == "ch5-case4-recovery":
+        return ("Why: from alpha(0) = 1 rad, psi_alpha(0) = 114.65 rad/s the roll angle "
+                "reaches pi/2 within %s. A change of psi_beta moves psi_alpha only through "
+                "z = p psi_alpha - c v cos(alpha) psi_beta, which no steering makes jump "
+                "(z(0) = 55 m rad/s): stopping the roll needs psi_beta ~ -20 1/m at once, "
+                "where the centripetal term throws the motorcycle over (the bound in "
+                "`results/recovery/CONTROLLER.md`); every controller falls here." % (
+                    _time(sm["final_time"])))
     return ""
 
 
@@ -686,7 +694,9 @@ def render_report(summaries, results_dir, link_base=None,
     alt = checks["runs"]
     extra = _evidence_claims(summaries)
     missing = [n for n in SCENARIOS if n not in summaries]
-    holds = sum(1 for sm in summaries.values() if sm["claim_holds"])
+    own = {n for n, sm in summaries.items() if sm["settings"]["controller"] == "recovery"}
+    holds = sum(1 for n, sm in summaries.items() if sm["claim_holds"] and n not in own)
+    own_holds = sum(1 for n in own if summaries[n]["claim_holds"])
     lines = [
         "# The thesis's simulations, rerun as co-simulations",
         "",
@@ -708,10 +718,15 @@ def render_report(summaries, results_dir, link_base=None,
         "",
         "**In %d of %d scenarios the outcome is the one the thesis claims**; %d further "
         "claim(s) checked on the results do not hold (listed below)." % (
-            holds, len(summaries),
+            holds, len(summaries) - len(own),
             sum(1 for items in extra.values() for _, ok in items if not ok)),
         "",
     ]
+    if own:
+        lines += ["The recovery controller of issue 16 (`recovery`, not in the thesis; "
+                  "`results/recovery/CONTROLLER.md`) meets its target in %d of its %d "
+                  "scenarios (`*-recovery`, in the table with the issue's target as "
+                  "their claim)." % (own_holds, len(own)), ""]
     if missing:
         lines += ["Not run (no summary.json): %s." % ", ".join(missing), ""]
     lines += [

@@ -15,7 +15,7 @@ REPO = Path(__file__).resolve().parent.parent
 def test_list_prints_one_line_per_scenario(capsys):
     assert cli.main(["list"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert len(lines) == len(scenarios.SCENARIOS) == 22
+    assert len(lines) == len(scenarios.SCENARIOS) == 28
     assert [line.split()[0] for line in lines] == scenarios.scenario_names()
 
 
@@ -109,7 +109,7 @@ def test_report_runs_on_the_committed_results(tmp_path, capsys):
     def table(md):
         return [line for line in md.splitlines() if line.startswith("| [ch")]
 
-    assert len(table(text)) == 22
+    assert len(table(text)) == 28
     assert table(committed) == table(text)
 
 

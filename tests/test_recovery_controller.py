@@ -182,7 +182,7 @@ def test_psi_beta_limit_is_respected_on_a_hard_point():
 
 #: Points of the seed-7 set (issue 16) that the forwarding law loses (finite escape
 #: of psi_beta, or still moving at 20 s).
-LOST_BY_FORWARDING = (1, 22, 28, 43)
+LOST_BY_FORWARDING = (1, 22, 43, 92, 153)
 
 
 def test_points_the_forwarding_law_loses_are_recovered():

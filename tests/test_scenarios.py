@@ -43,11 +43,18 @@ THESIS_X0 = {
 }
 
 
+RECOVERY = ("ch3-recovery", "ch5-case1-recovery", "ch5-case2-recovery", "ch5-case3-recovery",
+            "ch5-case4-recovery", "ch5-case4b-recovery")
+
+
 def test_every_thesis_case_is_a_scenario():
-    assert len(SCENARIOS) == 22
-    assert sum(s.chapter == 3 for s in SCENARIOS.values()) == 8
-    assert sum(s.chapter == 4 for s in SCENARIOS.values()) == 4
-    assert sum(s.chapter == 5 for s in SCENARIOS.values()) == 10
+    # the 22 cases of the thesis and the recovery controller (issue 16) in six of them
+    assert len(SCENARIOS) == 28
+    thesis = {n: s for n, s in SCENARIOS.items() if s.controller != "recovery"}
+    assert sorted(set(SCENARIOS) - set(thesis)) == sorted(RECOVERY)
+    assert sum(s.chapter == 3 for s in thesis.values()) == 8
+    assert sum(s.chapter == 4 for s in thesis.values()) == 4
+    assert sum(s.chapter == 5 for s in thesis.values()) == 10
     figures = {f for s in SCENARIOS.values() for f in s.figures}
     expected = {"3.%d" % i for i in range(1, 9)} | {"4.%d" % i for i in range(1, 11)}
     expected |= {"5.%d" % i for i in range(2, 10)}
@@ -77,7 +84,21 @@ def test_observer_initial_error(name, e0, xhat0):
     assert s.xhat0 == pytest.approx(xhat0, abs=1e-15)
 
 
-@pytest.mark.parametrize("name", sorted(n for n in SCENARIOS if n.startswith("ch5")))
+@pytest.mark.parametrize("name", RECOVERY)
+def test_recovery_scenarios_mirror_their_case(name):
+    s = get_scenario(name)
+    assert (s.controller, s.gains, s.partner, s.plant) == ("recovery", "recovery", None,
+                                                            "reduced")
+    twin = get_scenario("ch3-state-feedback-set2-nonlinear" if name == "ch3-recovery"
+                        else name.replace("-recovery", "-forwarding"))
+    assert (s.x0, s.profile, s.use_dv, s.use_w, s.use_n, s.stop, s.step, s.chapter) == (
+        twin.x0, twin.profile, twin.use_dv, twin.use_w, twin.use_n, twin.stop, twin.step,
+        twin.chapter)
+    assert scenarios.fmu_names(s)["controller"] == "RecoveryController"
+
+
+@pytest.mark.parametrize("name", sorted(n for n in SCENARIOS
+                                        if n.startswith("ch5") and n not in RECOVERY))
 def test_chapter5_pairs(name):
     s = get_scenario(name)
     p = get_scenario(s.partner)
