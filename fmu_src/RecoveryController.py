@@ -10,14 +10,14 @@ from moto_cosim import model
 _GAINS = (
     ("k_psi", "1/s", "rate of the curvature loop near the origin (> 0)"),
     ("k_alpha", "1/s", "roll loop gain: roll-rate target per roll error (> 0)"),
-    ("k_beta", None, "lean reference per yaw angle"),
+    ("k_beta", "rad/rad", "lean reference per yaw angle"),
     ("k_psib", "m.rad", "lean reference per curvature"),
     ("alpha_max", "rad", "largest lean reference (> 0)"),
     ("omega_max", "rad/s", "largest roll rate asked for (> 0)"),
     ("k_fast", "1/s", "rate of the curvature loop far from the roll-rate target (> 0)"),
     ("omega_s", "rad/s", "roll-rate error at which the rate is half-way to k_fast (> 0)"),
     ("psi_beta_limit", "1/m", "steering limit respected, |psi_beta| <= it (> 0; 1e3: none)"),
-    ("escape_margin", None, "smallest 1 + p psi_beta_ref sin(alpha) allowed (< 1)"),
+    ("escape_margin", "1", "smallest 1 + p psi_beta_ref sin(alpha) allowed (< 1)"),
 )
 _POSITIVE = ("k_psi", "k_alpha", "alpha_max", "omega_max", "k_fast", "omega_s",
              "psi_beta_limit")

@@ -130,9 +130,9 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--name", default="default", help="sweep name (output file stem)")
     p.add_argument(
         "--controllers",
-        default="state-feedback,observer,hinf,forwarding",
-        help="comma-separated controllers (of state-feedback, observer, hinf, forwarding, "
-        "recovery)",
+        default="state-feedback,observer,hinf,forwarding,recovery",
+        help="comma-separated controllers (default all: state-feedback, observer, hinf, "
+        "forwarding, recovery)",
     )
     p.add_argument(
         "--alpha0",

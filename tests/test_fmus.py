@@ -141,6 +141,7 @@ EXPECTED_DEPENDENCIES = {
     "StateFeedbackController": {"u": sorted(STATES)},
     "HinfController": {"u": sorted(STATES)},
     "ForwardingController": {"u": sorted(STATES)},
+    "RecoveryController": {"u": sorted(STATES)},
     "LuenbergerObserver": {n + "_hat": [] for n in STATES},
     "Disturbance": {n: [] for n in signals.CHANNELS},
 }
@@ -150,6 +151,7 @@ THESIS_EQUATION = {
     "StateFeedbackController": "(3.2)",
     "HinfController": "(4.27)",
     "ForwardingController": "(5.43)",
+    "RecoveryController": "issue 16",
     "LuenbergerObserver": "(3.16)",
     "Disturbance": "Appendix C",
 }
@@ -216,7 +218,10 @@ def test_variable_names_of_the_contract(unzipped):
     assert names("ForwardingController", "parameter") == {
         "p", "c", "v", "g", "L1", "L2", "lambda1", "lambda2", "k2_1", "k2_2", "k2_3",
         "k3_1", "k3_2", "k3_3", "k3_4"}
-    for ctrl in ("StateFeedbackController", "HinfController", "ForwardingController"):
+    assert names("RecoveryController", "parameter") == {"p", "c", "v"} | set(
+        model.RECOVERY_GAINS)
+    for ctrl in ("StateFeedbackController", "HinfController", "ForwardingController",
+                 "RecoveryController"):
         assert names(ctrl, "input") == set(STATES)
         assert names(ctrl, "output") == {"u"}
     assert names("LuenbergerObserver", "input") == {"u", "y1", "y2"}

@@ -199,15 +199,15 @@ def test_serial_sweep_has_several_outcomes(serial_mono):
     assert {"converged", "moving", "fell"} <= outcomes
     # x0 = 0 is the equilibrium: every controller keeps it exactly
     origin = [r for r in serial_mono.rows if r["alpha0"] == 0.0 and r["psi_alpha0"] == 0.0]
-    assert len(origin) == 4
+    assert len(origin) == 5
     assert all(r["outcome"] == "converged" and r["alpha"] == 0.0 for r in origin)
-    assert serial_mono.computed == 36 and serial_mono.reused == 0
+    assert serial_mono.computed == 45 and serial_mono.reused == 0
 
 
 def test_files_written(serial_mono):
     rows = sweep.read_rows(serial_mono.csv_path)
     assert _strip(rows) == _strip(serial_mono.rows)
-    assert [r["id"] for r in rows] == list(range(36))
+    assert [r["id"] for r in rows] == list(range(45))
     summary = json.loads(serial_mono.json_path.read_text())
     for c in sweep.CONTROLLERS:
         mine = [r for r in rows if r["controller"] == c]
@@ -266,7 +266,7 @@ def test_cosim_equals_the_sampled_reference(serial_cosim, serial_mono):
 
 
 def test_a_worker_instantiates_each_fmu_once(tmp_path, fmus, monkeypatch):
-    """36 runs of 4 controllers: 5 instantiations (plant, 3 controller FMUs, observer)."""
+    """45 runs of 5 controllers: 6 instantiations (plant, 4 controller FMUs, observer)."""
     from moto_cosim import master
 
     made = []
@@ -281,8 +281,9 @@ def test_a_worker_instantiates_each_fmu_once(tmp_path, fmus, monkeypatch):
     monkeypatch.setattr(sweep, "_RUNNERS", {})
     result = sweep.run_sweep(_spec("once", engine="cosim"), out=tmp_path, serial=True,
                              progress=False)
-    assert result.computed == 36
+    assert result.computed == 45
     assert sorted(made) == sorted([
+        ("controller", "RecoveryController.fmu"),
         ("plant", "MotorcyclePlant.fmu"),
         ("controller", "StateFeedbackController.fmu"),
         ("observer", "LuenbergerObserver.fmu"),
@@ -356,7 +357,7 @@ def test_resume_completes_without_recomputing(tmp_path, serial_mono, capsys):
 
     capsys.readouterr()
     assert cli.main(argv + ["--resume"]) == 0
-    assert "26 points computed, 10 reused" in capsys.readouterr().out
+    assert "35 points computed, 10 reused" in capsys.readouterr().out
     done = sweep.read_rows(tmp_path / "g3.csv")
     for i, row in first.items():
         assert done[i] == row  # the same wall_s: read back, not recomputed
@@ -529,7 +530,7 @@ def test_a_sweep_above_the_memory_budget_is_refused_at_once(capsys, tmp_path):
     assert list(tmp_path.iterdir()) == []  # nothing written
     # --random, and a budget of one's own
     assert cli.main(["sweep", "--random", "1000000000", "--quiet", "--out", str(tmp_path)]) == 2
-    assert "4000000000 runs (4 controllers x 1000000000 points)" in capsys.readouterr().err
+    assert "5000000000 runs (5 controllers x 1000000000 points)" in capsys.readouterr().err
     assert cli.main(["sweep", "--alpha0=0:1:1000", "--max-memory", "1M", "--serial",
                      "--out", str(tmp_path)]) == 2
     assert "budget of 1 MiB" in capsys.readouterr().err
@@ -547,10 +548,10 @@ def test_the_api_refuses_a_sweep_above_the_budget_before_building_it():
         sweep.make_points([1e-3 * i for i in range(1000)], [0.0] * 1000, memory_budget=1e6)
     assert time.perf_counter() - t < 1.0
     points = sweep.make_points((0.0, 0.1), (0.0,))
-    with pytest.raises(sweep.SweepError, match=r"8 runs \(4 controllers x 2 points\)"):
-        sweep.SweepSpec(name="x", points=points, memory_budget=8 * sweep.BYTES_PER_ROW - 1)
-    spec = sweep.SweepSpec(name="x", points=points, memory_budget=8 * sweep.BYTES_PER_ROW)
-    assert spec.n_rows == 8 and "memory_budget" not in spec.identity()
+    with pytest.raises(sweep.SweepError, match=r"10 runs \(5 controllers x 2 points\)"):
+        sweep.SweepSpec(name="x", points=points, memory_budget=10 * sweep.BYTES_PER_ROW - 1)
+    spec = sweep.SweepSpec(name="x", points=points, memory_budget=10 * sweep.BYTES_PER_ROW)
+    assert spec.n_rows == 10 and "memory_budget" not in spec.identity()
     assert sweep.parse_size("4G") == 4 * 1024 ** 3 and sweep.parse_size("512k") == 512 * 1024
 
 
