@@ -12,7 +12,7 @@ fails does not prove that none exists (the search is finite), but a point that n
 profile found here keeps up for more than a few tens of ms is lost to any controller
 in practice.
 
-    python benchmarks/recovery_search.py [--points N] > results/recovery/search.txt
+    python benchmarks/recovery_search.py --points 73 > results/recovery/search.txt
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ _REPO = Path(__file__).resolve().parent.parent
 
 
 def survival(knots: Sequence[float], alpha0: float, z0: float, T: float,
-             n: int = 2000) -> Tuple[float, float]:
+             n: int = 800) -> Tuple[float, float]:
     """(time up to T the profile keeps |alpha| < pi/2, s; the search's cost)."""
     p, c, v, g = _P.p, _P.c, _P.v, _P.g
     ts = np.linspace(0.0, T, len(knots))
@@ -57,7 +57,7 @@ def search(x0: Sequence[float], bound: float, T: float) -> float:
     _, pb0, a0, w0 = x0
     z0 = _P.p * w0 - _P.c * _P.v * math.cos(a0) * pb0
     res = differential_evolution(lambda k: survival(k, a0, z0, T)[1], [(-bound, bound)] * 8,
-                                 maxiter=60, popsize=20, seed=1, polish=False, tol=1e-8)
+                                 maxiter=60, popsize=15, seed=1, polish=False, tol=1e-8)
     return survival(res.x, a0, z0, T)[0]
 
 

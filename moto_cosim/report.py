@@ -560,8 +560,9 @@ def _why(sm, alt):
                 "reaches pi/2 within %s. A change of psi_beta moves psi_alpha only through "
                 "z = p psi_alpha - c v cos(alpha) psi_beta, which no steering makes jump "
                 "(z(0) = 55 m rad/s): stopping the roll needs psi_beta ~ -20 1/m at once, "
-                "where the centripetal term throws the motorcycle over (the bound in "
-                "`results/recovery/CONTROLLER.md`); every controller falls here." % (
+                "where the centripetal term throws the motorcycle over; no steering profile "
+                "found by `benchmarks/recovery_search.py` (`results/recovery/search.txt`) "
+                "keeps it up beyond 10 ms, and every controller falls here." % (
                     _time(sm["final_time"])))
     return ""
 
