@@ -44,7 +44,8 @@ def survival(knots: Sequence[float], alpha0: float, z0: float, T: float,
         pb = float(np.interp(i * dt, ts, knots))
         s, C = math.sin(a), math.cos(a)
         da = (z + c * v * C * pb) / p
-        dz = g * s + pb * (C * v * v + c * v * s * z / p) + v * v * s * C * (p + c * c / p) * pb * pb
+        dz = (g * s + pb * (C * v * v + c * v * s * z / p)
+              + v * v * s * C * (p + c * c / p) * pb * pb)
         a, z = a + dt * da, z + dt * dz
         worst = max(worst, abs(a))
         if abs(a) >= math.pi / 2:

@@ -8,7 +8,8 @@ One place for what every closed loop of the package is made of:
   any of the gain sets of :data:`BAKED` by name), or decoded from FMU
   parameters (:meth:`Gains.from_parameters`);
 * the mapping between gains and FMU parameter names (``K1..K4``,
-  ``Ke11..Ke42``, ``L1, L2, lambda1, lambda2, k2_1..k2_3, k3_1..k3_4``) and
+  ``Ke11..Ke42``, ``L1, L2, lambda1, lambda2, k2_1..k2_3, k3_1..k3_4``, the
+  recovery law's :data:`moto_cosim.model.RECOVERY_GAINS`) and
   the ``defaults.json`` entries of the build (:meth:`Gains.defaults`,
   :func:`fmu_defaults`);
 * :func:`connections` and :func:`closed_loop_system`, the co-simulated
