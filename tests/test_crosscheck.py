@@ -20,7 +20,8 @@ MODELS = list(crosscheck.REFERENCE_OUTPUTS)
 #: FMUs whose reference outputs are computed from the current inputs when read
 #: (direct feedthrough): fmpy samples them after a step, before it sets the
 #: next inputs, so its row k holds the law of the inputs of row k - 1.
-FEEDTHROUGH = {"StateFeedbackController", "HinfController", "ForwardingController"}
+FEEDTHROUGH = {"StateFeedbackController", "HinfController", "ForwardingController",
+               "RecoveryController"}
 
 
 @pytest.fixture(scope="module")

@@ -527,7 +527,7 @@ def test_python_host_with_pythonmalloc_debug(fmus, tmp_path):
     import json
 
     paths = sorted(str(p) for p in fmus.values())
-    assert len(paths) == 6
+    assert len(paths) == 7
     script = tmp_path / "python_host.py"
     script.write_text(PY_HOST_SCRIPT)
     env = dict(os.environ, PYTHONMALLOC="debug")
