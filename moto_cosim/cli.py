@@ -156,8 +156,9 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--name", default="default", help="sweep name (output file stem)")
     p.add_argument(
         "--controllers",
-        default="state-feedback,observer,hinf,forwarding",
-        help="comma-separated controllers",
+        default="state-feedback,observer,hinf,forwarding,recovery",
+        help="comma-separated controllers (default all: state-feedback, observer, hinf, "
+        "forwarding, recovery)",
     )
     p.add_argument(
         "--alpha0",
@@ -182,6 +183,9 @@ def make_parser() -> argparse.ArgumentParser:
         help="N seeded random points in the box of the ranges instead of the grid",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of --random")
+    p.add_argument("--psi-beta-max", type=_positive_float, default=None, metavar="LIMIT",
+                   help="steering limit on |psi_beta|, 1/m (default none): a run beyond it "
+                   "diverged; the recovery law respects LIMIT - 0.03")
     p.add_argument("--stop", type=_positive_float, default=10.0, help="stop time, s (10)")
     p.add_argument("--step", type=_positive_float, default=0.01, help="macro step h, s (0.01)")
     p.add_argument(
@@ -730,6 +734,7 @@ def cli_sweep(args: argparse.Namespace) -> int:
             tol=args.tol,
             grid=args.random is None,
             memory_budget=budget,
+            psi_beta_max=args.psi_beta_max,
         )
         result = sweep.run_sweep(
             spec,
