@@ -53,6 +53,7 @@ which gravity wins over every admissible steering) and the motorcycle falls.
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -421,9 +422,12 @@ def run_study(n: int = DEFAULT_POINTS, seed: int = DEFAULT_SEED, stop: float = D
         for case in CASES:
             bound = PSI_BETA_MAX[case]
             points = study_points(n, seed, case)
+            # the limited case: the sweep's steering limit, which the plant bounds and
+            # the recovery law is told to respect (as `moto-cosim sweep --psi-beta-max`)
             spec = sweep.SweepSpec(name="recovery-" + case, points=points,
                                    controllers=controllers, engine="continuous", stop=stop,
-                                   step=STEP, tol=TOL, params=params, grid=False)
+                                   step=STEP, tol=TOL, params=params, grid=False,
+                                   psi_beta_max=bound if case == "limited" else None)
             config = sweep.make_worker_config(spec)
             config["keep_trajectory"] = True
             missed[case] = []
@@ -527,7 +531,9 @@ def _summary(rows, n, seed, stop, controllers, missed, settings, wall, params):
                           "< tol, never |alpha| >= pi/2 - 1e-3, |psi_beta| <= psi_beta_max "
                           "(controllers: at the 0.01 s samples)",
         "wall_s": wall,
-        "machine_note": "2 cores shared with two other jobs; one process",
+        "machine_note": "one process on %s cores; 1-minute load average %s at the end"
+                        % (os.cpu_count(), "%.1f" % os.getloadavg()[0]
+                           if hasattr(os, "getloadavg") else "unknown"),
     }
 
 

@@ -755,6 +755,7 @@ def render_report(summaries, results_dir, link_base=None,
     base = results_dir if link_base is None else link_base
     lines += _sweep_section(results_dir, base)
     lines += _sweep_section(results_dir, base, "recovery/SECTION.md")
+    lines += _sweep_section(results_dir, base, "recovery/CONTROLLER.md")
     return "\n".join(lines)
 
 
@@ -765,7 +766,8 @@ def _sweep_section(results_dir, link_base, name="sweeps/DISCUSSION.md"):
     rerun them: it includes ``sweeps/DISCUSSION.md`` (written with the
     committed sweep figures and summaries), with its figure links made
     relative to the report; the same for ``recovery/SECTION.md``, written
-    by ``moto-cosim recovery``.
+    by ``moto-cosim recovery``, and ``recovery/CONTROLLER.md``, the design
+    and measurements of the recovery controller.
     """
     path = Path(results_dir) / name
     if not path.is_file():
