@@ -31,13 +31,9 @@ class ForwardingController(base.StaticController):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        d = model.Params()
         f = self._defaults
         P = self._parameter
-        P("p", d.p, "m", "height of the centre of mass (> 0)")
-        P("c", d.c, "m", "horizontal distance rear contact - centre of mass (> 0)")
-        P("v", d.v, "m/s", "forward speed the law assumes (> 0)")
-        P("g", d.g, "m/s2", "gravitational acceleration")
+        self._constants("pcvg")
         P("L1", f["L1"], "rad/s2", "gain on xi11 of the inner loop (5.30)")
         P("L2", f["L2"], "1/s", "gain on xi12 of the inner loop (5.30)")
         P("lambda1", f["lambda1"], "rad/s2", "outer saturation level (> 0)")

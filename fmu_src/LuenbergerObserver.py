@@ -33,13 +33,9 @@ class LuenbergerObserver(base.MotoSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        d = model.Params()
         Ke = self._defaults["Ke"]
         P = self._parameter
-        P("p", d.p, "m", "height of the centre of mass (> 0)")
-        P("c", d.c, "m", "horizontal distance rear contact - centre of mass (> 0)")
-        P("v", d.v, "m/s", "forward speed of the observer's linear model (> 0)")
-        P("g", d.g, "m/s2", "gravitational acceleration")
+        self._constants("pcvg", speed="forward speed of the observer's linear model (> 0)")
         for i in range(4):
             for j in range(2):
                 P("Ke%d%d" % (i + 1, j + 1), Ke[i][j], _KE_UNITS[i],

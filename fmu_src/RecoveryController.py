@@ -39,12 +39,9 @@ class RecoveryController(base.StaticController):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        d = model.Params()
         f = self._defaults
         P = self._parameter
-        P("p", d.p, "m", "height of the centre of mass (> 0)")
-        P("c", d.c, "m", "horizontal distance rear contact - centre of mass (> 0)")
-        P("v", d.v, "m/s", "forward speed the law assumes (> 0)")
+        self._constants("pcv")
         for name, unit, text in _GAINS:
             P(name, f[name], unit, text)
         self._controller_io(self._parameter_names)

@@ -242,6 +242,20 @@ class MotoSlave(Fmi2Slave):
 
         return set_value
 
+    def _constants(self, names, speed="forward speed the law assumes (> 0)"):
+        """Register the motorcycle constants ``names`` (of p, c, v, g) a law assumes.
+
+        Tunable Real parameters with the start values of ``model.Params()``;
+        ``speed`` describes ``v``.
+        """
+        d = model.Params()
+        texts = {"p": ("m", "height of the centre of mass (> 0)"),
+                 "c": ("m", "horizontal distance rear contact - centre of mass (> 0)"),
+                 "v": ("m/s", speed),
+                 "g": ("m/s2", "gravitational acceleration")}
+        for name in names:
+            self._parameter(name, getattr(d, name), *texts[name])
+
     def _parameter(self, name, start, unit=None, description=None, kind="Real",
                    variability="tunable"):
         """Register a parameter ``name`` with start value ``start``.

@@ -653,21 +653,13 @@ def test_the_readme_recipe_swaps_in_a_users_controller(exported, user_loop, tmp_
 
 def test_ctrl_c_during_simulate_keeps_the_rows_and_exits_130(exported, tmp_path, capsys,
                                                               monkeypatch):
-    import os
     import signal
 
-    propagate = master._Run.propagate
-    sent = []
-
-    def propagate_and_press_ctrl_c(self, t, *args, **kwargs):
-        if t >= 0.5 - 1e-9 and not sent:  # the user presses Ctrl-C at t = 0.5 s
-            sent.append(t)
-            os.kill(os.getpid(), signal.SIGINT)
-        return propagate(self, t, *args, **kwargs)
+    from test_reliability import press_ctrl_c_at
 
     old = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        monkeypatch.setattr(master._Run, "propagate", propagate_and_press_ctrl_c)
+        press_ctrl_c_at(monkeypatch, 0.5)
         path, ours, _ = exported["ch3-state-feedback-set1"]
         out = tmp_path / "out"
         assert cli.main(["simulate", str(path), "--out", str(out), "--algorithm",

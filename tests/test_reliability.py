@@ -569,19 +569,24 @@ def test_ctrl_c_stops_the_master_with_the_rows_so_far(fmus, probe_fmu, default_s
     assert signal.getsignal(signal.SIGINT) is handler  # the user's handler is back
 
 
-def test_ctrl_c_in_the_cli_writes_the_rows_so_far_and_says_interrupted(fmus, tmp_path, capsys,
-                                                                        monkeypatch,
-                                                                        default_sigint):
+def press_ctrl_c_at(monkeypatch, when):
+    """The user presses Ctrl-C (a real SIGINT) once the master propagates at t >= ``when``."""
     propagate = master._Run.propagate
     sent = []
 
     def propagate_and_press_ctrl_c(self, t, *args, **kwargs):
-        if t >= 0.5 - 1e-9 and not sent:  # the user presses Ctrl-C at t = 0.5 s
+        if t >= when - 1e-9 and not sent:
             sent.append(t)
             os.kill(os.getpid(), signal.SIGINT)
         return propagate(self, t, *args, **kwargs)
 
     monkeypatch.setattr(master._Run, "propagate", propagate_and_press_ctrl_c)
+
+
+def test_ctrl_c_in_the_cli_writes_the_rows_so_far_and_says_interrupted(fmus, tmp_path, capsys,
+                                                                        monkeypatch,
+                                                                        default_sigint):
+    press_ctrl_c_at(monkeypatch, 0.5)
     out = tmp_path / "out"
     code, stdout, stderr = run_cli(
         ["run", "ch3-state-feedback-set2", "--stop", "2", "--out", str(out)], capsys)
