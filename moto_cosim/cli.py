@@ -131,7 +131,8 @@ def make_parser() -> argparse.ArgumentParser:
                    default=None, help="coupling scheme (default: the file's, else sampled)")
     p.add_argument("--set", action="append", default=[], metavar="COMPONENT.PARAM=VALUE",
                    help="set a parameter (repeatable)")
-    p.add_argument("--out", default=None, help="output folder (default results/simulations/STEM)")
+    p.add_argument("--out", default=None,
+                   help="output folder (default results/simulations/SYSTEM, the system's name)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--plot", nargs="+", metavar="VAR", help="draw these component.variable "
                    "outputs in figure.png")
