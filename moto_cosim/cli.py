@@ -272,8 +272,7 @@ def _one_line(exc) -> str:
     """The message of ``exc`` on one line (every problem of a SystemDefinitionError)."""
     problems = getattr(exc, "problems", None)
     if isinstance(exc, SystemDefinitionError) and problems and len(problems) > 1:
-        where = "%s: " % exc.source if exc.source else ""
-        return where + "; ".join(" ".join(str(p).split()) for p in problems)
+        return exc.one_line()
     text = str(exc).strip() or type(exc).__name__
     lines = text.splitlines()
     return lines[0] + (" (and %d more lines)" % (len(lines) - 1) if len(lines) > 1 else "")

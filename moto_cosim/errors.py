@@ -151,6 +151,11 @@ class SystemDefinitionError(MotoCosimError, ValueError):
             )
         super().__init__(message)
 
+    def one_line(self) -> str:
+        """The source and every problem on one line, separated by '; '."""
+        where = "%s: " % self.source if self.source else ""
+        return where + "; ".join(" ".join(str(p).split()) for p in self.problems)
+
 
 class AlgebraicLoopError(SystemDefinitionError):
     """The system has a cycle of direct feedthrough and no ``loop_tolerance``.

@@ -113,27 +113,6 @@ def _ssd_path(path):
     return path
 
 
-def _osp_step(path):
-    """libcosim's own macro step in the system file (``osp:FixedStepAlgorithm``), or None."""
-    import zipfile
-
-    from lxml import etree
-
-    if os.path.isdir(path):
-        path = os.path.join(path, "SystemStructure.ssd")
-    try:
-        if path.endswith(".ssp"):
-            with zipfile.ZipFile(path) as zf:
-                root = etree.fromstring(zf.read("SystemStructure.ssd"))
-        else:
-            root = etree.parse(path).getroot()
-    except (OSError, KeyError, zipfile.BadZipFile, etree.XMLSyntaxError):
-        return None  # libcosim says what is wrong with it
-    osp = "{http://opensimulationplatform.com/SSP/OSPAnnotations}"
-    fixed = root.find(".//%sAlgorithm/%sFixedStepAlgorithm" % (osp, osp))
-    return None if fixed is None else fixed.get("baseStepSize")
-
-
 def _samples(observer, slave, ref, n):
     """Real samples of steps 0..n of one variable from a time-series observer.
 
@@ -201,11 +180,11 @@ def simulate(system_path, stop_time=None, step=None, outputs=None, log_level="wa
         for an invalid file when its experiment is read.
     """
     path = _ssd_path(system_path)
-    # no step given and the file has libcosim's own: libcosim reads it (checked below)
-    own_step = step is None and _osp_step(path) is not None
-    if stop_time is None or step is None:
-        from . import ssp
+    from . import ssp
 
+    # no step given and the file has libcosim's own: libcosim reads it (checked below)
+    own_step = step is None and ssp.osp_step(path) is not None
+    if stop_time is None or step is None:
         experiment = ssp.read_system(path).experiment
         stop_time = experiment.stop_time if stop_time is None else stop_time
         step = experiment.step if step is None else step

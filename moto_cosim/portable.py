@@ -114,10 +114,9 @@ def _check_initialization(system, step) -> None:
     result = master.simulate(system, stop_time=system.experiment.start_time + step, step=step,
                              algorithm="jacobi", on_error="return", fmu_logging=True)
     if len(result.data) == 0:
-        reason = getattr(result.failure, "reason", None) or ""
-        if reason.startswith("FmuParameterError: "):
-            raise ScenarioError(reason[len("FmuParameterError: "):])
-        raise ScenarioError("%s: %s" % (system.name, result.message))
+        from moto_cosim.result import start_failure
+
+        raise ScenarioError(start_failure(result, system.name))
 
 
 # ---------------------------------------------------------------------------
@@ -279,7 +278,7 @@ def plan_simulation(path, stop: Optional[float] = None, step: Optional[float] = 
     try:
         system = ssp.read_system(path)
     except SystemDefinitionError as exc:
-        raise UsageError(_in_archive(_problems(exc), path)) from None
+        raise UsageError(_in_archive(exc.one_line(), path)) from None
     except OSError as exc:
         raise UsageError("%s: cannot read it: %s" % (path, exc.strerror or exc)) from None
     values = _parse_set(overrides, system)
@@ -311,8 +310,8 @@ def plan_simulation(path, stop: Optional[float] = None, step: Optional[float] = 
         raise UsageError("%s: the file's algorithm %r is not one of %s: give --algorithm"
                          % (path, algorithm, ", ".join(ALGORITHMS)))
     plot = tuple(plot or ())
+    recordable = _recordable(system)
     if plot:
-        recordable = _recordable(system)
         for name in plot:
             if name not in recordable:
                 comp = name.partition(".")[0]
@@ -325,9 +324,8 @@ def plan_simulation(path, stop: Optional[float] = None, step: Optional[float] = 
                                      if k.startswith(comp + "."))))
     from moto_cosim import master
 
-    rows = n * (ADAPTIVE_MIN_STEP_DIVISOR if algorithm == "adaptive" else 1) + 2
     try:  # rows x columns x 8 bytes, refused before anything is instantiated
-        master.check_memory(rows, 1 + len(_recordable(system)),
+        master.check_memory(_max_rows(n, algorithm), 1 + len(recordable),
                             what="%s with step %r s and stop %r s" % (path, step, stop))
     except master.MemoryBudgetError as exc:
         raise UsageError("%s; use a larger --step or a shorter --stop" % exc) from None
@@ -335,9 +333,9 @@ def plan_simulation(path, stop: Optional[float] = None, step: Optional[float] = 
                           values, plot)
 
 
-def _rows(plan) -> int:
-    """The most rows a run of the plan keeps (t0, and the adaptive step's shortest steps)."""
-    return plan.n * (ADAPTIVE_MIN_STEP_DIVISOR if plan.algorithm == "adaptive" else 1) + 2
+def _max_rows(n, algorithm) -> int:
+    """The most rows a run of ``n`` steps keeps (t0, and the adaptive step's shortest steps)."""
+    return n * (ADAPTIVE_MIN_STEP_DIVISOR if algorithm == "adaptive" else 1) + 2
 
 
 def _in_archive(text, path) -> str:
@@ -351,13 +349,6 @@ def _in_archive(text, path) -> str:
             return text
         text = text.replace(folder + os.sep, "%s:" % path).replace(folder, str(path))
     return text
-
-
-def _problems(exc) -> str:
-    """Every problem of a SystemDefinitionError on one line."""
-    where = "%s: " % exc.source if getattr(exc, "source", None) else ""
-    problems = getattr(exc, "problems", None) or [str(exc)]
-    return where + "; ".join(" ".join(str(p).split()) for p in problems)
 
 
 def _recordable(system) -> List[str]:
@@ -386,17 +377,17 @@ def run_simulation(plan: SimulationPlan, progress=False) -> SimulationRun:
                                  adaptive=adaptive, on_error="return", progress=progress,
                                  **(dict(min_step=plan.step / ADAPTIVE_MIN_STEP_DIVISOR,
                                          initial_step=plan.step,
-                                         max_rows=_rows(plan)) if adaptive else {}))
+                                         max_rows=_max_rows(plan.n, plan.algorithm))
+                                    if adaptive else {}))
     except (SystemDefinitionError, ValueError) as exc:  # refused before any FMU ran
-        raise UsageError(_problems(exc) if isinstance(exc, SystemDefinitionError)
+        raise UsageError(exc.one_line() if isinstance(exc, SystemDefinitionError)
                          else str(exc)) from None
     if len(result.data) == 0:
         # nothing was computed: an FMU refused its parameters at initialization (a
         # user error, in the FMU's words) or could not start
-        reason = getattr(result.failure, "reason", None) or ""
-        if reason.startswith("FmuParameterError: "):
-            raise UsageError(reason[len("FmuParameterError: "):])
-        raise UsageError(_in_archive("%s: %s" % (plan.path, result.message), plan.path))
+        from moto_cosim.result import start_failure
+
+        raise UsageError(_in_archive(start_failure(result, plan.path), plan.path))
     run = SimulationRun(plan, result, time.perf_counter() - t)
     run.summary = _summary(run)
     return run

@@ -18,7 +18,7 @@ import numpy as np
 
 from moto_cosim.files import atomic_file, write_atomic
 
-__all__ = ["Column", "Result", "write_csv"]
+__all__ = ["Column", "Result", "start_failure", "write_csv"]
 
 
 @dataclass(frozen=True)
@@ -118,6 +118,19 @@ class Result:
     def to_csv(self, path, columns=None, sidecar=True) -> Path:
         """Write the result as CSV (see :func:`write_csv`)."""
         return write_csv(self, path, columns=columns, sidecar=sidecar)
+
+
+def start_failure(result, what) -> str:
+    """Why a run computed nothing (no row), in one line.
+
+    An FMU that refused a parameter value at initialization says so in its
+    own words (its ``FmuParameterError`` message, a user error); any other
+    failure to start is ``"WHAT: the master's message"``.
+    """
+    reason = getattr(result.failure, "reason", None) or ""
+    if reason.startswith("FmuParameterError: "):
+        return reason[len("FmuParameterError: "):]
+    return "%s: %s" % (what, result.message)
 
 
 def write_csv(result, path, columns=None, sidecar=True) -> Path:

@@ -475,10 +475,9 @@ def execute(plan: RunPlan, progress=False) -> ScenarioRun:
     if len(result.data) == 0:
         # nothing was computed: an FMU refused its parameters at initialization
         # (a user error, in the FMU's words) or could not start
-        reason = getattr(result.failure, "reason", None) or ""
-        if reason.startswith("FmuParameterError: "):
-            raise ScenarioError(reason[len("FmuParameterError: "):])
-        raise ScenarioError("%s: %s" % (s.name, result.message))
+        from .result import start_failure
+
+        raise ScenarioError(start_failure(result, s.name))
     cosim = _cosim_trajectory(result)
 
     continuous = sampled = None

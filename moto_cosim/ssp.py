@@ -68,7 +68,8 @@ from moto_cosim.system import (  # noqa: F401 - re-exported: the data model of t
 )
 
 __all__ = _system.__all__ + ["read_system", "write_system", "NAMESPACES", "ANNOTATION_TYPE",
-                            "OSP_ANNOTATION_TYPE", "PARAMETER_SET", "FMU_TYPE"]
+                            "OSP_ANNOTATION_TYPE", "PARAMETER_SET", "FMU_TYPE",
+                            "osp_step"]
 
 #: The SSP 1.0 namespaces.
 NAMESPACES = {
@@ -475,7 +476,7 @@ def read_system(path, validate=True) -> System:
                                              conn.end_element, conn.end_connector))
 
     de = root.find("ssd:DefaultExperiment", ns)
-    start, stop, step, algorithm, osp_step = 0.0, None, None, None, None
+    start, stop, step, algorithm = 0.0, None, None, None
     if de is not None:
         start = float(de.get("startTime", 0.0))
         stop = de.get("stopTime")
@@ -485,12 +486,8 @@ def read_system(path, validate=True) -> System:
                 if exp is not None:
                     step = exp.get("stepSize")
                     algorithm = exp.get("algorithm")
-            elif ann.get("type") == OSP_ANNOTATION_TYPE:
-                fixed = ann.find("{%s}Algorithm/{%s}FixedStepAlgorithm" % (_OSP_NS, _OSP_NS))
-                if fixed is not None:
-                    osp_step = fixed.get("baseStepSize")
     if step is None:  # a file of another tool: libcosim's macro step
-        step = osp_step
+        step = _osp_base_step(root)
     try:
         system.experiment = Experiment(start, stop, step, algorithm)
     except SystemDefinitionError as exc:
@@ -504,6 +501,39 @@ def read_system(path, validate=True) -> System:
             system.components[name].parameters.update(
                 {var.name: value for var, value in rc.parameters})
     return system
+
+
+def _osp_base_step(root):
+    """``baseStepSize`` of libcosim's DefaultExperiment annotation in an SSD root, or None."""
+    for ann in root.iterfind("ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation", NAMESPACES):
+        if ann.get("type") == OSP_ANNOTATION_TYPE:
+            fixed = ann.find("{%s}Algorithm/{%s}FixedStepAlgorithm" % (_OSP_NS, _OSP_NS))
+            if fixed is not None:
+                return fixed.get("baseStepSize")
+    return None
+
+
+def osp_step(path) -> "str | None":
+    """libcosim's own macro step written in an SSP file (``osp:FixedStepAlgorithm``), or None.
+
+    ``path``: an ``.ssd``, a folder holding ``SystemStructure.ssd`` or an
+    ``.ssp`` archive; None also for a file that cannot be read (its reader
+    says what is wrong with it).
+    """
+    from lxml import etree
+
+    path = Path(path)
+    try:
+        if path.is_dir():
+            root = etree.parse(str(path / "SystemStructure.ssd")).getroot()
+        elif zipfile.is_zipfile(path):
+            with zipfile.ZipFile(path) as zf:
+                root = etree.fromstring(zf.read("SystemStructure.ssd"))
+        else:
+            root = etree.parse(str(path)).getroot()
+    except (OSError, KeyError, zipfile.BadZipFile, etree.XMLSyntaxError):
+        return None
+    return _osp_base_step(root)
 
 
 def _local_name(element):
