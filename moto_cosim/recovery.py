@@ -63,7 +63,6 @@ import numpy as np
 
 from . import model, recovery_opt
 from .errors import RecoveryError
-from .outcomes import FALL_THRESHOLD
 
 __all__ = [
     "RecoveryError",
@@ -231,50 +230,34 @@ def ruled_out(x0: Sequence[float], psi_beta_max: float,
 # the controllers
 
 
-def _limited_outcome(row, psi_beta_max):
-    """The outcome of a controller run with the bound |psi_beta| <= psi_beta_max."""
-    traj = row.get("trajectory")
-    if traj is None or traj.get("states") is None:
-        return row["outcome"], float("nan")
-    st = traj["states"]
-    over = np.nonzero(np.abs(st[:, 1]) > psi_beta_max)[0]
-    peak = float(np.max(np.abs(st[:, 1])))
-    if over.size == 0:
-        return row["outcome"], peak
-    fell = np.nonzero(np.abs(st[:, 2]) >= FALL_THRESHOLD)[0]
-    if row["outcome"] == "fell" and fell.size and fell[0] < over[0]:
-        return "fell", peak
-    return "diverged", peak
-
-
-def controller_outcomes(config: dict, controllers: Sequence[str], x0: Sequence[float],
-                        psi_beta_max: float) -> Dict[str, dict]:
+def controller_outcomes(config: dict, controllers: Sequence[str],
+                        x0: Sequence[float]) -> Dict[str, dict]:
     """Each controller's run from ``x0`` on the sweep's continuous engine.
 
     Parameters
     ----------
     config : dict
         :func:`moto_cosim.sweep.make_worker_config` of a continuous sweep,
-        with ``keep_trajectory`` set.
+        with ``keep_trajectory`` set; with the sweep's ``psi_beta_max`` (the
+        limited case) a sample beyond it makes the run ``diverged``.
     controllers : sequence of str
     x0 : sequence of 4 floats
-    psi_beta_max : float
-        The bound on |psi_beta|, 1/m; a sample beyond it makes the run
-        ``diverged``.
 
     Returns
     -------
     dict
-        ``{name: {"outcome", "max_abs_psi_beta", "trajectory"}}``.
+        ``{name: {"outcome", "max_abs_psi_beta", "trajectory"}}``
+        (``max_abs_psi_beta`` in 1/m, NaN without a trajectory).
     """
     from . import sweep
 
     out = {}
     for c in controllers:
         row = sweep.run_point(config, c, x0)
-        outcome, peak = _limited_outcome(row, psi_beta_max)
-        out[c] = {"outcome": outcome, "max_abs_psi_beta": peak,
-                  "trajectory": row.get("trajectory")}
+        traj = row.get("trajectory")
+        states = None if traj is None else traj.get("states")
+        peak = float("nan") if states is None else float(np.max(np.abs(states[:, 1])))
+        out[c] = {"outcome": row["outcome"], "max_abs_psi_beta": peak, "trajectory": traj}
     return out
 
 
@@ -368,12 +351,21 @@ def _check_args(n, seed, stop):
     steps = stop / STEP
     if abs(steps - round(steps)) > 1e-9 * steps:
         raise RecoveryError("--stop must be a whole multiple of %g s, got %r" % (STEP, stop))
+    from .sweep import CONTROLLERS
     from .sweep_points import BYTES_PER_ROW, MEMORY_BUDGET
 
-    most = MEMORY_BUDGET // (5 * BYTES_PER_ROW)  # a row per point and controller, and its own
+    # a row per point and case, and one per controller
+    most = MEMORY_BUDGET // (len(CASES) * (len(CONTROLLERS) + 1) * BYTES_PER_ROW)
     if n > most:
         raise RecoveryError("--points %d is more than the memory budget allows (at most %d)"
                             % (n, most))
+    # the trajectories of one point kept for the warm starts: time, u and 4 states
+    # at every STEP, for every controller
+    needed = len(CONTROLLERS) * (int(steps) + 1) * 6 * 8
+    if needed > MEMORY_BUDGET:
+        raise RecoveryError("--stop %r s: the controllers' trajectories of one point would "
+                            "need %.3g GiB, more than the memory budget of %.3g GiB"
+                            % (stop, needed / 2**30, MEMORY_BUDGET / 2**30))
 
 
 def run_study(n: int = DEFAULT_POINTS, seed: int = DEFAULT_SEED, stop: float = DEFAULT_STOP,
@@ -432,7 +424,7 @@ def run_study(n: int = DEFAULT_POINTS, seed: int = DEFAULT_SEED, stop: float = D
             config["keep_trajectory"] = True
             missed[case] = []
             for i, x0 in enumerate(points):
-                ctl = controller_outcomes(config, controllers, x0, bound)
+                ctl = controller_outcomes(config, controllers, x0)
                 kept = [c for c in controllers if ctl[c]["outcome"] == "converged"]
                 why = ruled_out(x0, bound, params)
                 warm = [(c, ctl[c]["trajectory"]["time"], ctl[c]["trajectory"]["states"],
@@ -544,22 +536,14 @@ def _summary(rows, n, seed, stop, controllers, missed, settings, wall, params):
 def cli_recovery(args) -> int:
     """``moto-cosim recovery``: run the study, print the fractions and the files.
 
-    Bad arguments raise :class:`moto_cosim.errors.UsageError` before any work.
+    Bad arguments raise :class:`moto_cosim.errors.RecoveryError` or
+    :class:`moto_cosim.errors.UsageError` (exit status 2) before any work.
     """
-    from .errors import UsageError
-    from .files import unwritable
+    from .cli import _check_out
 
-    try:
-        _check_args(args.points, args.seed, args.stop)
-    except RecoveryError as exc:
-        raise UsageError(str(exc)) from None
-    reason = unwritable(args.out)
-    if reason is not None:
-        raise UsageError("--out %s: %s" % (args.out, reason))
-    try:
-        s = run_study(args.points, args.seed, args.stop, args.out, progress=not args.quiet)
-    except RecoveryError as exc:
-        raise UsageError(str(exc)) from None
+    _check_args(args.points, args.seed, args.stop)  # RecoveryError: one line, exit 2
+    _check_out(args.out)
+    s = run_study(args.points, args.seed, args.stop, args.out, progress=not args.quiet)
     for c in CASES:
         print("%-9s optimiser %5.1f %% recovered, %5.1f %% ruled out; %s"
               % (c, 100 * s["optimizer_recovered_fraction"][c],

@@ -175,8 +175,6 @@ class Resim:
         Largest |psi_beta| on the run, 1/m.
     max_abs_alpha : float
         Largest |alpha| on the run, rad.
-    max_abs_u : float
-        Largest |u| at the output samples, 1/(m s).
     time : ndarray, shape (n,)
         Output times, s (knots on ``[0, T]``, then every ``step``).
     states : ndarray, shape (n, 4)
@@ -189,7 +187,6 @@ class Resim:
     final: tuple
     max_abs_psi_beta: float
     max_abs_alpha: float
-    max_abs_u: float
     time: np.ndarray = field(repr=False, default=None)
     states: np.ndarray = field(repr=False, default=None)
 
@@ -260,31 +257,17 @@ class Problem:
         Knot times, s.
     settings : Settings
     params : moto_cosim.model.Params
-    n_g : int
-        Number of equality constraints (the continuity of the shots).
     """
 
     solver: object
     t: np.ndarray
     settings: Settings
     params: model.Params
-    n_g: int
 
     @property
     def n(self) -> int:
         """Number of intervals N."""
         return len(self.t) - 1
-
-
-def _rk4(f, x, u, h, m):
-    dt = h / m
-    for _ in range(m):
-        k1 = f(x, u)
-        k2 = f(x + 0.5 * dt * k1, u)
-        k3 = f(x + 0.5 * dt * k2, u)
-        k4 = f(x + dt * k3, u)
-        x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return x
 
 
 def build_problem(params: Optional[model.Params] = None,
@@ -320,7 +303,10 @@ def build_problem(params: Optional[model.Params] = None,
         w += [X[k], U[k]]
         h = float(steps[k])
         m = s.fine_substeps if t[k] < s.fine_until - 1e-12 else s.coarse_substeps
-        g.append(_rk4(f, X[k], U[k], h, m) - X[k + 1])
+        # model.rk4_step, the one integrator, on the shooting node's symbols
+        x_end = model.rk4_step(lambda tt, x, u=U[k]: ca.vertsplit(f(ca.vertcat(*x), u)),
+                               0.0, ca.vertsplit(X[k]), h, m)
+        g.append(ca.vertcat(*x_end) - X[k + 1])
         cost = cost + h * (ca.dot(q * X[k], X[k]) + s.r_weight * U[k] ** 2)
     w.append(X[n])
     nlp = {"x": ca.vertcat(*w), "f": cost, "g": ca.vertcat(*g)}
@@ -335,7 +321,7 @@ def build_problem(params: Optional[model.Params] = None,
         "ipopt.mu_strategy": "adaptive",
     }
     solver = ca.nlpsol("recovery", "ipopt", nlp, opts)
-    return Problem(solver=solver, t=t, settings=s, params=params, n_g=4 * n)
+    return Problem(solver=solver, t=t, settings=s, params=params)
 
 
 def _pack(X, U):
@@ -574,7 +560,7 @@ def resimulate(opt: OptResult, x0: Sequence[float], K: Sequence[float], psi_beta
         ev.direction = -1.0
         events.append(ev)
 
-    times, states, inputs = [0.0], [np.asarray(x0, dtype=float)], []
+    times, states = [0.0], [np.asarray(x0, dtype=float)]
     status, message = "completed", ""
     z = np.asarray(x0, dtype=float)
     if abs(z[1]) > psi_beta_max:
@@ -590,7 +576,6 @@ def resimulate(opt: OptResult, x0: Sequence[float], K: Sequence[float], psi_beta
         z = sol.y[:, -1]
         times.append(float(sol.t[-1]))
         states.append(z.copy())
-        inputs.append(law(sol.t[-1], z, k))
         if sol.status == 1:
             which = [i for i in range(3) if sol.t_events[i].size][0]
             status = "fell" if which == 0 else "diverged"
@@ -617,7 +602,6 @@ def resimulate(opt: OptResult, x0: Sequence[float], K: Sequence[float], psi_beta
             st = np.column_stack([d[nm] for nm in model.STATE_NAMES])
             times += d["time"][1:].tolist()
             states += list(st[1:])
-            inputs += d["u"][1:].tolist()
             status, message = res.status, res.message
             if np.any(np.abs(st[:, 1]) > psi_beta_max):
                 status = "diverged"
@@ -635,6 +619,5 @@ def resimulate(opt: OptResult, x0: Sequence[float], K: Sequence[float], psi_beta
         outcome=outcome, status=status, message=message, t_end=float(time[-1]), final=final,
         max_abs_psi_beta=float(np.max(np.abs(states[:, 1]))),
         max_abs_alpha=float(np.max(np.abs(states[:, 2]))),
-        max_abs_u=float(np.max(np.abs(inputs))) if inputs else float("nan"),
         time=time, states=states,
     )
