@@ -31,6 +31,7 @@ __all__ = [
     "MasterError",
     "ScenarioError",
     "SweepError",
+    "ClusterError",
     "RecoveryError",
     "BuildError",
     "NoCompilerError",
@@ -70,6 +71,11 @@ class ScenarioError(MotoCosimError, ValueError):
 
 class SweepError(MotoCosimError, ValueError):
     """A sweep argument is invalid, or a partial file does not match."""
+
+
+class ClusterError(MotoCosimError, RuntimeError):
+    """A Dask cluster cannot run the work: a worker without moto_cosim or with
+    another version, or an FMU that cannot reach a worker."""
 
 
 class RecoveryError(MotoCosimError, ValueError):

@@ -597,12 +597,6 @@ def _run_batch(config, tasks):
     return rows
 
 
-def _worker_check(paths):
-    """On a worker: None if moto_cosim and every FMU file are reachable."""
-    missing = [p for p in paths if not os.path.isfile(p)]
-    return ("FMU files not found on the worker: %s" % ", ".join(missing)) if missing else None
-
-
 # --------------------------------------------------------------------------
 # running a sweep
 
@@ -714,8 +708,9 @@ def run_sweep(
         Worker processes of the ``LocalCluster`` (default: one per core).
     scheduler : str or None
         Address of a running Dask scheduler (``tcp://host:port``) to use
-        instead of starting a local cluster. Its workers must import
-        moto_cosim and read the FMU files at the paths of this machine.
+        instead of starting a local cluster. Its workers need only the
+        same moto_cosim version installed: the FMUs travel to them
+        (:mod:`moto_cosim.cluster`).
     serial : bool
         Run in this process without Dask.
     resume : bool

@@ -214,9 +214,10 @@ def connect(scheduler):
 
 
 def _run_dask(config, batches, sink, workers, scheduler, client=None):
-    from dask.distributed import Client, as_completed
+    from dask.distributed import Client
 
-    from .sweep import _run_batch, _worker_check  # what the workers run (pickled by name)
+    from . import cluster as _cluster
+    from .sweep import _run_batch  # what the workers run (pickled by name)
 
     cluster = None
     if client is not None:
@@ -232,20 +233,10 @@ def _run_dask(config, batches, sink, workers, scheduler, client=None):
         if n_workers == 0:
             client.wait_for_workers(1, timeout=60)
             n_workers = len(client.scheduler_info()["workers"])
-        try:
-            checks = client.run(_worker_check, list(config["fmus"].values()))
-        except Exception as exc:  # the worker cannot unpickle moto_cosim.sweep
-            raise SweepError(
-                "the Dask workers cannot run moto_cosim.sweep (is moto_cosim installed "
-                "where they run?): %s" % exc
-            ) from None
-        problems = {w: m for w, m in checks.items() if m}
-        if problems:
-            worker, message = next(iter(problems.items()))
-            raise SweepError("worker %s: %s" % (worker, message))
-        shared = client.scatter(config, broadcast=True)
-        futures = client.map(_run_batch, [shared] * len(batches), batches, pure=False)
-        for future, rows in as_completed(futures, with_results=True):
+        # the version checked, the FMUs' bytes on every worker (moto_cosim.cluster)
+        shipment = _cluster.prepare(client, config["fmus"])
+        shared = client.scatter(shipment.worker_config(config), broadcast=True)
+        for rows in shipment.map(_run_batch, shared, batches, futures):
             sink(rows)
         return n_workers
     finally:
