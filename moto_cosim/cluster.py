@@ -9,7 +9,9 @@ things with this module, whatever the cluster (a ``LocalCluster``, or
    asks every worker for its ``moto_cosim`` version and for the SHA-256
    digests of the FMUs it already holds. A worker that cannot import
    ``moto_cosim``, or runs another version, stops the work before it starts
-   with one line naming both versions (:class:`~moto_cosim.errors.ClusterError`).
+   with one line naming both versions (:class:`~moto_cosim.errors.ClusterError`);
+   so does a worker with more than one thread (a worker process keeps one
+   set of FMU instances: ``dask worker --nthreads 1``).
    The bytes of each FMU that a worker lacks are then sent to it, once
    (``Client.run``: client -> scheduler -> the workers that lack it); the
    worker checks size and digest and keeps the file in a cache folder of
@@ -218,10 +220,13 @@ class Shipment:
         already held every FMU does not appear).
     workers : set of str
         The workers checked (version) and holding every FMU.
+    single_threaded : bool
+        Whether a worker with more than one thread is refused.
     """
 
-    def __init__(self, client, fmus=None):
+    def __init__(self, client, fmus=None, single_threaded=True):
         self.client = client
+        self.single_threaded = single_threaded
         self._blobs = {}
         self.refs = {}
         for name, path in sorted((fmus or {}).items()):
@@ -254,13 +259,16 @@ class Shipment:
         ------
         ClusterError
             No worker, a worker that cannot import moto_cosim or runs
-            another version, or an FMU a worker refuses.
+            another version (or more than one thread, with
+            ``single_threaded``), or an FMU a worker refuses.
         """
         client = self.client
         states = client.run(_worker_state, workers=workers, on_error="return")
         if not states and workers is None:
             raise ClusterError("the Dask scheduler has no workers")
         mine = _version()
+        threads = {w: info.get("nthreads") for w, info in
+                   client.scheduler_info().get("workers", {}).items()}
         for worker, state in sorted(states.items()):
             if isinstance(state, BaseException):
                 raise ClusterError(
@@ -270,6 +278,11 @@ class Shipment:
                 raise ClusterError(
                     "worker %s runs moto_cosim %s, this client moto_cosim %s: install "
                     "moto_cosim %s where the workers run" % (worker, state["version"], mine, mine))
+            if self.single_threaded and (threads.get(worker) or 1) > 1:
+                raise ClusterError(
+                    "worker %s runs %d threads, and a worker process keeps one set of FMU "
+                    "instances: start the workers with dask worker --nthreads 1 (--nworkers N "
+                    "for N processes)" % (worker, threads[worker]))
         groups = {}  # the refs a worker lacks -> the workers that lack them
         for worker, state in states.items():
             lacking = tuple(sorted(set(self._blobs) - set(state["have"])))
@@ -342,7 +355,7 @@ class Shipment:
             queue.add(again)
 
 
-def prepare(client, fmus=None) -> Shipment:
+def prepare(client, fmus=None, single_threaded=True) -> Shipment:
     """Check the workers of ``client`` and send them the FMUs they lack.
 
     Parameters
@@ -353,6 +366,9 @@ def prepare(client, fmus=None) -> Shipment:
         FMU name -> path on this machine (e.g. ``config["fmus"]`` of
         :func:`moto_cosim.sweep.make_worker_config`); None for work
         without FMUs (then only the versions are checked).
+    single_threaded : bool
+        Refuse a worker with more than one thread (default): the sweep keeps
+        one set of FMU instances per worker process.
 
     Returns
     -------
@@ -365,6 +381,6 @@ def prepare(client, fmus=None) -> Shipment:
     ClusterError
         As :meth:`Shipment.check`, or an FMU file that cannot be read here.
     """
-    shipment = Shipment(client, fmus)
+    shipment = Shipment(client, fmus, single_threaded)
     shipment.check()
     return shipment

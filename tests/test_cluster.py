@@ -256,6 +256,53 @@ def test_a_worker_runs_the_cached_files_and_refuses_what_is_not_an_fmu(fmus, tmp
     assert not folder.exists() and cluster.cache_folder() is None
 
 
+class _FakeClient:
+    """What Shipment.check asks of a distributed.Client, answered from a table."""
+
+    def __init__(self, states, nthreads=1):
+        self.states = states
+        self.nthreads = nthreads
+        self.stored = []
+
+    def scheduler_info(self):
+        return {"workers": {w: {"nthreads": self.nthreads} for w in self.states}}
+
+    def run(self, fn, *args, workers=None, on_error="raise"):
+        assert on_error == "return"
+        if fn is cluster._store:
+            self.stored.append((sorted(workers), sorted(args[0])))
+            return {w: sorted(args[0]) for w in workers}
+        assert fn is cluster._worker_state
+        return {w: s for w, s in self.states.items() if workers is None or w in workers}
+
+
+def test_what_the_client_refuses_before_any_work(fmus):
+    here = {"version": moto_cosim.__version__, "have": []}
+    with pytest.raises(ClusterError, match=r"^the Dask scheduler has no workers$"):
+        cluster.Shipment(_FakeClient({})).check()
+    broken = _FakeClient({"tcp://w1:1": ModuleNotFoundError("No module named 'moto_cosim'")})
+    with pytest.raises(ClusterError) as info:
+        cluster.Shipment(broken).check()
+    assert str(info.value) == (
+        "worker tcp://w1:1 cannot run moto_cosim (install moto_cosim %s where the workers "
+        "run): ModuleNotFoundError: No module named 'moto_cosim'" % moto_cosim.__version__)
+    threaded = _FakeClient({"tcp://w1:1": here}, nthreads=4)
+    with pytest.raises(ClusterError, match="runs 4 threads.*--nthreads 1"):
+        cluster.Shipment(threaded).check()
+    assert cluster.Shipment(threaded, single_threaded=False).check() == 1
+    # only what a worker lacks travels, once per worker
+    plant, ctrl = fmus["MotorcyclePlant"], fmus["StateFeedbackController"]
+    two = _FakeClient({"tcp://w1:1": dict(here, have=[_sha(plant)]), "tcp://w2:1": here})
+    shipment = cluster.Shipment(two, {"MotorcyclePlant": plant, "StateFeedbackController": ctrl})
+    assert shipment.check() == 2
+    assert sorted(two.stored) == [(["tcp://w1:1"], [_sha(ctrl)]),
+                                  (["tcp://w2:1"], sorted([_sha(plant), _sha(ctrl)]))]
+    assert shipment.sent == {"tcp://w1:1": ctrl.stat().st_size,
+                             "tcp://w2:1": plant.stat().st_size + ctrl.stat().st_size}
+    with pytest.raises(ClusterError, match="cannot read FMU MotorcyclePlant"):
+        cluster.Shipment(two, {"MotorcyclePlant": plant.parent / "nothing.fmu"})
+
+
 # --------------------------------------------------------------------------
 # the cluster
 
