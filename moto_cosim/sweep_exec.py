@@ -5,7 +5,9 @@ per core (:func:`start_local_cluster`), started and stopped by
 :func:`moto_cosim.sweep.run_sweep`, or any running cluster by its scheduler
 address. The points go in batches (:func:`_batches`); every finished batch
 goes to ``sink`` as it completes. What a worker runs is
-:func:`moto_cosim.sweep._run_batch`.
+:func:`moto_cosim.sweep._run_batch`, through :func:`moto_cosim.cluster.call`:
+the workers' moto_cosim version is checked and the FMUs travel to them
+(:mod:`moto_cosim.cluster`), on a ``LocalCluster`` as on any other.
 """
 
 from __future__ import annotations
