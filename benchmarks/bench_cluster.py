@@ -20,7 +20,8 @@ at h = 10 ms, the FMU co-simulation engine -- on two workers of each kind:
 The wall time is :attr:`moto_cosim.sweep.SweepResult.wall_s` (first task to
 the last row on disk; with the LocalCluster's start and stop for
 ``local_end_to_end``). The bytes of FMU files sent to the workers are
-counted per sweep. Each configuration runs ``--repeats`` times, interleaved;
+counted per sweep, and the time :func:`moto_cosim.cluster.prepare` takes
+(the version check and the sending, part of the wall time). Each configuration runs ``--repeats`` times, interleaved;
 the median is printed, with the machine's load average.
 
 Usage (from the repository root, as root)::
@@ -35,6 +36,7 @@ import math
 import os
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -70,10 +72,13 @@ def main(argv=None):
         sys.exit("bench_cluster: %s" % reason)
     build.build_fmus()
     sent = []  # the bytes each shipment sent
+    spent = []  # the wall time of each cluster.prepare (version check + FMUs sent), s
     prepare = cluster.prepare
 
     def counting(client, fmus=None):
+        t = time.perf_counter()
         shipment = prepare(client, fmus)
+        spent.append(time.perf_counter() - t)
         sent.append(shipment.bytes_sent)
         return shipment
 
@@ -81,13 +86,15 @@ def main(argv=None):
     spec = make_spec("bench", args.grid)
     times = {k: [] for k in ("local_end_to_end", "local_warm", "remote_first", "remote_warm")}
     bytes_sent = {k: [] for k in times}
+    prepare_s = {k: [] for k in times}
 
     def run(key, folder, **kw):
-        del sent[:]
+        del sent[:], spent[:]
         result = sweep.run_sweep(spec, out=folder, progress=False, **kw)
         assert result.computed == spec.n_rows
         times[key].append(result.wall_s)
         bytes_sent[key].append(sum(sent))
+        prepare_s[key].append(sum(spent))
         return result
 
     rows = {}
@@ -101,8 +108,8 @@ def main(argv=None):
                 run("local_warm", out / "b", scheduler=lc.scheduler_address)
                 rows["local_warm"] = run("local_warm", out / "c",
                                          scheduler=lc.scheduler_address).rows
-            times["local_warm"].pop(-2)  # the first sweep on it was the warm-up
-            bytes_sent["local_warm"].pop(-2)
+            for measured in (times, bytes_sent, prepare_s):  # the first one warmed it up
+                measured["local_warm"].pop(-2)
             c = Cluster(Path(tempfile.mkdtemp(prefix="cluster%d_" % r, dir=tmp)))
             try:
                 c.start(2)
@@ -126,6 +133,7 @@ def main(argv=None):
         "wall_s": {k: median(v) for k, v in times.items()},
         "wall_s_all": times,
         "fmu_bytes_sent": {k: v[-1] for k, v in bytes_sent.items()},
+        "prepare_s": {k: median(v) for k, v in prepare_s.items()},
     }
     if args.json:
         print(json.dumps(report, indent=1))
@@ -133,8 +141,9 @@ def main(argv=None):
     print("sweep: %d runs (2 controllers x %d x %d points, 10 s, h = 10 ms, cosim), "
           "2 workers, median of %d" % (spec.n_rows, args.grid, args.grid, args.repeats))
     for k, v in times.items():
-        print("  %-17s %6.2f s  (%s)  FMU bytes sent %d"
-              % (k, median(v), ", ".join("%.2f" % x for x in v), bytes_sent[k][-1]))
+        print("  %-17s %6.2f s  (%s)  FMU bytes sent %d, version check + sending %.3f s"
+              % (k, median(v), ", ".join("%.2f" % x for x in v), bytes_sent[k][-1],
+                 median(prepare_s[k])))
     print("load average %.2f %.2f %.2f" % os.getloadavg())
 
 
