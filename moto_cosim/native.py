@@ -61,7 +61,9 @@ _C_FILES = {2: ("fmi2.c", "slave.c", "pyruntime.c"), 3: ("fmi3.c", "slave.c", "p
 #: Compiler flags (C99, every warning an error, only the fmi2 functions exported).
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden",
           "-Wall", "-Wextra", "-Werror", "-Wl,-z,defs")
-_LIBS = ("-ldl", "-lpthread")
+#: libdl.so.2 by its file name (glibc >= 2.34 ships no libdl.so link): below glibc 2.34
+#: it holds dlopen@GLIBC_2.2.5, the version pyruntime.c binds to (glibc baseline 2.17).
+_LIBS = ("-Wl,--no-as-needed", "-l:libdl.so.2", "-lpthread")
 
 
 def compiler() -> str:

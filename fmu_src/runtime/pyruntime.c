@@ -11,21 +11,51 @@
  * Environment variables read at the first instantiation:
  *   MOTO_COSIM_LIBPYTHON   use this libpython instead of the recorded one
  *   MOTO_COSIM_PYTHONHOME  use this Python home (sys.base_prefix)
+ *
+ * In a process without Python (a C/C++ host) the shared libpython is, in
+ * this order: MOTO_COSIM_LIBPYTHON; the recorded one, when it exists; the
+ * first libpython3.X.so.1.0 of a supported CPython (newest minor first) that
+ * the system's own library search finds (dlopen by name: LD_LIBRARY_PATH,
+ * ld.so.cache, /lib, /usr/lib); then the well-known prefixes /usr/local/lib,
+ * /opt/<any>/lib, <pyenv root>/versions/<any>/lib and the usual conda bases.
+ * The Python home of a library found so is derived from where it lies
+ * (<prefix>/lib or <prefix>/lib/<multiarch>) and verified (os.py and
+ * encodings/ in <prefix>/lib/python3.X) before the interpreter starts.
+ *
+ * glibc baseline: the binary binds the dynamic-loading functions to their
+ * GLIBC_2.2.5 versions (glibc 2.34 moved them into libc under a new version)
+ * and uses no stat(): it loads on any x86_64 glibc 2.17 or newer.
  */
-#define _POSIX_C_SOURCE 200809L
+#define _GNU_SOURCE
 #include "pyruntime.h"
 
+#include <dirent.h>
 #include <dlfcn.h>
 #include <pthread.h>
+#include <pwd.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/stat.h>
+#include <unistd.h>
 #include <wchar.h>
 
 #include "runtime_config.h"
 #include "runtime_py.h"
+
+#if defined(__x86_64__) && defined(__GLIBC__)
+/* the versions of glibc < 2.34 (libdl.so.2), which newer glibc keeps in libc */
+__asm__(".symver dlopen,dlopen@GLIBC_2.2.5");
+__asm__(".symver dlsym,dlsym@GLIBC_2.2.5");
+__asm__(".symver dlerror,dlerror@GLIBC_2.2.5");
+__asm__(".symver dlclose,dlclose@GLIBC_2.2.5");
+__asm__(".symver dladdr,dladdr@GLIBC_2.2.5");
+#endif
+
+/* The oldest CPython the runtime supports (3.MOTO_MIN_MINOR), the newest
+ * minor version searched for. */
+#define MOTO_MIN_MINOR 10
+#define MOTO_MAX_MINOR 29
 
 PyApi py;
 
@@ -75,8 +105,7 @@ static void format(char *buf, size_t size, const char *fmt, ...)
 
 static int file_exists(const char *path)
 {
-    struct stat st;
-    return stat(path, &st) == 0;
+    return access(path, F_OK) == 0;
 }
 
 #define RESOLVE(field, name)                                                       \
@@ -152,20 +181,23 @@ static void set_flag(void *lib, const char *name, int value)
     if (flag) *flag = value;
 }
 
-/* Start an interpreter of our own in a process that has none (a C host). */
-static int start_interpreter(void *lib, const char *libpath, int recorded)
+/* Start an interpreter of our own in a process that has none (a C host).
+ * `derived`: the verified Python home of a library that was searched for or
+ * named by MOTO_COSIM_LIBPYTHON (NULL for the recorded one). */
+static int start_interpreter(void *lib, const char *libpath, int recorded, int minor,
+                             const char *derived)
 {
     void (*set_home)(const wchar_t *);
     void (*set_program)(const wchar_t *);
     wchar_t *(*decode)(const char *, size_t *);
     void (*initialize)(int);
     void *(*save_thread)(void);
-    const char *(*version)(void);
     const char *home = getenv("MOTO_COSIM_PYTHONHOME");
     const char *program = NULL;
     char stdlib_dir[4096], probe[4200];
     void_fn f;
 
+    if (home && !home[0]) home = NULL;
 #define GET(var, name)                                                             \
     f = lookup(lib, name);                                                         \
     if (!f) {                                                                      \
@@ -176,7 +208,6 @@ static int start_interpreter(void *lib, const char *libpath, int recorded)
     GET(decode, "Py_DecodeLocale");
     GET(initialize, "Py_InitializeEx");
     GET(save_thread, "PyEval_SaveThread");
-    GET(version, "Py_GetVersion");
 #undef GET
     f = lookup(lib, "Py_SetPythonHome");
     memcpy(&set_home, &f, sizeof f);
@@ -197,18 +228,18 @@ static int start_interpreter(void *lib, const char *libpath, int recorded)
         home = MOTO_PYTHONHOME;
         program = MOTO_PYTHON_EXE;
     }
+    if (!home) home = derived;
     /* Py_InitializeEx ends the process when it finds no standard library:
      * look for it first and fail the instantiation instead. */
     if (home) {
-        const char *v = version();
-        size_t n = strcspn(v, ".");
-        size_t m = n + 1 + strspn(v + n + 1, "0123456789");
         if (recorded && !getenv("MOTO_COSIM_PYTHONHOME") && !from_env)
             format(stdlib_dir, sizeof stdlib_dir, "%s", MOTO_PYTHON_STDLIB);
         else
-            format(stdlib_dir, sizeof stdlib_dir, "%s/lib/python%.*s", home, (int)m, v);
+            format(stdlib_dir, sizeof stdlib_dir, "%s/lib/python3.%d", home, minor);
         format(probe, sizeof probe, "%s/encodings/__init__.py", stdlib_dir);
-        if (!file_exists(probe)) {
+        int found = file_exists(probe);
+        format(probe, sizeof probe, "%s/os.py", stdlib_dir);
+        if (!found || !file_exists(probe)) {
             fail(from_env ?
                  "no Python standard library at %s (PYTHONHOME=%s): unset PYTHONHOME, or "
                  "set MOTO_COSIM_PYTHONHOME to the sys.base_prefix of the Python "
@@ -236,6 +267,310 @@ static int start_interpreter(void *lib, const char *libpath, int recorded)
     initialize(0);                                  /* 0: the host keeps its signals */
     (void)save_thread();                            /* give the GIL to whoever calls */
     return 0;
+}
+
+/* ------------------------------------------------- finding the libpython */
+
+static char python_found[1024] = ""; /* the log line: which Python, how found */
+static char tried[1024] = "";        /* what the search tried, for the failure */
+
+static void note(const char *fmt, ...)
+{
+    size_t n = strlen(tried);
+    va_list args;
+    if (n + 1 >= sizeof tried) return;
+    va_start(args, fmt);
+    vsnprintf(tried + n, sizeof tried - n, fmt, args);
+    va_end(args);
+}
+
+/* The version of the CPython in `lib` (Py_Version, else Py_GetVersion):
+ * 0 and major/minor and the text ("3.11.2"), or -1 (not a CPython). */
+static int python_version(void *lib, int *major, int *minor, char *text, size_t size)
+{
+    const char *(*version)(void);
+    const unsigned long *hex = (const unsigned long *)dlsym(lib, "Py_Version");
+    void_fn f = lookup(lib, "Py_GetVersion");
+    const char *v;
+    char *end;
+    if (!f) return -1;
+    memcpy(&version, &f, sizeof f);
+    v = version();
+    if (!v) return -1;
+    format(text, size, "%.*s", (int)strcspn(v, " "), v);
+    if (hex) {
+        *major = (int)((*hex >> 24) & 0xffu);
+        *minor = (int)((*hex >> 16) & 0xffu);
+        return 0;
+    }
+    *major = (int)strtol(v, &end, 10);
+    if (*end != '.') return -1;
+    *minor = (int)strtol(end + 1, &end, 10);
+    return 0;
+}
+
+/* Is there a standard library (os.py, encodings/) in <prefix>/lib/python3.M? */
+static int stdlib_at(const char *prefix, int minor)
+{
+    char probe[4200];
+    format(probe, sizeof probe, "%s/lib/python3.%d/os.py", prefix, minor);
+    if (!file_exists(probe)) return 0;
+    format(probe, sizeof probe, "%s/lib/python3.%d/encodings/__init__.py", prefix, minor);
+    return file_exists(probe);
+}
+
+/* The Python home of the library at `libpath`: the prefix of <prefix>/lib/
+ * or <prefix>/lib/<multiarch>/ (Debian), verified; 0, or -1. */
+static int derive_home(const char *libpath, int minor, char *home, size_t size)
+{
+    char real[4096], *slash;
+    int up;
+    if (!realpath(libpath, real)) format(real, sizeof real, "%s", libpath);
+    slash = strrchr(real, '/');
+    if (!slash) return -1;
+    *slash = '\0'; /* its folder */
+    for (up = 0; up < 2; up++) {
+        slash = strrchr(real, '/');
+        if (!slash || slash == real) return -1;
+        *slash = '\0';
+        if (stdlib_at(real, minor)) {
+            format(home, size, "%s", real);
+            return 0;
+        }
+    }
+    return -1;
+}
+
+/* The file of a loaded library (dlopen by name gives no path). */
+static void library_file(void *lib, char *path, size_t size)
+{
+    Dl_info info;
+    void *sym = dlsym(lib, "Py_GetVersion");
+    char real[4096];
+    if (sym && dladdr(sym, &info) && info.dli_fname && info.dli_fname[0]) {
+        if (realpath(info.dli_fname, real)) format(path, size, "%s", real);
+        else format(path, size, "%s", info.dli_fname);
+    }
+}
+
+/* Load a candidate found by the search and keep it if it is a supported
+ * CPython with a standard library; else unload it, note why, return NULL. */
+static void *try_candidate(const char *name, char *path, size_t path_size, char *home,
+                           size_t home_size, int *minor, char *version, size_t version_size)
+{
+    int major = 0;
+    void *lib = dlopen(name, RTLD_NOW | RTLD_GLOBAL);
+    if (!lib) {
+        if (strchr(name, '/')) note("; %s does not load", name);
+        return NULL;
+    }
+    format(path, path_size, "%s", name);
+    library_file(lib, path, path_size);
+    if (python_version(lib, &major, minor, version, version_size) != 0 || major != 3 ||
+        *minor < MOTO_MIN_MINOR) {
+        note("; %s is not a CPython 3.%d+", path, MOTO_MIN_MINOR);
+    } else if (derive_home(path, *minor, home, home_size) != 0) {
+        note("; %s has no standard library (lib/python3.%d/os.py) beside it", path, *minor);
+    } else {
+        return lib;
+    }
+    dlclose(lib);
+    return NULL;
+}
+
+#define MAX_DIRS 64
+static char search_dirs[MAX_DIRS][1024];
+static int n_search_dirs = 0;
+
+static void add_dir(const char *dir)
+{
+    if (n_search_dirs < MAX_DIRS && dir && dir[0])
+        format(search_dirs[n_search_dirs++], sizeof search_dirs[0], "%s", dir);
+}
+
+static int descending(const void *a, const void *b)
+{
+    return -strcmp(*(const char *const *)a, *(const char *const *)b);
+}
+
+/* <parent>/<every entry>/lib, the entries in descending order. */
+static void add_lib_dirs_below(const char *parent)
+{
+    char *names[MAX_DIRS], dir[1024];
+    int n = 0, i;
+    struct dirent *e;
+    DIR *d = opendir(parent);
+    if (!d) return;
+    while ((e = readdir(d)) != NULL && n < MAX_DIRS) {
+        if (e->d_name[0] == '.') continue;
+        names[n] = (char *)malloc(strlen(e->d_name) + 1);
+        if (!names[n]) break;
+        strcpy(names[n], e->d_name);
+        n++;
+    }
+    closedir(d);
+    qsort(names, (size_t)n, sizeof names[0], descending);
+    for (i = 0; i < n; i++) {
+        format(dir, sizeof dir, "%s/%s/lib", parent, names[i]);
+        add_dir(dir);
+        free(names[i]);
+    }
+}
+
+static const char *home_dir(void)
+{
+    const char *home = getenv("HOME");
+    struct passwd *pw;
+    if (home && home[0]) return home;
+    pw = getpwuid(getuid());
+    return pw && pw->pw_dir ? pw->pw_dir : NULL;
+}
+
+/* The well-known prefixes: /usr/local/lib, /opt/<any>/lib, the pyenv
+ * versions, the conda bases. */
+static void well_known_dirs(char *pyenv, size_t pyenv_size)
+{
+    static const char *const conda[] = {"miniconda3", "anaconda3", "miniforge3", "mambaforge"};
+    const char *home = home_dir(), *root = getenv("PYENV_ROOT"), *env;
+    char dir[1024];
+    size_t i;
+    n_search_dirs = 0;
+    add_dir("/usr/local/lib");
+    add_lib_dirs_below("/opt");
+    if (root && root[0]) format(pyenv, pyenv_size, "%s/versions", root);
+    else if (home) format(pyenv, pyenv_size, "%s/.pyenv/versions", home);
+    else format(pyenv, pyenv_size, "~/.pyenv/versions");
+    add_lib_dirs_below(pyenv);
+    env = getenv("CONDA_PREFIX");
+    if (env && env[0]) {
+        format(dir, sizeof dir, "%s/lib", env);
+        add_dir(dir);
+    }
+    env = getenv("CONDA_EXE"); /* <base>/bin/conda */
+    if (env && env[0]) {
+        char *slash;
+        format(dir, sizeof dir, "%s", env);
+        if ((slash = strrchr(dir, '/')) != NULL) *slash = '\0';
+        if ((slash = strrchr(dir, '/')) != NULL) {
+            format(slash, sizeof dir - (size_t)(slash - dir), "/lib");
+            add_dir(dir);
+        }
+    }
+    for (i = 0; home && i < sizeof conda / sizeof conda[0]; i++) {
+        format(dir, sizeof dir, "%s/%s/lib", home, conda[i]);
+        add_dir(dir);
+    }
+}
+
+/* Find and load a libpython (RTLD_GLOBAL, so that the interpreter's own
+ * extension modules -- math, _struct, ... -- find it). Returns the handle and
+ * fills path, minor, version; home gets the derived home of a library not
+ * recorded (empty: none derived); *recorded says it is the recorded one. */
+static void *open_libpython(char *path, size_t path_size, char *home, size_t home_size,
+                            int *minor, char *version, size_t version_size, int *recorded)
+{
+    const char *named = getenv("MOTO_COSIM_LIBPYTHON");
+    char name[64], pyenv[1024];
+    void *lib;
+    int major = 0, m, i;
+
+    home[0] = '\0';
+    tried[0] = '\0';
+    *recorded = 0;
+    if (named && named[0]) {
+        lib = dlopen(named, RTLD_NOW | RTLD_GLOBAL);
+        if (!lib) {
+            const char *e = dlerror();
+            fail("cannot load libpython %s (from MOTO_COSIM_LIBPYTHON): %s; set "
+                 "MOTO_COSIM_LIBPYTHON to the shared libpython of a CPython 3.%d or newer "
+                 "installation", named, e ? e : "not found", MOTO_MIN_MINOR);
+            return NULL;
+        }
+        format(path, path_size, "%s", named);
+        if (!lookup(lib, "Py_IsInitialized") ||
+            python_version(lib, &major, minor, version, version_size) != 0) {
+            fail("%s is not a libpython (no Py_IsInitialized): set MOTO_COSIM_LIBPYTHON "
+                 "to the shared libpython of a CPython 3.%d or newer installation", named,
+                 MOTO_MIN_MINOR);
+            return NULL;
+        }
+        if (major != 3 || *minor < MOTO_MIN_MINOR) {
+            fail("%s (from MOTO_COSIM_LIBPYTHON) is CPython %s: the FMU's runtime needs "
+                 "CPython 3.%d or newer; set MOTO_COSIM_LIBPYTHON to the shared libpython "
+                 "of one", named, version, MOTO_MIN_MINOR);
+            return NULL;
+        }
+        if (!getenv("MOTO_COSIM_PYTHONHOME") && !getenv("PYTHONHOME") &&
+            derive_home(named, *minor, home, home_size) != 0) {
+            fail("no Python standard library beside %s (from MOTO_COSIM_LIBPYTHON: looked "
+                 "for lib/python3.%d/os.py in the folders above it): set "
+                 "MOTO_COSIM_PYTHONHOME to the sys.base_prefix of its installation",
+                 named, *minor);
+            return NULL;
+        }
+        format(python_found, sizeof python_found, "%s (named by MOTO_COSIM_LIBPYTHON)", named);
+        return lib;
+    }
+    if (MOTO_LIBPYTHON[0] && file_exists(MOTO_LIBPYTHON)) {
+        lib = dlopen(MOTO_LIBPYTHON, RTLD_NOW | RTLD_GLOBAL);
+        if (!lib) {
+            const char *e = dlerror();
+            fail("cannot load libpython %s (recorded when the FMU was built): %s; set "
+                 "MOTO_COSIM_LIBPYTHON to the shared libpython of a CPython 3.%d or newer "
+                 "installation (and MOTO_COSIM_PYTHONHOME to its sys.base_prefix)",
+                 MOTO_LIBPYTHON, e ? e : "not found", MOTO_MIN_MINOR);
+            return NULL;
+        }
+        format(path, path_size, "%s", MOTO_LIBPYTHON);
+        if (python_version(lib, &major, minor, version, version_size) != 0 || major != 3 ||
+            *minor < MOTO_MIN_MINOR) {
+            fail("%s (recorded when the FMU was built) is not a CPython 3.%d or newer: set "
+                 "MOTO_COSIM_LIBPYTHON to the shared libpython of one", MOTO_LIBPYTHON,
+                 MOTO_MIN_MINOR);
+            return NULL;
+        }
+        *recorded = 1;
+        format(python_found, sizeof python_found, "%s (recorded when the FMU was built)",
+               MOTO_LIBPYTHON);
+        return lib;
+    }
+    note("the recorded %s (not there)", MOTO_LIBPYTHON[0] ? MOTO_LIBPYTHON : "libpython (none)");
+    /* the system's own library search, newest minor first */
+    for (m = MOTO_MAX_MINOR; m >= MOTO_MIN_MINOR; m--) {
+        format(name, sizeof name, "libpython3.%d.so.1.0", m);
+        lib = try_candidate(name, path, path_size, home, home_size, minor, version,
+                            version_size);
+        if (lib) {
+            format(python_found, sizeof python_found,
+                   "%s (found by the system's library search: dlopen(\"%s\"))", path, name);
+            return lib;
+        }
+    }
+    note("; the system's library search for libpython3.%d.so.1.0 down to "
+         "libpython3.%d.so.1.0", MOTO_MAX_MINOR, MOTO_MIN_MINOR);
+    /* the well-known prefixes, newest minor first */
+    well_known_dirs(pyenv, sizeof pyenv);
+    for (m = MOTO_MAX_MINOR; m >= MOTO_MIN_MINOR; m--) {
+        for (i = 0; i < n_search_dirs; i++) {
+            char file[1200];
+            format(file, sizeof file, "%s/libpython3.%d.so.1.0", search_dirs[i], m);
+            if (!file_exists(file)) continue;
+            lib = try_candidate(file, path, path_size, home, home_size, minor, version,
+                                version_size);
+            if (lib) {
+                format(python_found, sizeof python_found,
+                       "%s (found in the well-known prefix %s)", path, search_dirs[i]);
+                return lib;
+            }
+        }
+    }
+    note("; /usr/local/lib, /opt/*/lib, %s/*/lib and the conda bases "
+         "(~/miniconda3, ~/anaconda3, ~/miniforge3, ~/mambaforge, $CONDA_PREFIX)", pyenv);
+    fail("no shared libpython of a CPython 3.%d or newer found; tried %s. Install one "
+         "(Debian/Ubuntu: apt-get install libpython3.11), or set MOTO_COSIM_LIBPYTHON to "
+         "the shared libpython of a CPython 3.%d or newer (and MOTO_COSIM_PYTHONHOME to "
+         "its sys.base_prefix)", MOTO_MIN_MINOR, tried, MOTO_MIN_MINOR);
+    return NULL;
 }
 
 /* runtime.py runs once per interpreter and runtime version, in a module of
@@ -316,30 +651,17 @@ static int load_runtime(void *lib)
 static int start(void)
 {
     void *lib = RTLD_DEFAULT;
-    int recorded = 0;
+    int recorded = 0, major = 0, minor = 0;
     int (*is_initialized)(void);
     void_fn f = lookup(RTLD_DEFAULT, "Py_IsInitialized");
+    char path[4096], home[4096] = "", version[64];
     const char *where = "of the host process";
 
     if (!f) {
-        /* A C/C++ host: no Python in the process yet. RTLD_GLOBAL, so that the
-         * interpreter's own extension modules (math, _struct, ...) find it. */
-        const char *path = getenv("MOTO_COSIM_LIBPYTHON");
-        recorded = path == NULL;
-        if (!path) path = MOTO_LIBPYTHON;
-        lib = dlopen(path, RTLD_NOW | RTLD_GLOBAL);
-        if (!lib) {
-            const char *e = dlerror();
-            fail(recorded ?
-                 "cannot load libpython %s (recorded when the FMU was built): %s; set "
-                 "MOTO_COSIM_LIBPYTHON to the shared libpython of a CPython 3.10 or newer "
-                 "installation (and MOTO_COSIM_PYTHONHOME to its sys.base_prefix)" :
-                 "cannot load libpython %s (from MOTO_COSIM_LIBPYTHON): %s; set "
-                 "MOTO_COSIM_LIBPYTHON to the shared libpython of a CPython 3.10 or newer "
-                 "installation",
-                 path, e ? e : "not found");
-            return -1;
-        }
+        /* A C/C++ host: no Python in the process yet. */
+        lib = open_libpython(path, sizeof path, home, sizeof home, &minor, version,
+                             sizeof version, &recorded);
+        if (!lib) return -1;
         where = path;
         f = lookup(lib, "Py_IsInitialized");
         if (!f) {
@@ -347,11 +669,41 @@ static int start(void)
                  "to the shared libpython of a CPython 3.10 or newer installation", path);
             return -1;
         }
+        {
+            char line[sizeof python_found];
+            const char *own = getenv("MOTO_COSIM_PYTHONHOME"), *env = getenv("PYTHONHOME");
+            format(line, sizeof line, "%s", python_found);
+            if (own && own[0])
+                format(python_found, sizeof python_found, "Python %s: %s, home %s "
+                       "(MOTO_COSIM_PYTHONHOME)", version, line, own);
+            else if (env && env[0])
+                format(python_found, sizeof python_found, "Python %s: %s, home %s "
+                       "(PYTHONHOME)", version, line, env);
+            else
+                format(python_found, sizeof python_found, "Python %s: %s, home %s", version,
+                       line, home[0] ? home : recorded ? MOTO_PYTHONHOME : "(its own)");
+        }
+    } else {
+        if (python_version(RTLD_DEFAULT, &major, &minor, version, sizeof version) != 0)
+            format(version, sizeof version, "(version unknown)");
+        else if (major != 3 || minor < MOTO_MIN_MINOR) {
+            fail("the host process runs CPython %s: the FMU's runtime needs CPython 3.%d "
+                 "or newer", version, MOTO_MIN_MINOR);
+            return -1;
+        }
+        format(python_found, sizeof python_found, "Python %s of the host process", version);
     }
     memcpy(&is_initialized, &f, sizeof f);
     if (resolve_api(lib, where) != 0) return -1;
-    if (!is_initialized() && start_interpreter(lib, where, recorded) != 0) return -1;
+    if (!is_initialized() &&
+        start_interpreter(lib, where, recorded, minor, home[0] ? home : NULL) != 0)
+        return -1;
     return load_runtime(lib);
+}
+
+const char *pyr_python(void)
+{
+    return started ? python_found : "";
 }
 
 int pyr_start(char *why, size_t size)

@@ -3,8 +3,9 @@
  *
  * The FMU binary is not linked against libpython. At the first
  * instantiation, pyr_start() finds the Python C-API in the process (a
- * Python host: fmpy, libcosimpy, ...), or loads the shared libpython that
- * was recorded when the FMU was built (a C/C++ host), starts the
+ * Python host: fmpy, libcosimpy, ...), or loads a shared libpython (a C/C++
+ * host: MOTO_COSIM_LIBPYTHON, the one recorded when the FMU was built, or one
+ * the search of pyruntime.c finds), checks its version, starts the
  * interpreter if nobody did, and resolves the few C-API functions the
  * runtime uses into the table `py`. It then runs runtime.py (compiled into
  * the binary) in a namespace of its own.
@@ -67,6 +68,11 @@ extern PyApi py;
  * thread-safe. Returns 0 on success; else writes a one-line reason into
  * `why` (never more than `size` bytes) and returns -1. */
 int pyr_start(char *why, size_t size);
+
+/* Which Python runs the FMU and how it was found, one line for the log
+ * ("Python 3.11.2: /usr/lib/x86_64-linux-gnu/libpython3.11.so.1.0 (found by
+ * the system's library search: ...), home /usr"); "" before pyr_start. */
+const char *pyr_python(void);
 
 /* A function of runtime.py (borrowed reference); NULL before pyr_start. */
 PyObject *pyr_function(const char *name);

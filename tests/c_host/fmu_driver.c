@@ -14,7 +14,7 @@
  * Usage:
  *
  *     fmu_driver --binary SO --resources URI --guid GUID --step H --steps N
- *                [--start T0] [--name INSTANCE]
+ *                [--start T0] [--name INSTANCE] [--logging 0|1]
  *                [--real VR=VALUE]...          parameters, set before initialization
  *                [--inputs FILE VR,VR,...]     inputs, one CSV row per step (see below)
  *                --outputs VR,VR,...
@@ -68,6 +68,7 @@ int main(int argc, char **argv)
     fmi2Component c;
     fmi2CallbackFunctions callbacks;
     int a;
+    fmi2Boolean logging = fmi2False;
 
     for (a = 1; a < argc; a++) {
         const char *opt = argv[a];
@@ -76,6 +77,7 @@ int main(int argc, char **argv)
         else if (!strcmp(opt, "--resources")) resources = argv[++a];
         else if (!strcmp(opt, "--guid")) guid = argv[++a];
         else if (!strcmp(opt, "--name")) name = argv[++a];
+        else if (!strcmp(opt, "--logging")) logging = atoi(argv[++a]) ? fmi2True : fmi2False;
         else if (!strcmp(opt, "--start")) t0 = strtod(argv[++a], NULL);
         else if (!strcmp(opt, "--step")) h = strtod(argv[++a], NULL);
         else if (!strcmp(opt, "--steps")) steps = strtol(argv[++a], NULL, 10);
@@ -132,7 +134,7 @@ int main(int argc, char **argv)
         callbacks.stepFinished = NULL;
         callbacks.componentEnvironment = NULL;
 
-        c = instantiate(name, fmi2CoSimulation, guid, resources, &callbacks, fmi2False, fmi2False);
+        c = instantiate(name, fmi2CoSimulation, guid, resources, &callbacks, fmi2False, logging);
         if (!c) {
             fprintf(stderr, "fmu_driver: error: fmi2Instantiate returned NULL (the FMU's "
                             "log above says why)\n");
