@@ -207,7 +207,12 @@ class MotorcyclePlant(base.MotoSlave):
         fall, pb_max, pa_max = val["fall_angle"], val["psi_beta_max"], val["psi_alpha_max"]
         for i in range(n):
             t_i = current_time + i * dt
-            z = model.rk4_step(f, t_i, z, dt)
+            try:
+                z = model.rk4_step(f, t_i, z, dt)
+            except (ValueError, OverflowError):  # math.sin(inf), ...: the state left the reals
+                self._discard(("diverged", "a state is not finite"), current_time, step_size,
+                              t_i + dt, [z[k] for k in idx])
+                return False
             if (isfinite(sum(z)) and abs(z[i_a]) < fall and abs(z[i_pb]) <= pb_max
                     and abs(z[i_pa]) <= pa_max):
                 continue

@@ -166,6 +166,7 @@ def to_fmi3(fmu2: str | os.PathLike, dest: str | os.PathLike,
                 if item.filename.startswith("resources/"):
                     out.writestr(item, src.read(item.filename))
             native.write_binary(out, "%s/%s.so" % (BINARY_DIR, identifier), payload)
+        os.chmod(tmp, native.file_mode())
         os.replace(tmp, dest)
     except BaseException:
         os.unlink(tmp)

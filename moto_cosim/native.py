@@ -41,6 +41,7 @@ __all__ = [
     "install_runtime",
     "use_native_runtime",
     "write_binary",
+    "file_mode",
 ]
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
@@ -202,6 +203,24 @@ def write_binary(archive: zipfile.ZipFile, member: str, payload: bytes) -> None:
     archive.writestr(info, payload)
 
 
+def file_mode() -> int:
+    """The mode a new file gets from the process's umask (0o644 for umask 022).
+
+    For the archives written through :func:`tempfile.mkstemp` (which makes
+    them 0600): they are chmod-ed to this before they are renamed into place.
+    """
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:  # Linux: no race
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return 0o666 & ~int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def install_runtime(fmu: str | os.PathLike, binary: str | os.PathLike,
                     model_identifier: str | None = None) -> None:
     """Replace ``binaries/linux64/<modelIdentifier>.so`` of ``fmu`` by ``binary``.
@@ -222,6 +241,7 @@ def install_runtime(fmu: str | os.PathLike, binary: str | os.PathLike,
                 if item.filename != member:
                     out.writestr(item, src.read(item.filename))
             write_binary(out, member, payload)
+        os.chmod(tmp, file_mode())
         os.replace(tmp, fmu)
     except BaseException:
         os.unlink(tmp)

@@ -108,7 +108,10 @@ static void sink(Slave *s, int status, const char *category, const char *text)
 static Slave *enter(fmi2Component c, const char *function, int mask)
 {
     Slave *s = slave_check(c);
-    if (!s) return NULL;
+    if (!s) {
+        slave_unknown(c, function);
+        return NULL;
+    }
     if (!(s->state & mask)) {
         slave_illegal(s, function, state_name(s->state));
         return NULL;
@@ -170,8 +173,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 
 void fmi2FreeInstance(fmi2Component c)
 {
-    Slave *s = enter(c, "fmi2FreeInstance", M_fmi2FreeInstance);
+    Slave *s;
     void *cb;
+    if (!c) return; /* nothing to free */
+    s = enter(c, "fmi2FreeInstance", M_fmi2FreeInstance);
     if (!s) return;
     cb = s->host;
     slave_free(s);

@@ -80,7 +80,10 @@ static void sink(Slave *s, int status, const char *category, const char *text)
 static Slave *enter(fmi3Instance instance, const char *function, int mask)
 {
     Slave *s = slave_check(instance);
-    if (!s) return NULL;
+    if (!s) {
+        slave_unknown(instance, function);
+        return NULL;
+    }
     if (!(s->state & mask)) {
         slave_illegal(s, function, state_name(s->state));
         return NULL;
@@ -180,7 +183,10 @@ void fmi3FreeInstance(fmi3Instance instance)
 {
     Slave *s = slave_check(instance);
     void *host;
-    if (!s) return;
+    if (!s) {
+        if (instance) slave_unknown(instance, "fmi3FreeInstance");
+        return;
+    }
     host = s->host;
     slave_free(s);
     free(host);
@@ -235,6 +241,7 @@ static fmi3Status absent(fmi3Instance instance, const char *function, const char
 {
     Slave *s = slave_check(instance);
     if (s) slave_emitf(s, fmi3Error, "logStatusError", "%s: %s", function, why);
+    else slave_unknown(instance, function);
     return fmi3Error;
 }
 

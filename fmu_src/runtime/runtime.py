@@ -250,6 +250,10 @@ def instantiate(location, instance_name, visible, guid=""):
     """
     folder = resources_path(location)
     bundle = _bundle(folder)
+    if bundle.guid and not guid:
+        raise RuntimeLoadError(
+            "no GUID (instantiation token) given to the instantiation: this FMU's is %s (in "
+            "%s)" % (bundle.guid, os.path.join(os.path.dirname(folder), "modelDescription.xml")))
     if guid and bundle.guid and guid != bundle.guid:
         raise RuntimeLoadError(
             "the GUID %s given to fmi2Instantiate is not this FMU's (%s, in %s): the host "

@@ -4,6 +4,7 @@
 #define _POSIX_C_SOURCE 200809L
 #include "slave.h"
 
+#include <pthread.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -11,6 +12,74 @@
 
 #define MAGIC 0x6d6f746fu       /* 'moto' */
 #define STATE_MAGIC 0x73746174u /* 'stat' */
+
+/* ---------------------------------------------------------------- registry */
+
+/* The live instances and saved states of this binary: a pointer a host
+ * passes is looked up here before it is dereferenced, so a call on a freed
+ * or unknown instance (or state) is refused, never a crash. */
+typedef struct {
+    void **items;
+    size_t n, cap;
+} PtrSet;
+
+static pthread_mutex_t registry_lock = PTHREAD_MUTEX_INITIALIZER;
+static PtrSet live_slaves, live_states;
+
+static int registry_add(PtrSet *set, void *p)
+{
+    int ok = 1;
+    pthread_mutex_lock(&registry_lock);
+    if (set->n == set->cap) {
+        size_t cap = set->cap ? 2 * set->cap : 16;
+        void **items = (void **)realloc(set->items, cap * sizeof *items);
+        if (items) {
+            set->items = items;
+            set->cap = cap;
+        } else {
+            ok = 0;
+        }
+    }
+    if (ok) set->items[set->n++] = p;
+    pthread_mutex_unlock(&registry_lock);
+    return ok;
+}
+
+static void registry_remove(PtrSet *set, void *p)
+{
+    size_t i;
+    pthread_mutex_lock(&registry_lock);
+    for (i = 0; i < set->n; i++) {
+        if (set->items[i] == p) {
+            set->items[i] = set->items[--set->n];
+            break;
+        }
+    }
+    if (set->n == 0) { /* nothing left behind at exit */
+        free(set->items);
+        set->items = NULL;
+        set->cap = 0;
+    }
+    pthread_mutex_unlock(&registry_lock);
+}
+
+static int registry_has(PtrSet *set, const void *p)
+{
+    size_t i;
+    int found = 0;
+    if (!p) return 0;
+    pthread_mutex_lock(&registry_lock);
+    for (i = 0; i < set->n && !found; i++) found = set->items[i] == p;
+    pthread_mutex_unlock(&registry_lock);
+    return found;
+}
+
+void slave_unknown(const void *p, const char *function)
+{
+    /* no instance, so no logger of the host's: stderr is all there is */
+    fprintf(stderr, "moto_cosim FMU: %s called on %s instance (%p): refused\n", function,
+            p ? "an unknown or freed" : "a NULL", p);
+}
 
 static char *copy_string(const char *s)
 {
@@ -205,13 +274,18 @@ Slave *slave_new(const char *name, SlaveSink sink, void *host, int logging_on, i
     s->logging_on = logging_on ? 1 : 0;
     s->state = state;
     s->error_state = error_state;
+    if (!registry_add(&live_slaves, s)) {
+        free(s->name);
+        free(s);
+        return NULL;
+    }
     return s;
 }
 
 Slave *slave_check(void *p)
 {
     Slave *s = (Slave *)p;
-    if (!s || s->magic != MAGIC) return NULL;
+    if (!registry_has(&live_slaves, s) || s->magic != MAGIC) return NULL;
     s->warned = 0;
     return s;
 }
@@ -304,6 +378,8 @@ int slave_create(Slave *s, const char *function, const char *location, int visib
     }
     flush_log(s);
     pyr_leave(gil);
+    free(s->guid);
+    s->guid = copy_string(guid ? guid : "");
     return 0;
 }
 
@@ -326,7 +402,9 @@ void slave_free(Slave *s)
     free_strings(s);
     for (i = 0; i < s->n_categories; i++) free(s->categories[i]);
     free(s->name);
+    free(s->guid);
     s->magic = 0;
+    registry_remove(&live_slaves, s);
     free(s);
 }
 
@@ -375,10 +453,23 @@ int slave_call(Slave *s, int method, const char *function)
     return status;
 }
 
+/* Does a step from t start at the last communication point (within round-off)? */
+static int at_communication_point(const Slave *s, double t)
+{
+    double scale = s->time < 0.0 ? -s->time : s->time, d = t - s->time;
+    if (scale < 1.0) scale = 1.0;
+    return (d < 0.0 ? -d : d) <= 1e-12 * scale;
+}
+
 int slave_do_step(Slave *s, const char *function, double t, double h)
 {
     PyObject *r;
-    int status, ok, gil = pyr_enter();
+    int status, ok, gil;
+    if (!at_communication_point(s, t))
+        return slave_refuse(s, "%s: the step starts at %.17g, not at the last communication "
+                            "point %.17g (the end of the previous step, or the start time)",
+                            function, t, s->time);
+    gil = pyr_enter();
     r = call(s, M_DO_STEP, pair(py.Float_FromDouble(t), py.Float_FromDouble(h)));
     if (!r) {
         status = failed(s, function);
@@ -672,7 +763,12 @@ int slave_set_string(Slave *s, const char *function, const unsigned vr[], size_t
 static SlaveState *saved(void *state)
 {
     SlaveState *st = (SlaveState *)state;
-    return st && st->magic == STATE_MAGIC ? st : NULL;
+    return registry_has(&live_states, st) && st->magic == STATE_MAGIC ? st : NULL;
+}
+
+static void own_guid(const Slave *s, char *buf, size_t size)
+{
+    snprintf(buf, size, "%s", s->guid ? s->guid : "");
 }
 
 /* Store value (a new reference) in *state: reuse it when it is one of ours. */
@@ -685,12 +781,14 @@ static int keep_state(Slave *s, const char *function, void **state, PyObject *va
         if (st->bytes) py.DecRef(st->bytes);
     } else {
         st = (SlaveState *)calloc(1, sizeof *st);
-        if (!st) {
+        if (!st || !registry_add(&live_states, st)) {
+            free(st);
             py.DecRef(value);
             return slave_refuse(s, "%s: out of memory", function);
         }
         st->magic = STATE_MAGIC;
     }
+    own_guid(s, st->guid, sizeof st->guid);
     st->value = value;
     st->bytes = NULL;
     st->state = machine;
@@ -717,7 +815,14 @@ int slave_set_state(Slave *s, const char *function, void *state)
     SlaveState *st = saved(state);
     PyObject *r;
     int status, gil;
-    if (!st) return slave_refuse(s, "%s: not a state of this FMU", function);
+    char mine[sizeof st->guid];
+    if (!st)
+        return slave_refuse(s, "%s: not a state of this FMU (a state of another FMU or "
+                            "another build of it, or one already freed)", function);
+    own_guid(s, mine, sizeof mine);
+    if (strcmp(st->guid, mine) != 0)
+        return slave_refuse(s, "%s: the FMU state is of another FMU or another build of it "
+                            "(GUID %s), not of this FMU (GUID %s)", function, st->guid, mine);
     gil = pyr_enter();
     py.IncRef(st->value);
     r = call(s, M_SET_STATE, single(st->value));
@@ -744,19 +849,22 @@ int slave_free_state(Slave *s, const char *function, void **state)
     if (st->bytes) py.DecRef(st->bytes);
     pyr_leave(gil);
     st->magic = 0;
+    registry_remove(&live_states, st);
     free(st);
     *state = NULL;
     return ST_OK;
 }
 
-/* Serialized: a header (magic, API state, time), then the bytes of _fmu_state_to_bytes. */
+/* Serialized: a header (magic, API state, time, the GUID of the FMU whose
+ * state it is), then the bytes of _fmu_state_to_bytes. */
 typedef struct {
     char magic[8];
     int state;
     double time;
+    char guid[SLAVE_GUID_SIZE];
 } Header;
 
-static const char HEADER_MAGIC[8] = {'M', 'O', 'T', 'O', 'S', 'T', '1', '\0'};
+static const char HEADER_MAGIC[8] = {'M', 'O', 'T', 'O', 'S', 'T', '2', '\0'};
 
 static PyObject *state_bytes(Slave *s, SlaveState *st)
 {
@@ -806,6 +914,7 @@ int slave_serialize(Slave *s, const char *function, void *state, unsigned char *
             memcpy(h.magic, HEADER_MAGIC, sizeof h.magic);
             h.state = st->state;
             h.time = st->time;
+            memcpy(h.guid, st->guid, sizeof h.guid);
             memcpy(buf, &h, sizeof h);
             memcpy(buf + sizeof h, py.Bytes_AsString(b), n);
             status = done(s);
@@ -827,6 +936,15 @@ int slave_deserialize(Slave *s, const char *function, const unsigned char *buf, 
     memcpy(&h, buf, sizeof h);
     if (memcmp(h.magic, HEADER_MAGIC, sizeof h.magic) != 0 || !(h.state & valid))
         return slave_refuse(s, "%s: the bytes are not a serialized state of this FMU", function);
+    {
+        char mine[SLAVE_GUID_SIZE];
+        own_guid(s, mine, sizeof mine);
+        h.guid[sizeof h.guid - 1] = '\0';
+        if (strcmp(h.guid, mine) != 0)
+            return slave_refuse(s, "%s: the serialized FMU state is of another FMU or another "
+                                "build of it (GUID %s), not of this FMU (GUID %s)", function,
+                                h.guid, mine);
+    }
     gil = pyr_enter();
     bytes = py.Bytes_FromStringAndSize((const char *)buf + sizeof h,
                                        (Py_ssize_t)(size - sizeof h));

@@ -61,7 +61,11 @@ struct Slave {
     PyObject *method[N_METHODS];
     char **strings;   /* the values of the last string get, valid until the next */
     size_t n_strings;
+    char *guid;       /* the GUID / instantiation token it was created with */
 };
+
+/* Room for a GUID / instantiation token in a saved state. */
+#define SLAVE_GUID_SIZE 64
 
 /* A saved state: the slave's (what _get_fmu_state returned) and the API's. */
 typedef struct {
@@ -70,6 +74,7 @@ typedef struct {
     double time;
     PyObject *value;
     PyObject *bytes; /* its serialization, once asked for */
+    char guid[SLAVE_GUID_SIZE]; /* of the FMU whose state it is */
 } SlaveState;
 
 /* Allocate an instance (not yet a slave); NULL when out of memory. */
@@ -81,8 +86,10 @@ int slave_create(Slave *s, const char *function, const char *location, int visib
                  const char *guid);
 /* Free the slave object and the instance. */
 void slave_free(Slave *s);
-/* The instance behind a host's pointer, or NULL. */
+/* The instance behind a host's pointer, or NULL (not a live instance). */
 Slave *slave_check(void *p);
+/* Report a call on a pointer slave_check refused (stderr: it has no logger). */
+void slave_unknown(const void *p, const char *function);
 
 /* Logging. Errors and warnings always reach the host, the rest only with
  * logging on and (if categories were given) in an enabled category. */
