@@ -422,3 +422,21 @@ def test_build_again_keeps_the_same_fmus(fmus):
     before = {n: (p.stat().st_mtime_ns, p.read_bytes()) for n, p in fmus.items()}
     again = build_fmus()
     assert {n: (p.stat().st_mtime_ns, p.read_bytes()) for n, p in again.items()} == before
+
+
+def test_the_search_under_valgrind(c_driver, away, tmp_path):
+    # the whole search (recorded missing, the system's search failing, the
+    # well-known prefixes listed and sorted) through the exit: no memcheck error
+    valgrind = shutil.which("valgrind")
+    if valgrind is None:
+        _skip("valgrind is not installed (apt-get install valgrind; .ci/run does)")
+    recorded = native.python_installation()
+    system = subprocess.run(["/sbin/ldconfig", "-p"], capture_output=True, text=True).stdout
+    libs = sorted(set(re.findall(r"=> (\S*libpython3\.\d+\.so\.1\.0)$", system, re.M)))
+    host = [valgrind, "--error-exitcode=99", "--errors-for-leak-kinds=none",
+            "--suppressions=%s" % (C_HOST / "valgrind-cpython.supp"), str(c_driver)]
+    proc = _run(_command(host, away, tmp_path, "plant", n=5), env={"PYTHONMALLOC": "malloc"},
+                prefix=_hidden([recorded["home"]], libs))
+    assert proc.returncode == 0, proc.stderr[-5000:]
+    assert "(found in the well-known prefix " in _python_line(proc.stderr)
+    assert "ERROR SUMMARY: 0 errors" in proc.stderr, proc.stderr[-5000:]

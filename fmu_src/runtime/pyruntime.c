@@ -691,7 +691,7 @@ static int start(void)
                  "or newer", version, MOTO_MIN_MINOR);
             return -1;
         }
-        format(python_found, sizeof python_found, "Python %s of the host process", version);
+        python_found[0] = '\0'; /* nothing was searched for: nothing to log */
     }
     memcpy(&is_initialized, &f, sizeof f);
     if (resolve_api(lib, where) != 0) return -1;

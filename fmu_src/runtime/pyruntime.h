@@ -71,7 +71,8 @@ int pyr_start(char *why, size_t size);
 
 /* Which Python runs the FMU and how it was found, one line for the log
  * ("Python 3.11.2: /usr/lib/x86_64-linux-gnu/libpython3.11.so.1.0 (found by
- * the system's library search: ...), home /usr"); "" before pyr_start. */
+ * the system's library search: ...), home /usr"); "" before pyr_start and
+ * in a Python host (whose interpreter the FMU runs in). */
 const char *pyr_python(void);
 
 /* A function of runtime.py (borrowed reference); NULL before pyr_start. */

@@ -356,7 +356,7 @@ int slave_create(Slave *s, const char *function, const char *location, int visib
         slave_emitf(s, ST_FATAL, "logStatusFatal", "%s: %s", function, why);
         return -1;
     }
-    slave_emitf(s, ST_OK, "logAll", "%s: %s", function, pyr_python());
+    if (pyr_python()[0]) slave_emitf(s, ST_OK, "logAll", "%s: %s", function, pyr_python());
     gil = pyr_enter();
     instantiate = pyr_function("instantiate");
     args = py.Tuple_New(4);
