@@ -399,3 +399,72 @@ def test_a_build_follows_the_umask(tmp_path, umask):
     for path in (out["Disturbance"], out3["Disturbance"]):
         assert _mode(path) == want, (path, oct(_mode(path)), oct(want))
         assert _mode(path.with_name(path.name + ".json")) == want
+
+
+# ------------------------------------------------------- C host, FMI 3.0
+MISUSE3_DRIVER = C_HOST / "misuse3_driver.c"
+
+
+@pytest.fixture(scope="module")
+def misuse3_driver(tmp_path_factory):
+    import fmpy
+
+    cc = next((shutil.which(c) for c in ("cc", "gcc", "clang") if shutil.which(c)), None)
+    if cc is None:
+        _skip("no C compiler (cc, gcc or clang) to build tests/c_host/misuse3_driver.c")
+    headers = Path(fmpy.__file__).parent / "c-code"
+    exe = tmp_path_factory.mktemp("misuse3") / "misuse3_driver"
+    proc = subprocess.run([cc, "-std=c99", "-O1", "-g", "-Wall", "-Wextra", "-Werror",
+                           "-I", str(headers), str(MISUSE3_DRIVER), "-o", str(exe), "-ldl"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    return exe
+
+
+@pytest.fixture(scope="module")
+def unzipped_plant3(fmus3, tmp_path_factory):
+    import fmpy
+
+    md = fmpy.read_model_description(str(fmus3["MotorcyclePlant"]))
+    folder = Path(fmpy.extract(str(fmus3["MotorcyclePlant"]),
+                               unzipdir=str(tmp_path_factory.mktemp("plant3"))))
+    return (folder / "binaries" / "x86_64-linux" / "MotorcyclePlant.so",
+            str(folder / "resources") + os.sep, md.guid)
+
+
+def _drive3(driver, plant, case, prefix=(), env=None):
+    binary, resources, token = plant
+    proc = subprocess.run([*prefix, str(driver), str(binary), resources, token, case],
+                          capture_output=True, text=True, timeout=300, env=dict(env or {}))
+    assert proc.returncode == 0, "rc %d: %s" % (proc.returncode, proc.stderr[-3000:])
+    return dict(line.rsplit(" ", 1) for line in proc.stdout.splitlines()), proc.stderr
+
+
+@pytest.mark.parametrize("case", ["free-twice", "unknown-instance"])
+def test_c_host_fmi3_calls_on_dead_instances_under_valgrind(misuse3_driver, unzipped_plant3,
+                                                            case):
+    out, stderr = _drive3(misuse3_driver, unzipped_plant3, case, prefix=_valgrind(),
+                          env={"PYTHONMALLOC": "malloc"})
+    assert "ERROR SUMMARY: 0 errors" in stderr, stderr[-5000:]
+    if case == "free-twice":
+        assert {k: v for k, v in out.items() if "freed" in k} == {
+            "fmi3DoStep (freed)": "3", "fmi3GetFloat64 (freed)": "3",
+            "fmi3SetFloat64 (freed)": "3", "fmi3Reset (freed)": "3",
+            "fmi3Terminate (freed)": "3"}, out
+        assert out["fmi3DoStep"] == "0"
+        assert "fmi3FreeInstance called on an unknown or freed instance" in stderr
+    else:
+        assert out["fmi3DoStep (unknown)"] == "3" and out["fmi3GetFloat64 (unknown)"] == "3"
+        assert out["fmi3DoStep (NULL)"] == "3" and out["fmi3DoStep (the live one)"] == "0"
+        assert "fmi3FreeInstance called on a NULL" not in stderr
+        assert out["fmi3Terminate"] == "0"
+
+
+def test_c_host_fmi3_step_check_and_empty_token(misuse3_driver, unzipped_plant3):
+    out, stderr = _drive3(misuse3_driver, unzipped_plant3, "step-not-at-last-point")
+    assert out["fmi3DoStep 0"] == "0" and out["fmi3DoStep 0.5"] == "3", (out, stderr)
+    assert "fmi3DoStep: the step starts at 0.5, not at the last communication point 0.01" \
+        in stderr
+    out, stderr = _drive3(misuse3_driver, unzipped_plant3, "empty-token")
+    assert out == {"fmi3InstantiateCoSimulation": "-1"}, (out, stderr)
+    assert "no GUID (instantiation token) given" in stderr
