@@ -440,3 +440,69 @@ def test_the_search_under_valgrind(c_driver, away, tmp_path):
     assert proc.returncode == 0, proc.stderr[-5000:]
     assert "(found in the well-known prefix " in _python_line(proc.stderr)
     assert "ERROR SUMMARY: 0 errors" in proc.stderr, proc.stderr[-5000:]
+
+
+# ------------------------------------------------ the same for FMI 3.0
+@pytest.fixture(scope="module")
+def c_driver3(tmp_path_factory):
+    import fmpy
+
+    cc = next((shutil.which(c) for c in ("cc", "gcc", "clang") if shutil.which(c)), None)
+    if cc is None:
+        _skip("no C compiler (cc, gcc or clang) on PATH to build tests/c_host/fmu3_driver.c")
+    exe = tmp_path_factory.mktemp("c_host3_portable") / "fmu3_driver"
+    proc = subprocess.run(
+        [cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-I",
+         str(Path(fmpy.__file__).parent / "c-code"), str(C_HOST / "fmu3_driver.c"), "-o",
+         str(exe), "-ldl"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    return exe
+
+
+def _command3(driver, fmu3, tmp_path, n=40, h=0.01):
+    import fmpy
+
+    name, parameters, funcs, outputs = CASES["plant"]
+    copy = tmp_path / "away3" / fmu3.name  # out of the checkout
+    copy.parent.mkdir(exist_ok=True)
+    shutil.copyfile(fmu3, copy)
+    folder = Path(fmpy.extract(str(copy), unzipdir=str(tmp_path / "away3" / "x")))
+    md = fmpy.read_model_description(str(copy))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    inputs = tmp_path / "plant3_inputs.csv"
+    t = np.arange(n + 1) * h
+    rows = ["time," + ",".join(funcs)]
+    rows += [",".join(repr(float(x)) for x in [t[k]] + [f(t[k]) for f in funcs.values()])
+             for k in range(n + 1)]
+    inputs.write_text("\n".join(rows) + "\n")
+    args = [str(driver), "--binary",
+            str(folder / "binaries" / "x86_64-linux" / (name + ".so")),
+            "--resources", str(folder / "resources") + os.sep, "--token", md.guid,
+            "--step", repr(h), "--steps", str(n),
+            "--inputs", str(inputs), ",".join(str(vr[k]) for k in funcs),
+            "--outputs", ",".join(str(vr[o]) for o in outputs)]
+    for key, value in parameters.items():
+        args += ["--real", "%d=%r" % (vr[key], float(value))]
+    return args
+
+
+def test_fmi3_without_the_recorded_python_gives_the_same_numbers(c_driver3, fmus3, tmp_path):
+    recorded = native.python_installation()
+    if not recorded["libpython"]:
+        _skip("the Python that built the FMUs has no shared libpython")
+    if not DEBIAN_LIBPYTHON.is_file():
+        _skip("no Debian libpython (%s): apt-get install libpython3.11 (.ci/run does)"
+              % DEBIAN_LIBPYTHON)
+    args = _command3(c_driver3, fmus3["MotorcyclePlant"], tmp_path)
+    normal = _run(args)
+    assert normal.returncode == 0, normal.stderr[-3000:]
+    assert len(normal.stdout.splitlines()) == 42
+    hidden = _run(args + ["--name", "hidden"], prefix=_hidden([recorded["home"]]))
+    assert hidden.returncode == 0, hidden.stderr[-3000:]
+    assert hidden.stdout == normal.stdout  # bit for bit
+    # no logging in fmu3_driver: show that the recorded library was not there to load
+    probe = _run(args + ["--name", "probe"], env={"LD_DEBUG": "files"},
+                 prefix=_hidden([recorded["home"]]))
+    assert "file=%s " % DEBIAN_LIBPYTHON in probe.stderr or \
+        "file=libpython3.11.so.1.0 " in probe.stderr, probe.stderr[-3000:]
+    assert "file=%s " % recorded["libpython"] not in probe.stderr
