@@ -289,41 +289,111 @@ def main(argv: Optional[List[str]] = None) -> int:
     Exit status 0, 2 for an error (one line on stderr, no traceback), 130
     after Ctrl-C, 143 after SIGTERM (handled like Ctrl-C: a run writes the
     rows so far, the extraction folders are removed at exit).
+
+    Signals are handled from the first line: a Ctrl-C while the parser is
+    made or the arguments are parsed, or after the command's work, while
+    its files are closed and its temporary folders removed, is exit status
+    130 with a message too (never lost, never a traceback). With ``argv``
+    None (the process's own command line, the console script) the exit
+    clean-up (``atexit``) runs here, with Ctrl-C recorded, and SIGINT is
+    ignored once ``main`` returns.
     """
-    parser = make_parser()
-    args = parser.parse_args(argv)
-    handler = _HANDLERS[args.command]
+    own = argv is None
+    in_main = threading.current_thread() is threading.main_thread()
     del _TERMINATED[:]
-    previous = None
-    if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
+    previous_int = signal.getsignal(signal.SIGINT) if in_main else None
+    command = None
     try:
         try:
-            code = int(handler(args) or 0)
-        except UsageError as exc:
-            sys.stderr.write("moto-cosim %s: error: %s\n" % (args.command, _one_line(exc)))
-            return 2
-        except KeyboardInterrupt:
-            if _TERMINATED:
-                sys.stderr.write("moto-cosim %s: terminated (SIGTERM)\n" % args.command)
-                return 143
-            sys.stderr.write("moto-cosim %s: interrupted\n" % args.command)
-            return 130
-        except BrokenPipeError:  # e.g. `moto-cosim design --json | head`
-            sys.stderr.close()
-            return 0
-        except MotoCosimError as exc:
-            sys.stderr.write("moto-cosim %s: error: %s\n" % (args.command, _one_line(exc)))
-            return 2
-        except OSError as exc:  # a full disk, a folder removed under the command, ...
-            sys.stderr.write("moto-cosim %s: error: %s\n" % (args.command, _os_error(exc)))
-            return 2
-        if code == 130 and _TERMINATED:
-            return 143
-        return code
+            args = make_parser().parse_args(argv)
+            command = args.command
+            code = _main(args)
+        except KeyboardInterrupt:  # before the command's own handling, or after it
+            _ignore_sigint(in_main)
+            sys.stderr.write("moto-cosim%s: %s\n" % (
+                " " + command if command else "",
+                "terminated (SIGTERM)" if _TERMINATED else "interrupted"))
+            code = 143 if _TERMINATED else 130
+        return _finish(code, command, own, in_main)
     finally:
-        if previous is not None:
+        if in_main:
             signal.signal(signal.SIGTERM, previous)
+            if not own:  # a caller in this process gets its own SIGINT handler back
+                signal.signal(signal.SIGINT, previous_int)
+
+
+def _ignore_sigint(in_main) -> None:
+    """No second KeyboardInterrupt while an interrupted command reports and exits."""
+    if in_main and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, lambda signum, frame: None)
+
+
+def _finish(code, command, own, in_main) -> int:
+    """The end of a command: clean-up with Ctrl-C recorded; a Ctrl-C then is status 130.
+
+    For the process's own command (``own``) the exit clean-up (``atexit``:
+    the extraction folders) runs here, and SIGINT stays ignored afterwards,
+    so that the interpreter's exit is never killed by the signal (rc -2).
+    """
+    late = []
+    if in_main and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, lambda signum, frame: late.append(signum))
+    if own:
+        import atexit
+
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        atexit._run_exitfuncs()
+        if in_main:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if late and code == 0:
+        sys.stderr.write("moto-cosim %s: interrupted (after the work was done: its output "
+                         "is complete)\n" % command)
+        return 130
+    return code
+
+
+def _main(args) -> int:
+    """Run the command's handler; its errors become one line and an exit status."""
+    handler = _HANDLERS[args.command]
+    try:
+        _refuse_empty_paths(args)
+        code = int(handler(args) or 0)
+    except UsageError as exc:
+        sys.stderr.write("moto-cosim %s: error: %s\n" % (args.command, _one_line(exc)))
+        return 2
+    except KeyboardInterrupt:
+        if _TERMINATED:
+            sys.stderr.write("moto-cosim %s: terminated (SIGTERM)\n" % args.command)
+            return 143
+        sys.stderr.write("moto-cosim %s: interrupted\n" % args.command)
+        return 130
+    except BrokenPipeError:  # e.g. `moto-cosim design --json | head`
+        sys.stderr.close()
+        return 0
+    except MotoCosimError as exc:
+        sys.stderr.write("moto-cosim %s: error: %s\n" % (args.command, _one_line(exc)))
+        return 2
+    except OSError as exc:  # a full disk, a folder removed under the command, ...
+        sys.stderr.write("moto-cosim %s: error: %s\n" % (args.command, _os_error(exc)))
+        return 2
+    if code == 130 and _TERMINATED:
+        return 143
+    return code
+
+
+def _refuse_empty_paths(args) -> None:
+    """An empty path (``--out ''``) is refused: it must not mean the default folder."""
+    for option in ("out", "results", "path"):
+        value = getattr(args, option, None)
+        if isinstance(value, str) and not value.strip():
+            raise UsageError("%s %r: an empty path; give a file or folder name (or leave "
+                             "the option out for the default)"
+                             % (option if option == "path" else "--" + option, value))
 
 
 def _check_out(folder, what="--out") -> None:

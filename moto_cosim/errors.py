@@ -37,6 +37,12 @@ __all__ = [
     "CrosscheckError",
     "ContainerError",
     "LibcosimError",
+    "UntrustedFileError",
+    "ReportError",
+    "WorkBudgetError",
+    "ArgumentError",
+    "ArgumentTypeError",
+    "FileArgumentError",
 ]
 
 
@@ -86,6 +92,36 @@ class ContainerError(MotoCosimError, ValueError):
 
 class LibcosimError(MotoCosimError, ValueError):
     """libcosim cannot load the system, or an argument of :func:`simulate` is wrong."""
+
+
+class UntrustedFileError(MotoCosimError, ValueError):
+    """A file from outside is refused before it is read: not a regular file, too large, a
+    zip archive whose declared sizes or compression ratio exceed the limits
+    (:mod:`moto_cosim.untrusted`), a member named twice, a source outside its package."""
+
+
+class ReportError(MotoCosimError, ValueError):
+    """A file the report reads (a scenario's ``summary.json``, ``designs.json``,
+    ``checks.json``) is missing, not a file, not JSON, or lacks what the report needs."""
+
+
+class WorkBudgetError(MotoCosimError, ValueError):
+    """A run would take more RK4 substeps than its work budget (:mod:`moto_cosim.work`)."""
+
+
+class ArgumentError(MotoCosimError, ValueError):
+    """An argument of an API function has a value it cannot use (a negative stop time,
+    a step of 0, an unknown algorithm or output, ...)."""
+
+
+class ArgumentTypeError(MotoCosimError, TypeError):
+    """An argument of an API function has the wrong type (``simulate(None)``,
+    ``add_component('x', None)``, ``write_system(system, None)``)."""
+
+
+class FileArgumentError(ArgumentError, FileNotFoundError):
+    """A file or folder argument of an API function cannot be used (it does not exist,
+    or is in a place nothing can be written, such as ``/proc``)."""
 
 
 class BuildError(MotoCosimError, RuntimeError):

@@ -39,6 +39,9 @@ _LOG_REPORT = 20
 def _unzip(path, folder):
     from fmpy import extract
 
+    from moto_cosim.untrusted import check_zip
+
+    check_zip(path, "FMU file").close()  # declared sizes and ratio, before extracting
     extract(str(path), str(folder))
 
 

@@ -92,6 +92,18 @@ def parse_value(kind, text, where):
                 % (where, name, value))
         return flag
     if kind in ("Integer", "Enumeration"):
+        digits = len(value.lstrip("+-").lstrip("0"))
+        if _INTEGER.match(value) and digits > 12 or (
+                _REAL.match(value) and not _INTEGER.match(value)
+                and not math.isfinite(float(value))):
+            # int() of thousands of digits raises ValueError, int(1e999) OverflowError:
+            # out of range, said without converting it (nor printing it whole)
+            shown = where if len(where) <= 60 else "%s...(%d characters)" % (where[:40],
+                                                                               len(where))
+            raise ScenarioError(
+                "--set %s: parameter %r is an Integer: %s is outside the 32-bit range "
+                "[%d, %d]" % (shown, name, "a number of %d digits" % digits
+                              if _INTEGER.match(value) else value, INT_MIN, INT_MAX))
         if _INTEGER.match(value):
             number = int(value)
         elif _REAL.match(value) and float(value) == int(float(value)):

@@ -113,6 +113,8 @@ def _check_initialization(system, step) -> None:
 
     result = master.simulate(system, stop_time=system.experiment.start_time + step, step=step,
                              algorithm="jacobi", on_error="return", fmu_logging=True)
+    if result.status == "interrupted":  # Ctrl-C during the check: not lost, no file written
+        raise KeyboardInterrupt(result.message)
     if len(result.data) == 0:
         from moto_cosim.result import start_failure
 
@@ -268,6 +270,14 @@ def plan_simulation(path, stop: Optional[float] = None, step: Optional[float] = 
                          "SystemStructure.ssd)" % path)
     if path.is_dir() and not (path / "SystemStructure.ssd").is_file():
         raise UsageError("%s: the folder holds no SystemStructure.ssd" % path)
+    if not path.is_dir():  # /dev/zero, a FIFO, a huge file: refused before it is opened
+        from moto_cosim import untrusted
+
+        try:
+            untrusted.check_regular_file(path, untrusted.MAX_ARCHIVE_SIZE if zipfile_suffix(
+                path) else untrusted.MAX_XML_SIZE, "system file")
+        except untrusted.UntrustedFileError as exc:
+            raise UsageError(str(exc)) from None
     if path.suffix.lower() == ".ssp" and path.is_file():
         import zipfile
 
@@ -329,8 +339,21 @@ def plan_simulation(path, stop: Optional[float] = None, step: Optional[float] = 
                             what="%s with step %r s and stop %r s" % (path, step, stop))
     except master.MemoryBudgetError as exc:
         raise UsageError("%s; use a larger --step or a shorter --stop" % exc) from None
+    from moto_cosim.errors import WorkBudgetError
+    from moto_cosim.work import check_work
+
+    try:  # substeps x steps of every FMU with RK4 substeps, like the memory
+        check_work(system, _max_rows(n, algorithm) - 2, "%s with step %r s and stop %r s"
+                   % (path, step, stop))
+    except WorkBudgetError as exc:
+        raise UsageError(str(exc)) from None
     return SimulationPlan(path, system, start, float(stop), float(step), n, algorithm,
                           values, plot)
+
+
+def zipfile_suffix(path) -> bool:
+    """Whether ``path`` is named as an archive (``.ssp``), for the size limit that applies."""
+    return Path(path).suffix.lower() == ".ssp"
 
 
 def _max_rows(n, algorithm) -> int:
@@ -510,6 +533,10 @@ def cli_export(args) -> int:
     out = Path(args.out) if args.out else None
     if out is not None and out.suffix.lower() != ".ssp":
         raise UsageError("--out %s: the file name must end in .ssp" % out)
+    target = out if out is not None else Path("%s.ssp" % args.name)
+    if target.is_dir():  # before the work, not at the rename
+        raise UsageError("--out %s is a folder, not a file: give the .ssp file to write"
+                         % target)
     _check_out(out.parent if out is not None else Path("."),
                "--out folder" if out is not None else "working folder")
     try:
@@ -517,6 +544,9 @@ def cli_export(args) -> int:
                                algorithm=args.algorithm, overrides=args.set, fmi=args.fmi)
     except ScenarioError as exc:
         raise UsageError(str(exc)) from None
+    except OSError as exc:  # a full disk: name the file, not a temporary one
+        raise UsageError("cannot write %s: %s (nothing was written)"
+                         % (target, exc.strerror or exc)) from None
     except BuildError as exc:
         raise UsageError("cannot build the FMUs: %s" % _one_line(exc)) from None
     print("%s written (SystemStructure.ssd and the FMUs under resources/); run it with "

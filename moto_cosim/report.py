@@ -98,10 +98,38 @@ def load_summaries(results_dir) -> dict:
     out = {}
     for name in scenario_names():
         path = root / name / "summary.json"
-        if path.is_file():
-            with open(path) as fh:
-                out[name] = json.load(fh)
+        if path.is_file() or (root / name).is_dir():
+            # a scenario folder without its summary is refused, not dropped
+            out[name] = _read_json(path, "run 'moto-cosim run %s'" % name)
     return out
+
+
+def _read_json(path, remedy) -> dict:
+    """The JSON object of a file the report reads, or ReportError naming the file."""
+    from .errors import ReportError
+    from .untrusted import UntrustedFileError, check_regular_file
+
+    path = Path(path)
+    if not os.path.lexists(path):
+        raise ReportError("%s is missing: %s" % (path, remedy))
+    try:
+        check_regular_file(path, 64 << 20, "file")
+        text = path.read_bytes().decode("utf-8")
+        obj = json.loads(text)
+    except UntrustedFileError as exc:
+        raise ReportError("%s: %s" % (exc, remedy)) from None
+    except UnicodeDecodeError as exc:
+        raise ReportError("%s is not UTF-8 text (byte %d): %s" % (path, exc.start, remedy)) \
+            from None
+    except ValueError as exc:
+        raise ReportError("%s is not valid JSON (%s): %s" % (path, exc, remedy)) from None
+    except OSError as exc:
+        raise ReportError("%s cannot be read (%s): %s" % (path, exc.strerror or exc, remedy)) \
+            from None
+    if not isinstance(obj, dict):
+        raise ReportError("%s holds a JSON %s, not an object: %s"
+                          % (path, type(obj).__name__, remedy))
+    return obj
 
 
 # ---------------------------------------------------------------- formatting
@@ -420,12 +448,45 @@ def load_facts(results_dir) -> Tuple[dict, dict]:
     out = []
     for name in (DESIGNS_FILE, CHECKS_FILE):
         path = Path(results_dir) / name
-        if not path.is_file():
+        if not os.path.lexists(path):
             raise FileNotFoundError("%s is missing: write it with '%s'"
                                     % (path, REFRESH_COMMAND))
-        with open(path) as fh:
-            out.append(json.load(fh))
+        out.append(_read_json(path, "write it again with '%s'" % REFRESH_COMMAND))
     return out[0], out[1]
+
+
+#: What a bad summary or facts file raises when the report is rendered.
+_RENDER_ERRORS = (KeyError, TypeError, ValueError, AttributeError, IndexError,
+                  ArithmeticError)
+
+
+def _culprit(summaries, root, facts, exc):
+    """ReportError naming the file whose contents the report cannot render."""
+    from .errors import ReportError
+
+    designs, checks = facts
+    why = "%s: %s" % (type(exc).__name__, exc)
+    checks_path, designs_path = root / CHECKS_FILE, root / DESIGNS_FILE
+    remedy = "write it again with '%s'" % REFRESH_COMMAND
+    try:
+        linear = checks["linear"]
+        checks["runs"], checks["transform"]
+    except _RENDER_ERRORS as e:
+        return ReportError("%s lacks what the report needs (%s: %s): %s"
+                           % (checks_path, type(e).__name__, e, remedy))
+    try:
+        _design_section(designs, linear)
+    except _RENDER_ERRORS as e:
+        return ReportError("%s lacks what the report needs (%s: %s): %s"
+                           % (designs_path, type(e).__name__, e, remedy))
+    for name, sm in summaries.items():
+        try:
+            render_report({name: sm}, root, facts=facts)
+        except _RENDER_ERRORS as e:
+            return ReportError("%s is not a summary the report can read (%s: %s): run "
+                               "'moto-cosim run %s'" % (root / name / "summary.json",
+                                                        type(e).__name__, e, name))
+    return ReportError("the summaries under %s cannot be rendered together (%s)" % (root, why))
 
 
 # ---------------------------------------------------------------- sections
@@ -808,7 +869,10 @@ def write_report(results_dir="results", out=None) -> Path:
     facts = load_facts(root)
     out = root / "REPORT.md" if out is None else Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    text = render_report(summaries, root, link_base=out.parent, facts=facts)
+    try:
+        text = render_report(summaries, root, link_base=out.parent, facts=facts)
+    except _RENDER_ERRORS as exc:  # a file with other contents: name it
+        raise _culprit(summaries, root, facts, exc) from None
     from .files import write_atomic
 
     write_atomic(out, text)  # the previous REPORT.md stays whole if this fails

@@ -332,6 +332,15 @@ def plan_run(scenario, step: Optional[float] = None, stop: Optional[float] = Non
     overrides = validate_overrides(s, overrides, files)
     gains = _gains(s, files)
     parameters = effective_parameters(s, overrides, files)
+    from .errors import WorkBudgetError
+    from .work import check_work, component_substeps
+
+    try:  # substeps x steps, refused before anything runs (like the memory)
+        check_work(None, n, "%s with step %r s and stop %r s" % (s.name, step, stop),
+                   substeps=component_substeps((c, files[c], parameters.get(c))
+                                               for c in files if files[c] is not None))
+    except WorkBudgetError as exc:
+        raise ScenarioError(str(exc)) from None
     return RunPlan(s, stop, step, n, algorithm, overrides, tuple(references), files, gains,
                    parameters)
 

@@ -138,16 +138,12 @@ def _import_pyssp():
 
 def _extract_archive(path, folder):
     """Extract an .ssp archive into ``folder``, refusing members that would leave it."""
-    try:
-        with zipfile.ZipFile(path) as zf:
-            for member in zf.namelist():
-                target = (folder / member).resolve()
-                if folder.resolve() not in target.parents and target != folder.resolve():
-                    raise SystemDefinitionError(
-                        "archive member %r would be extracted outside the archive" % member,
-                        source=path,
-                    )
-            zf.extractall(folder)
+    from moto_cosim.untrusted import UntrustedFileError, extract_zip
+
+    try:  # declared sizes, compression ratio, total and duplicates checked first
+        extract_zip(path, folder, "SSP archive")
+    except UntrustedFileError as exc:
+        raise SystemDefinitionError(str(exc)) from None
     except zipfile.BadZipFile as exc:
         raise SystemDefinitionError("not an SSP archive: %s" % exc, source=path) from None
 
@@ -281,19 +277,43 @@ def read_system(path, validate=True) -> System:
     from pyssp_standard.ssd import System as SspSystem
     from pyssp_standard.ssv import SSVElem
 
+    from moto_cosim import untrusted
+
     path = Path(path)
     if not path.exists():
         raise SystemDefinitionError("system file %s does not exist" % path)
+    archive = None
+    if not path.is_dir():  # a device, a FIFO, a huge file: refused before it is opened
+        try:
+            untrusted.check_regular_file(path, max(untrusted.MAX_XML_SIZE,
+                                                   untrusted.MAX_ARCHIVE_SIZE), "system file")
+        except untrusted.UntrustedFileError as exc:
+            raise SystemDefinitionError(str(exc)) from None
     if path.is_dir():
         ssd_path = path / "SystemStructure.ssd"
     elif zipfile.is_zipfile(path):
+        archive = _unpack_archive(path.resolve()).resolve()
         ssd_path = _unpack_archive(path.resolve()) / "SystemStructure.ssd"
         if not ssd_path.is_file():
             raise SystemDefinitionError("the archive has no SystemStructure.ssd", source=path)
     else:
         ssd_path = path
     base = ssd_path.parent
+    try:
+        untrusted.check_regular_file(ssd_path, untrusted.MAX_XML_SIZE, "system file")
+    except untrusted.UntrustedFileError as exc:
+        raise SystemDefinitionError(str(exc)) from None
     root = _parse_validated(ssd_path, "ssd")
+
+    def inside(resolved, what):
+        """Inside an .ssp archive, a source must resolve inside it (else a problem text)."""
+        if archive is None:
+            return None
+        real = Path(os.path.realpath(resolved))
+        if archive in real.parents:
+            return None
+        return ("%s resolves outside the archive (a source in an .ssp must name one of "
+                "its members)" % what)
     ns = NAMESPACES
     problems = []
 
@@ -342,9 +362,19 @@ def read_system(path, validate=True) -> System:
                 except ValueError as exc:
                     problems.append(Problem(owner, None, "%s: %s" % (owner_name, exc)))
                     continue
+                outside = inside(ssv_path, "parameter file %r" % b.source)
+                if outside:
+                    problems.append(Problem(owner, None, "%s: %s" % (owner_name, outside)))
+                    continue
                 if not ssv_path.is_file():
                     problems.append(Problem(owner, None, "%s: parameter file %s does not exist"
                                             % (owner_name, ssv_path)))
+                    continue
+                try:
+                    untrusted.check_regular_file(ssv_path, untrusted.MAX_XML_SIZE,
+                                                 "parameter file")
+                except untrusted.UntrustedFileError as exc:
+                    problems.append(Problem(owner, None, "%s: %s" % (owner_name, exc)))
                     continue
                 try:
                     ssv_root = _parse_validated(ssv_path, "ssv")
@@ -406,6 +436,10 @@ def read_system(path, validate=True) -> System:
             source = _source_path(base, element.source)
         except ValueError as exc:
             problems.append(Problem(name, None, "component %r: %s" % (name, exc)))
+            continue
+        outside = inside(source, "source %r" % element.source)
+        if outside:
+            problems.append(Problem(name, None, "component %r: %s" % (name, outside)))
             continue
         try:
             comp = system.add_component(name, source)

@@ -226,6 +226,7 @@ class SweepSpec:
         n = self.substeps
         if isinstance(n, bool) or not isinstance(n, (int, float)) or int(n) != n or n < 1:
             raise SweepError("substeps must be a whole number >= 1, got %r" % (self.substeps,))
+        _check_run_memory(steps, self.step, self.stop)  # each run's rows, from the counts
         if not isinstance(self.params, model.Params):
             raise SweepError("params must be a moto_cosim.model.Params, got %r" % (self.params,))
         if hasattr(self.points, "__len__"):  # before the points are copied
@@ -643,6 +644,28 @@ class SweepResult:
     workers: int
 
 
+#: Columns a co-simulated run of a sweep keeps: time, the four states and u.
+_RUN_COLUMNS = 6
+
+
+def _check_run_memory(steps, step, stop):
+    """Refuse a sweep whose every run would exceed the master's memory budget, up front."""
+    from moto_cosim import master
+
+    try:
+        master.check_memory(int(steps) + 1, _RUN_COLUMNS,
+                            what="each run of the sweep (step %r s, stop %r s)" % (step, stop))
+    except master.MemoryBudgetError as exc:
+        raise SweepError("%s: use a larger --step or a shorter --stop" % exc) from None
+
+
+def _same_point(row, task) -> bool:
+    """Whether a row read back was computed from the task's initial state (bit for bit)."""
+    x0 = task[3]
+    return row["point"] == task[2] and all(
+        row[k] == float(v) for k, v in zip(("beta0", "psi_beta0", "alpha0", "psi_alpha0"), x0))
+
+
 def _digest(identity):
     import hashlib
 
@@ -782,7 +805,8 @@ def run_sweep(
         if old == _digest(identity):
             done = {r["id"]: r for r in read_rows(csv_path)}
     tasks = spec.tasks()
-    done = {i: r for i, r in done.items() if i < len(tasks) and r["controller"] == tasks[i][1]}
+    done = {i: r for i, r in done.items() if i < len(tasks) and r["controller"] == tasks[i][1]
+            and _same_point(r, tasks[i])}  # a row edited or of another point is recomputed
     todo = [t for t in tasks if t[0] not in done]
 
     n_workers = 1 if serial else (workers or _default_workers())

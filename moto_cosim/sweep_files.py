@@ -116,8 +116,18 @@ def read_rows(path, strict=True) -> list:
         For a file without the expected header, or (``strict``) a bad row.
     """
     path = Path(path)
-    with open(path, newline="") as f:
-        lines = f.read().split("\n")
+    with open(path, "rb") as f:
+        data = f.read()
+    try:
+        lines = data.decode("utf-8").split("\n")
+    except UnicodeDecodeError as exc:
+        if strict:
+            raise SweepError("%s is not a sweep table: it is not UTF-8 text (byte %d: %s)"
+                             % (path, exc.start, exc.reason)) from None
+        # a damaged partial file: the lines with bytes that are not UTF-8 are skipped
+        # (their points are computed again), the others are kept
+        lines = [line for line in data.decode("utf-8", "replace").split("\n")
+                 if "\ufffd" not in line]
     if lines and lines[0].startswith("#"):
         lines = lines[1:]
     reader = csv.reader(lines)
@@ -139,8 +149,13 @@ def read_rows(path, strict=True) -> list:
 
 
 def _read_identity(path):
-    with open(path) as f:
+    with open(path, "rb") as f:
         first = f.readline()
+    try:
+        first = first.decode("utf-8")
+    except UnicodeDecodeError:
+        raise SweepError("%s has a damaged header line (not UTF-8 text); delete it to start "
+                         "over" % path) from None
     prefix = "# moto_cosim sweep "
     if not first.startswith(prefix):
         raise SweepError("%s has no sweep header line; delete it to start over" % path)

@@ -214,6 +214,11 @@ def make_points(alpha0, psi_alpha0, beta0=(0.0,), psi_beta0=(0.0,), random=None,
     if isinstance(random, bool) or int(random) != random or random < 1:
         raise SweepError("random must be a whole number >= 1, got %r" % (random,))
     check_memory(int(random), memory_budget, "%d points" % int(random))
+    import numbers
+
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) and not (
+            isinstance(seed, float) and seed.is_integer()) or seed < 0:
+        raise SweepError("seed must be a whole number >= 0, got %r" % (seed,))
     import numpy as np
 
     rng = np.random.default_rng(int(seed))

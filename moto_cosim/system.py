@@ -553,13 +553,38 @@ def _a(noun):
     return ("an " if noun[:1] in "aeiou" else "a ") + noun
 
 
+def _not_a_file(source) -> str:
+    """Why ``source`` is not an FMU file: it does not exist, or what it is instead."""
+    import os
+
+    from moto_cosim.untrusted import UntrustedFileError, check_regular_file
+
+    if source is None or not os.path.lexists(source):
+        return "FMU file %s does not exist" % source
+
+    try:
+        check_regular_file(source, None, "FMU file")
+    except UntrustedFileError as exc:
+        if Path(source).is_dir():
+            return "%s (an FMU is a zip archive; a folder of an extracted FMU is not read)" % exc
+        return str(exc)
+    return "FMU file %s is not a regular file" % source
+
+
 def _resolve(system, overrides):
     problems = []
     components = {}
     for name, comp in system.components.items():
         if comp.source is None or not Path(comp.source).is_file():
-            problems.append(Problem(name, None, "component %r: FMU file %s does not exist"
-                                    % (name, comp.source)))
+            problems.append(Problem(name, None, "component %r: %s" % (name, _not_a_file(
+                comp.source))))
+            continue
+        from moto_cosim.untrusted import UntrustedFileError, check_zip
+
+        try:  # declared sizes, compression ratio, duplicate members: before it is read
+            check_zip(comp.source, "FMU file").close()
+        except UntrustedFileError as exc:
+            problems.append(Problem(name, None, "component %r: %s" % (name, exc)))
             continue
         try:
             md = model_description(comp.source)
