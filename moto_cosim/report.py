@@ -113,7 +113,7 @@ def _read_json(path, remedy) -> dict:
     if not os.path.lexists(path):
         raise ReportError("%s is missing: %s" % (path, remedy))
     try:
-        check_regular_file(path, 64 << 20, "file")
+        check_regular_file(path, 64 << 20, "")
         text = path.read_bytes().decode("utf-8")
         obj = json.loads(text)
     except UntrustedFileError as exc:

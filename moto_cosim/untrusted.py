@@ -89,7 +89,8 @@ def check_regular_file(path, limit: Optional[int], what: str = "file") -> int:
     limit : int or None
         Largest size in bytes (None: no limit).
     what : str
-        What the file is, for the message (``'system file'``, ``'FMU'``).
+        What the file is, for the message (``'system file'``, ``'FMU file'``; ``''``:
+        the path alone).
 
     Returns
     -------
@@ -103,20 +104,20 @@ def check_regular_file(path, limit: Optional[int], what: str = "file") -> int:
         device, a FIFO or a socket, or is larger than ``limit``. ``stat`` is
         all that is done: nothing is opened.
     """
+    named = ("%s %s" % (what, path)) if what else str(path)
     try:
         st = os.stat(path)
     except FileNotFoundError:
-        raise UntrustedFileError("%s %s does not exist" % (what, path)) from None
+        raise UntrustedFileError("%s does not exist" % named) from None
     except OSError as exc:
-        raise UntrustedFileError("%s %s: cannot stat it: %s"
-                                 % (what, path, exc.strerror or exc)) from None
+        raise UntrustedFileError("%s: cannot stat it: %s" % (named, exc.strerror or exc)) \
+            from None
     if not stat.S_ISREG(st.st_mode):
-        raise UntrustedFileError("%s %s is %s, not a regular file" % (what, path,
-                                                                      _kind(st.st_mode)))
+        raise UntrustedFileError("%s is %s, not a regular file" % (named, _kind(st.st_mode)))
     if limit is not None and st.st_size > limit:
         raise UntrustedFileError(
-            "%s %s is %s (%d bytes), above the limit of %s for a %s (moto_cosim.untrusted)"
-            % (what, path, _size_text(st.st_size), st.st_size, _size_text(limit), what))
+            "%s is %s (%d bytes), above the limit of %s for a %s (moto_cosim.untrusted)"
+            % (named, _size_text(st.st_size), st.st_size, _size_text(limit), what or "file"))
     return st.st_size
 
 
