@@ -224,6 +224,8 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--stop", type=float, default=20.0, help="stop time, s (20)")
     p.add_argument("--out", default="results/recovery", help="folder (results/recovery)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--resume", action="store_true", help="complete an interrupted study "
+                   "from OUT/points.partial.jsonl (its finished points are not recomputed)")
     return parser
 
 
@@ -245,6 +247,7 @@ def _on_sigterm(signum, frame):
     folders) runs.
     """
     _TERMINATED.append(signum)
+    _quiet_teardown()
     handler = signal.getsignal(signal.SIGINT)
     if callable(handler) and handler is not signal.default_int_handler:
         handler(signal.SIGINT, frame)  # the master's: stop at the next communication point
@@ -257,6 +260,39 @@ def _on_sigterm(signum, frame):
                         (threading.main_thread().ident, signal.SIGTERM)).start()
         return
     raise Terminated()
+
+
+def _quiet_teardown() -> None:
+    """After SIGTERM or Ctrl-C: the libraries' teardown prints no traceback.
+
+    A Dask cluster closed under a signal has its comms closed under it;
+    distributed and asyncio then log ``CommClosedError`` and its traceback
+    (once in six SIGTERMs), and a thread may die with one. The command says
+    ``terminated`` or ``interrupted`` itself: from here on the logging of
+    every library is off and a dying thread or an unraisable exception is
+    silent.
+    """
+    import logging
+
+    if not _QUIETED:
+        _QUIETED.append((logging.root.manager.disable, threading.excepthook,
+                         sys.unraisablehook))
+    logging.disable(logging.CRITICAL)
+    threading.excepthook = lambda args: None
+    sys.unraisablehook = lambda args: None
+
+
+#: (logging level disabled, threading.excepthook, sys.unraisablehook) before
+#: :func:`_quiet_teardown`, restored when ``main`` returns to a caller in this process.
+_QUIETED = []
+
+
+def _unquiet() -> None:
+    import logging
+
+    if _QUIETED:
+        level, threading.excepthook, sys.unraisablehook = _QUIETED.pop()
+        logging.disable(level)
 
 
 def _in_fmu_code(frame) -> bool:
@@ -317,10 +353,12 @@ def main(argv: Optional[List[str]] = None) -> int:
             code = 143 if _TERMINATED else 130
         return _finish(code, command, own, in_main)
     finally:
-        if in_main:
+        if in_main and previous is not None:
             signal.signal(signal.SIGTERM, previous)
-            if not own:  # a caller in this process gets its own SIGINT handler back
+            if not own and previous_int is not None:  # the caller's SIGINT handler back
                 signal.signal(signal.SIGINT, previous_int)
+        if not own:
+            _unquiet()
 
 
 def _ignore_sigint(in_main) -> None:
@@ -766,6 +804,23 @@ def cli_sweep(args: argparse.Namespace) -> int:
     from moto_cosim import sweep
 
     _check_out(Path("results/sweeps" if args.out is None else args.out))
+    if not args.serial and threading.current_thread() is threading.main_thread() and \
+            signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        # Ctrl-C during a Dask sweep: its cluster's teardown prints no traceback
+        previous = signal.signal(signal.SIGINT, _on_sigint_dask)
+        try:
+            return _cli_sweep(args, sweep)
+        finally:
+            signal.signal(signal.SIGINT, previous)
+    return _cli_sweep(args, sweep)
+
+
+def _on_sigint_dask(signum, frame):
+    _quiet_teardown()
+    raise KeyboardInterrupt
+
+
+def _cli_sweep(args, sweep) -> int:
     try:
         controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
         budget = (sweep.MEMORY_BUDGET if getattr(args, "max_memory", None) is None

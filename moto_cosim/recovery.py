@@ -52,6 +52,7 @@ which gravity wins over every admissible steering) and the motorcycle falls.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import sys
@@ -368,9 +369,54 @@ def _check_args(n, seed, stop):
                             % (stop, needed / 2**30, MEMORY_BUDGET / 2**30))
 
 
+#: The finished points of a study in progress, in its result folder (JSON lines).
+PARTIAL_FILE = "points.partial.jsonl"
+
+
+def _identity(n, seed, stop, controllers, settings) -> dict:
+    """What determines the rows of a study (the header of its partial file)."""
+    import dataclasses
+
+    return json.loads(json.dumps({"format": 1, "points": int(n), "seed": int(seed),
+                                  "stop": float(stop), "controllers": list(controllers),
+                                  "settings": dataclasses.asdict(settings)}, sort_keys=True))
+
+
+def _read_partial(path, identity) -> dict:
+    """{(case, point): row} of a partial file of the same study (else RecoveryError)."""
+    with open(path, "rb") as fh:
+        lines = fh.read().split(b"\n")
+    try:
+        header = json.loads(lines[0].decode("utf-8"))
+    except (UnicodeDecodeError, ValueError):
+        raise RecoveryError("%s has a damaged header line; delete it to start over"
+                            % path) from None
+    if header != identity:
+        differ = sorted(k for k in set(header) | set(identity)
+                        if header.get(k) != identity.get(k))
+        raise RecoveryError("%s was started with other arguments (%s differ): run it with "
+                            "those, or delete the file to start over"
+                            % (path, ", ".join(differ)))
+    rows = {}
+    for line in lines[1:]:
+        try:
+            row = json.loads(line.decode("utf-8"))
+        except (UnicodeDecodeError, ValueError):
+            continue  # a line cut by the interruption: that point is computed again
+        if isinstance(row, dict) and "case" in row and "point" in row:
+            rows[(row["case"], row["point"])] = row
+    return rows
+
+
+def _same_point(row, x0) -> bool:
+    """Whether a row read back was computed from the initial state ``x0`` (bit for bit)."""
+    keys = ("beta0 [rad]", "psi_beta0 [1/m]", "alpha0 [rad]", "psi_alpha0 [rad/s]")
+    return all(row.get(k) == float(v) for k, v in zip(keys, x0))
+
+
 def run_study(n: int = DEFAULT_POINTS, seed: int = DEFAULT_SEED, stop: float = DEFAULT_STOP,
               out="results/recovery", progress: bool = True,
-              controllers: Optional[Sequence[str]] = None) -> dict:
+              controllers: Optional[Sequence[str]] = None, resume: bool = False) -> dict:
     """Run the study and write ``out/`` whole (:func:`moto_cosim.files.atomic_folder`).
 
     Parameters
@@ -388,6 +434,12 @@ def run_study(n: int = DEFAULT_POINTS, seed: int = DEFAULT_SEED, stop: float = D
         A tqdm bar on stderr.
     controllers : sequence of str or None
         Default :data:`moto_cosim.sweep.CONTROLLERS` (all of them).
+    resume : bool
+        Complete an interrupted study: the points finished before it are
+        read back from ``out/points.partial.jsonl`` (every finished point is
+        written there, flushed and fsync'ed, as the study goes) and not
+        computed again; a row whose initial state is not the point's is
+        computed again. Without it, a partial file is refused.
 
     Returns
     -------
@@ -395,7 +447,7 @@ def run_study(n: int = DEFAULT_POINTS, seed: int = DEFAULT_SEED, stop: float = D
         The summary written to ``summary.json``.
     """
     from . import sweep
-    from .files import atomic_folder
+    from .files import atomic_file, atomic_folder
 
     _check_args(n, seed, stop)
     controllers = tuple(sweep.CONTROLLERS if controllers is None else controllers)
@@ -404,6 +456,26 @@ def run_study(n: int = DEFAULT_POINTS, seed: int = DEFAULT_SEED, stop: float = D
     settings = recovery_opt.Settings()
     problem = recovery_opt.build_problem(params, settings)
     K = sweep.controller_setup("state-feedback", params)["K"]
+    out = Path(out)
+    partial_path = out / PARTIAL_FILE
+    identity = _identity(n, seed, stop, controllers, settings)
+    done = {}
+    if partial_path.exists():
+        if not resume:
+            raise RecoveryError("%s holds an interrupted study: pass --resume to complete it, "
+                                "or delete the file to start over" % partial_path)
+        done = _read_partial(partial_path, identity)
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_file(partial_path, "w", encoding="utf-8") as fh:  # the header, the rows kept
+        fh.write(json.dumps(identity, sort_keys=True) + "\n")
+    partial = open(partial_path, "a", encoding="utf-8")
+    reused = [0]
+
+    def keep(row):
+        partial.write(json.dumps(row) + "\n")
+        partial.flush()
+        os.fsync(partial.fileno())
+
     bar = None
     if progress:
         from tqdm import tqdm
@@ -424,6 +496,19 @@ def run_study(n: int = DEFAULT_POINTS, seed: int = DEFAULT_SEED, stop: float = D
             config["keep_trajectory"] = True
             missed[case] = []
             for i, x0 in enumerate(points):
+                row = done.get((case, i))
+                if row is not None and _same_point(row, x0):  # finished before: read back
+                    kept = [c for c in controllers if row[c] == "converged"]
+                    if row["ruled_out_by"] and (kept or row["optimizer"] == "recovered"):
+                        contradictions.append((case, i))
+                    if kept and row["optimizer"] != "recovered":
+                        missed[case].append(i)
+                    rows.append(row)
+                    keep(row)
+                    reused[0] += 1
+                    if bar is not None:
+                        bar.update(1)
+                    continue
                 ctl = controller_outcomes(config, controllers, x0)
                 kept = [c for c in controllers if ctl[c]["outcome"] == "converged"]
                 why = ruled_out(x0, bound, params)
@@ -458,9 +543,11 @@ def run_study(n: int = DEFAULT_POINTS, seed: int = DEFAULT_SEED, stop: float = D
                     row[c] = ctl[c]["outcome"]
                     row["%s_max_abs_psi_beta [1/m]" % c] = ctl[c]["max_abs_psi_beta"]
                 rows.append(row)
+                keep(row)
                 if bar is not None:
                     bar.update(1)
     finally:
+        partial.close()
         if bar is not None:
             bar.close()
     if contradictions:
@@ -468,11 +555,14 @@ def run_study(n: int = DEFAULT_POINTS, seed: int = DEFAULT_SEED, stop: float = D
                             "%s (a wrong bound)" % contradictions)
     wall = time.perf_counter() - t_start
     summary = _summary(rows, n, seed, stop, controllers, missed, settings, wall, params)
+    if reused[0]:
+        summary["reused_points"] = reused[0]  # the wall time is that of this call alone
     from . import recovery_files
 
     with atomic_folder(out, owned=lambda name: name in recovery_files.FILES) as tmp:
         recovery_files.write_all(Path(tmp), rows, _columns(controllers), summary, controllers,
                                  params)
+    partial_path.unlink(missing_ok=True)
     return summary
 
 
@@ -543,7 +633,15 @@ def cli_recovery(args) -> int:
 
     _check_args(args.points, args.seed, args.stop)  # RecoveryError: one line, exit 2
     _check_out(args.out)
-    s = run_study(args.points, args.seed, args.stop, args.out, progress=not args.quiet)
+    try:
+        s = run_study(args.points, args.seed, args.stop, args.out, progress=not args.quiet,
+                      resume=getattr(args, "resume", False))
+    except KeyboardInterrupt:
+        partial = Path(args.out) / PARTIAL_FILE
+        if partial.exists():
+            sys.stderr.write("the finished points are in %s: run the same command with "
+                             "--resume to complete the study\n" % partial)
+        raise
     for c in CASES:
         print("%-9s optimiser %5.1f %% recovered, %5.1f %% ruled out; %s"
               % (c, 100 * s["optimizer_recovered_fraction"][c],

@@ -1,0 +1,262 @@
+"""Signals at any moment of a command: 130/143 with a message, never lost, never a
+traceback, never a death by the signal; an interrupted study keeps its finished points
+(issue 21, items 10, 16, 17, 18)."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from moto_cosim import cli, master, recovery, sweep
+
+REPO = Path(__file__).resolve().parents[1]
+SCENARIO = "ch3-state-feedback-set1"
+
+
+@pytest.fixture
+def default_sigint():
+    """Python's own SIGINT handler (a shell's background job ignores SIGINT)."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
+def _ctrl_c():
+    os.kill(os.getpid(), signal.SIGINT)
+
+
+def _main(argv, capsys):
+    try:
+        code = cli.main([str(a) for a in argv])
+    except KeyboardInterrupt:  # today: it escapes main
+        pytest.fail("KeyboardInterrupt escaped moto_cosim.cli.main")
+    return code, capsys.readouterr().err
+
+
+def _python(code, *args, timeout=120):
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)] + [str(a) for a in args],
+                          capture_output=True, text=True, timeout=timeout, cwd=REPO, env=env)
+
+
+# ------------------------------------------------------------ 18: from the first line
+@pytest.mark.parametrize("stage", ["parser", "parse_args"])
+def test_ctrl_c_while_the_arguments_are_parsed(capsys, monkeypatch, default_sigint, stage):
+    make_parser = cli.make_parser
+
+    def interrupted_parser():
+        if stage == "parser":
+            _ctrl_c()
+        parser = make_parser()
+        if stage == "parse_args":
+            parse = parser.parse_args
+
+            def parse_then_ctrl_c(argv=None):
+                _ctrl_c()
+                return parse(argv)
+
+            parser.parse_args = parse_then_ctrl_c
+        return parser
+
+    monkeypatch.setattr(cli, "make_parser", interrupted_parser)
+    code, err = _main(["list"], capsys)
+    assert code == 130
+    assert err == "moto-cosim: interrupted\n"
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # given back
+
+
+def _main_has_started(pid) -> bool:
+    """Whether the process catches SIGTERM: the first line of moto_cosim.cli.main has run."""
+    try:
+        with open("/proc/%d/status" % pid) as fh:
+            caught = next(int(line.split()[1], 16) for line in fh if line.startswith("SigCgt:"))
+    except (OSError, StopIteration):
+        return False
+    return bool(caught & (1 << (signal.SIGTERM - 1)))
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.05, 0.1, 0.2])
+def test_ctrl_c_soon_after_main_starts(fmus, tmp_path, delay):
+    """A real SIGINT 0 to 0.2 s after main's first line (argparse, the first imports)."""
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "moto_cosim.cli", "run", SCENARIO,
+                             "--stop", "1", "--out", str(tmp_path / "o")], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # Python's own SIGINT handler
+    deadline = time.monotonic() + 60
+    while not _main_has_started(proc.pid) and proc.poll() is None and \
+            time.monotonic() < deadline:
+        time.sleep(0.001)
+    time.sleep(delay)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err, err
+    assert err.strip().splitlines()[-1].startswith("moto-cosim"), err
+    assert "interrupted" in err.strip().splitlines()[-1], err
+
+
+# ------------------------------------------------------------ 17: the end of a command
+@pytest.mark.parametrize("command", ["list", "simulate"])
+def test_ctrl_c_during_the_exit_clean_up_is_130_with_a_message(fmus, tmp_path, command):
+    """A SIGINT in the last milliseconds (the extraction folders removed at exit)."""
+    argv = {"list": ["list"],
+            "simulate": ["simulate", str(tmp_path / "p.ssp"), "--out", str(tmp_path / "o")]}
+    if command == "simulate":
+        assert cli.main(["export", SCENARIO, "--out", str(tmp_path / "p.ssp"),
+                         "--stop", "0.05"]) == 0
+    proc = _python("""
+        import atexit, os, signal, sys
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        from moto_cosim import cli
+        # runs with the exit clean-up, as a Ctrl-C in the last milliseconds would
+        atexit.register(lambda: os.kill(os.getpid(), signal.SIGINT))
+        sys.argv = ["moto-cosim"] + sys.argv[1:]
+        sys.exit(cli.main())
+        """, *argv[command])
+    assert proc.returncode == 130, (proc.returncode, proc.stderr)  # today: -2, no message
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.strip().splitlines()[-1] == (
+        "moto-cosim %s: interrupted (after the work was done: its output is complete)"
+        % command)
+
+
+def test_ctrl_c_during_the_check_of_export_is_not_lost(fmus, tmp_path, capsys, monkeypatch,
+                                                       default_sigint):
+    propagate = master._Run.propagate
+
+    def propagate_and_press_ctrl_c(self, t, *args, **kwargs):
+        _ctrl_c()  # while export steps the system once to check its parameters
+        return propagate(self, t, *args, **kwargs)
+
+    monkeypatch.setattr(master._Run, "propagate", propagate_and_press_ctrl_c)
+    out = tmp_path / "p.ssp"
+    code, err = _main(["export", SCENARIO, "--out", out, "--stop", "0.05"], capsys)
+    assert code == 130, err  # today: 0, the package written
+    assert err.strip().splitlines()[-1] == "moto-cosim export: interrupted"
+    assert not out.exists()
+
+
+# ------------------------------------------------------------ 10: a Dask sweep SIGTERMed
+def test_the_teardown_after_sigterm_prints_no_traceback():
+    """What distributed logs when its comms close under a SIGTERM is not shown."""
+    proc = _python("""
+        import logging, os, signal, sys, threading
+        from moto_cosim import cli
+
+        def sweep_torn_down(args):
+            log = logging.getLogger("distributed.core")  # as distributed configures it
+            logging.getLogger("distributed").addHandler(logging.StreamHandler(sys.stderr))
+            os.kill(os.getpid(), signal.SIGTERM)  # the command is stopped here...
+            try:
+                raise OSError("CommClosedError: in <TCP (closed)>: Stream is closed")
+            except OSError:  # ... and the cluster's comms close under it
+                log.exception("Exception while handling op register-client")
+            t = threading.Thread(target=lambda: 1 / 0)
+            t.start(); t.join()
+            raise KeyboardInterrupt
+
+        cli._HANDLERS["list"] = sweep_torn_down
+        sys.argv = ["moto-cosim", "list"]
+        sys.exit(cli.main())
+        """)
+    assert proc.returncode == 143, proc.stderr
+    assert proc.stderr == "moto-cosim list: terminated (SIGTERM)\n"
+
+
+def test_a_dask_sweep_sigtermed_exits_143_without_a_traceback(fmus, tmp_path):
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "moto_cosim.cli", "sweep", "--name", "s", "--controllers",
+         "state-feedback", "--alpha0=-10:10:40", "--psi-alpha0=0", "--stop", "2",
+         "--workers", "2", "--quiet", "--out", str(tmp_path)],
+        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    partial = tmp_path / "s.csv.partial"
+    import time
+
+    deadline = time.monotonic() + 120
+    while not partial.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.5)  # the workers are computing
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert "Traceback" not in err and "CommClosedError" not in err, err
+    assert err.strip().splitlines()[-1] == "moto-cosim sweep: terminated (SIGTERM)"
+
+
+# ------------------------------------------------------------ 16: recovery resumes
+def _quick_optimiser(monkeypatch, calls, stop_at=None):
+    """The study's bookkeeping with a stand-in for IPOPT (seconds instead of minutes)."""
+
+    def recover_point(problem, x0, bound, K, warm, stop, tol, max_attempts=None):
+        calls.append(tuple(x0))
+        if stop_at is not None and len(calls) == stop_at:
+            raise KeyboardInterrupt  # Ctrl-C inside the optimiser
+        found = bool(warm)
+        return {"optimizer": "recovered" if found else "not-found",
+                "warm_start": warm[0][0] if found else "", "attempts": 1,
+                "opt_status": "stand-in", "opt_iterations": 0, "opt_cost": float(len(calls)),
+                "resim": None}
+
+    monkeypatch.setattr(recovery, "recover_point", recover_point)
+    monkeypatch.setattr(recovery.recovery_opt, "build_problem", lambda *a, **k: None)
+
+
+def test_an_interrupted_recovery_study_keeps_its_points_and_resumes(tmp_path, monkeypatch,
+                                                                    capsys):
+    out = tmp_path / "rec"
+    argv = ["recovery", "--points", "2", "--stop", "10.5", "--out", out, "--quiet"]
+    calls = []
+    _quick_optimiser(monkeypatch, calls, stop_at=3)
+    monkeypatch.setattr(sweep, "CONTROLLERS", ("state-feedback",))
+    code, err = _main(argv, capsys)
+    assert code == 130
+    partial = out / recovery.PARTIAL_FILE
+    assert ("the finished points are in %s: run the same command with --resume to complete "
+            "the study" % partial) in err
+    kept = [json.loads(line) for line in partial.read_text().splitlines()[1:]]
+    assert [(r["case"], r["point"]) for r in kept] == [("unlimited", 0), ("unlimited", 1)]
+    assert not (out / "points.csv").exists()
+
+    code, err = _main(argv, capsys)  # without --resume: refused, the file kept
+    assert code == 2 and "pass --resume to complete it" in err
+    assert partial.exists()
+
+    calls.clear()
+    _quick_optimiser(monkeypatch, calls)
+    code, err = _main(argv + ["--resume"], capsys)
+    assert code == 0, err
+    assert len(calls) == 2  # only the two limited points were computed
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["reused_points"] == 2
+    import csv
+
+    with open(out / "points.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [(r["case"], r["point"]) for r in rows] == [
+        ("unlimited", "0"), ("unlimited", "1"), ("limited", "0"), ("limited", "1")]
+    for row, old in zip(rows, kept):  # read back as they were computed
+        assert float(row["opt_cost"]) == old["opt_cost"]
+        assert float(row["alpha0 [rad]"]) == old["alpha0 [rad]"]
+    assert not partial.exists()
+
+
+def test_a_resumed_study_of_other_arguments_is_refused(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "rec"
+    calls = []
+    _quick_optimiser(monkeypatch, calls, stop_at=2)
+    monkeypatch.setattr(sweep, "CONTROLLERS", ("state-feedback",))
+    code, _ = _main(["recovery", "--points", "2", "--stop", "10.5", "--out", out, "--quiet"],
+                    capsys)
+    assert code == 130
+    code, err = _main(["recovery", "--points", "3", "--stop", "10.5", "--out", out, "--quiet",
+                       "--resume"], capsys)
+    assert code == 2
+    assert "was started with other arguments (points differ)" in err
