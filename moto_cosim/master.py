@@ -133,6 +133,9 @@ from moto_cosim.outcomes import MASTER_STATUSES
 from moto_cosim.result import Column, Result, write_csv
 from moto_cosim.ssp import read_system
 from moto_cosim.system import System
+from moto_cosim.errors import ArgumentError, ArgumentTypeError  # noqa: I001 - issue 21
+import os  # noqa: E402,I001
+from collections.abc import Iterable, Mapping  # noqa: E402,I001
 
 __all__ = [
     "simulate",
@@ -215,9 +218,9 @@ def _number(name, value, positive=True):
     try:
         value = float(value)
     except (TypeError, ValueError):
-        raise ValueError("%s must be a number, got %r" % (name, value)) from None
+        raise ArgumentError("%s must be a number, got %r" % (name, value)) from None
     if not math.isfinite(value) or (positive and not value > 0.0):
-        raise ValueError("%s must be a %sfinite number, got %r"
+        raise ArgumentError("%s must be a %sfinite number, got %r"
                          % (name, "positive " if positive else "", value))
     return value
 
@@ -309,8 +312,13 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
     AlgebraicLoopError
         (a SystemDefinitionError) also when the fixed-point iteration of a
         loop does not converge in ``loop_max_iterations``.
-    ValueError
-        For bad arguments.
+    ArgumentError
+        (a ValueError) for bad arguments: a stop time not after the start, a
+        step of 0, an unknown algorithm or output, a negative budget, an
+        unknown ``on_error``, ...
+    ArgumentTypeError
+        (a TypeError) for an argument of the wrong type (``simulate(None)``,
+        ``parameters=5``, ``outputs=5``).
     MasterError
         For an FMU error with ``on_error='raise'``.
     MemoryBudgetError
@@ -323,58 +331,72 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
         during the clean-up): raised once every instance is freed.
     """
     if not isinstance(system, System):
+        if not isinstance(system, (str, os.PathLike)):
+            raise ArgumentTypeError("system must be a moto_cosim.system.System or the path of "
+                                    "an SSP file (.ssp, .ssd or a folder), got %r" % (system,))
         system = read_system(system)
+    if parameters is not None and not isinstance(parameters, Mapping):
+        raise ArgumentTypeError("parameters must be a dict {'component.variable': value}, "
+                                "got %r" % (parameters,))
+    if outputs is not None and (isinstance(outputs, (str, bytes))
+                                or not isinstance(outputs, Iterable)):
+        raise ArgumentTypeError("outputs must be a list of 'component.variable' names, got %r"
+                                % (outputs,))
     exp = system.experiment
     algorithm = algorithm or exp.algorithm or "sampled"
     if algorithm not in ALGORITHMS:
-        raise ValueError("algorithm must be one of %s, got %r" % (", ".join(ALGORITHMS),
+        raise ArgumentError("algorithm must be one of %s, got %r" % (", ".join(ALGORITHMS),
                                                                    algorithm))
     if on_error not in ("raise", "return"):
-        raise ValueError("on_error must be 'raise' or 'return', got %r" % (on_error,))
+        raise ArgumentError("on_error must be 'raise' or 'return', got %r" % (on_error,))
     t0 = _number("start_time", exp.start_time if start_time is None else start_time,
                  positive=False)
     stop = exp.stop_time if stop_time is None else stop_time
     if stop is None:
-        raise ValueError("no stop time: pass stop_time or set the system's experiment")
+        raise ArgumentError("no stop time: pass stop_time or set the system's experiment")
     stop = _number("stop_time", stop, positive=False)
     if not stop > t0:
-        raise ValueError("stop_time %r must be greater than start_time %r" % (stop, t0))
+        raise ArgumentError("stop_time %r must be greater than start_time %r" % (stop, t0))
     h = exp.step if step is None else step
     span = stop - t0
     if adaptive:
         if algorithm != "sampled":
-            raise ValueError("adaptive stepping is implemented for algorithm='sampled' only, "
-                             "got %r" % algorithm)
+            raise ArgumentError("adaptive stepping is implemented for algorithm='sampled' "
+                                "only, got %r" % algorithm)
         rtol = _number("rtol", rtol, positive=False)
         atol = _number("atol", atol, positive=False)
         if rtol < 0 or atol < 0 or rtol + atol == 0:
-            raise ValueError("rtol and atol must be >= 0 and not both 0, got %r, %r"
+            raise ArgumentError("rtol and atol must be >= 0 and not both 0, got %r, %r"
                              % (rtol, atol))
         min_step = _number("min_step", span * 1e-6 if min_step is None else min_step)
         max_step = _number("max_step", span if max_step is None else max_step)
         if min_step > max_step:
-            raise ValueError("min_step %r exceeds max_step %r" % (min_step, max_step))
+            raise ArgumentError("min_step %r exceeds max_step %r" % (min_step, max_step))
         if initial_step is None:
             initial_step = h if h is not None else span / 100.0
         initial_step = min(max(_number("initial_step", initial_step), min_step), max_step)
         n_steps = None
     else:
         if h is None:
-            raise ValueError("no macro step: pass step or set the system's experiment")
+            raise ArgumentError("no macro step: pass step or set the system's experiment")
         h = _number("step", h)
         n_steps = int(round(span / h))
         if n_steps < 1 or abs(n_steps * h - span) > 1e-9 * max(1.0, abs(stop), abs(t0)):
-            raise ValueError("stop_time - start_time = %r s is not a whole number of steps "
+            raise ArgumentError("stop_time - start_time = %r s is not a whole number of steps "
                              "h = %r s" % (span, h))
     if cache is not None and not isinstance(cache, InstanceCache):
-        raise ValueError("cache must be an InstanceCache or None, got %r" % (cache,))
+        raise ArgumentError("cache must be an InstanceCache or None, got %r" % (cache,))
     if loop_tolerance is not None:
         loop_tolerance = _number("loop_tolerance", loop_tolerance)
     if timeout is not None:
         timeout = _number("timeout", timeout)
-    loop_max_iterations = int(loop_max_iterations)
+    try:
+        loop_max_iterations = int(loop_max_iterations)
+    except (TypeError, ValueError):
+        raise ArgumentError("loop_max_iterations must be an integer >= 2, got %r"
+                            % (loop_max_iterations,)) from None
     if loop_max_iterations < 2:
-        raise ValueError("loop_max_iterations must be >= 2, got %r" % loop_max_iterations)
+        raise ArgumentError("loop_max_iterations must be >= 2, got %r" % loop_max_iterations)
 
     if memory_budget is not None:
         memory_budget = int(_number("memory_budget", memory_budget))
@@ -382,11 +404,16 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
         max_rows = ADAPTIVE_MAX_ROWS if max_rows is None else max_rows
         if isinstance(max_rows, bool) or not isinstance(max_rows, (int, np.integer)) \
                 or max_rows < 2:
-            raise ValueError("max_rows must be an integer >= 2, got %r" % (max_rows,))
+            raise ArgumentError("max_rows must be an integer >= 2, got %r" % (max_rows,))
         max_rows = int(max_rows)
 
     resolved = system.resolve(parameters)
-    run = _Run(resolved, outputs, loop_tolerance, loop_max_iterations)
+    try:
+        run = _Run(resolved, outputs, loop_tolerance, loop_max_iterations)
+    except MotoCosimError:
+        raise
+    except ValueError as exc:  # an unknown output
+        raise ArgumentError(str(exc)) from None
     columns = 1 + len(run.recorded)
     if adaptive:
         check_memory(max_rows, columns, memory_budget,
@@ -714,9 +741,9 @@ def _error_variables(run, resolved, error_outputs):
             else:
                 chosen.append((cname, var))
         if problems:
-            raise ValueError("; ".join(problems))
+            raise ArgumentError("; ".join(problems))
     if not chosen:
-        raise ValueError("adaptive stepping: no Real variable to measure the error on")
+        raise ArgumentError("adaptive stepping: no Real variable to measure the error on")
     return chosen
 
 

@@ -278,7 +278,11 @@ def read_system(path, validate=True) -> System:
     from pyssp_standard.ssv import SSVElem
 
     from moto_cosim import untrusted
+    from moto_cosim.errors import ArgumentTypeError
 
+    if not isinstance(path, (str, os.PathLike)):
+        raise ArgumentTypeError("read_system: path must be an .ssp, an .ssd or a folder (a str "
+                                "or Path), got %r" % (path,))
     path = Path(path)
     if not path.exists():
         raise SystemDefinitionError("system file %s does not exist" % path)
@@ -607,6 +611,17 @@ def write_system(system, path, experiment=None) -> Path:
     Path
         The file written.
 
+    Raises
+    ------
+    ArgumentTypeError
+        (a TypeError) for a system that is not a System, or a path that is
+        not a str or Path (``None``).
+    ArgumentError
+        (a ValueError) for a name that does not end in ``.ssd`` or ``.ssp``;
+        :class:`moto_cosim.errors.FileArgumentError` (also a
+        FileNotFoundError) for a folder, or a place nothing can be written
+        (``/proc/x.ssd``), before any work.
+
     Notes
     -----
     Each component lists its inputs, outputs and parameters as connectors
@@ -628,10 +643,25 @@ def write_system(system, path, experiment=None) -> Path:
     from pyssp_standard.ssd import System as SspSystem
     from pyssp_standard.ssv import SSVElem
 
+    from moto_cosim.errors import ArgumentError, ArgumentTypeError, FileArgumentError
+
+    if not isinstance(system, System):
+        raise ArgumentTypeError("write_system: system must be a moto_cosim.system.System, "
+                                "got %r" % (system,))
+    if not isinstance(path, (str, os.PathLike)) or not str(path).strip():
+        raise ArgumentTypeError("write_system: path must be the .ssd or .ssp file to write "
+                                "(a str or Path), got %r" % (path,))
     path = Path(path)
     archive = path.suffix.lower() == ".ssp"
     if not archive and path.suffix.lower() != ".ssd":
-        raise ValueError("write_system: %s must end in .ssd or .ssp" % path)
+        raise ArgumentError("write_system: %s must end in .ssd or .ssp" % path)
+    if path.is_dir():
+        raise FileArgumentError("write_system: %s is a folder, not a file" % path)
+    from moto_cosim.files import unwritable
+
+    reason = unwritable(path.parent)
+    if reason is not None:  # before the work, naming the file (not a temporary one)
+        raise FileArgumentError("write_system: cannot write %s: %s" % (path, reason))
     resolved = system.resolve()
     experiment = system.experiment if experiment is None else experiment
 

@@ -303,6 +303,9 @@ class System:
         ------
         SystemDefinitionError
             For a duplicate or malformed name.
+        ArgumentTypeError
+            (a TypeError) for an FMU path that is not a str or Path, or
+            parameters that are not a dict.
         """
         if not isinstance(name, str) or not name or "." in name or name != name.strip():
             raise SystemDefinitionError(
@@ -313,6 +316,7 @@ class System:
             raise SystemDefinitionError(
                 Problem(name, None, "duplicate component name %r" % name)
             )
+        _check_component_arguments(name, fmu_path, parameters)
         component = Component(name, Path(fmu_path).absolute(), dict(parameters or {}))
         self.components[name] = component
         return component
@@ -551,6 +555,21 @@ def _unit_problem(system, md, var, unit):
 def _a(noun):
     """``'an input'``, ``'a parameter'``: the noun with its article."""
     return ("an " if noun[:1] in "aeiou" else "a ") + noun
+
+
+def _check_component_arguments(name, fmu_path, parameters) -> None:
+    """ArgumentTypeError for an FMU path or parameters of the wrong type (add_component)."""
+    import os
+    from collections.abc import Mapping
+
+    from moto_cosim.errors import ArgumentTypeError
+
+    if not isinstance(fmu_path, (str, os.PathLike)) or not str(fmu_path).strip():
+        raise ArgumentTypeError("add_component(%r, ...): the FMU must be the path of an .fmu "
+                                "file (a str or Path), got %r" % (name, fmu_path))
+    if parameters is not None and not isinstance(parameters, Mapping):
+        raise ArgumentTypeError("add_component(%r, ...): parameters must be a dict "
+                                "{variable: value}, got %r" % (name, parameters))
 
 
 def _not_a_file(source) -> str:
