@@ -7,7 +7,7 @@ take hours, with one macro step of minutes during which Ctrl-C waits for the
 FMU. :func:`check_work` refuses, before anything is instantiated, a run whose
 substeps x steps exceed :data:`WORK_BUDGET`, or whose substeps per step
 exceed :data:`MAX_SUBSTEPS_PER_STEP` (so that a communication point, where
-Ctrl-C stops a run, is never more than about a second away).
+Ctrl-C stops a run, is never more than a few seconds away).
 """
 
 from __future__ import annotations
@@ -19,11 +19,13 @@ from moto_cosim.errors import WorkBudgetError
 __all__ = ["WORK_BUDGET", "MAX_SUBSTEPS_PER_STEP", "WorkBudgetError", "substeps_of",
            "check_work"]
 
-#: Most RK4 substeps of one component in a run (substeps x steps): 10^8, about half
-#: an hour of the plant's Python RK4 on this machine; the thesis's runs need <= 10^5.
-WORK_BUDGET = 10 ** 8
+#: Most RK4 substeps of one component in a run (substeps x steps): 10^7, about 5
+#: minutes of the plant's RK4 in the FMU (measured: 31 us a substep, 100 steps of 10,000
+#: substeps in 31.5 s on the 2-core machine under load); the thesis's runs need <= 4 x 10^4.
+WORK_BUDGET = 10 ** 7
 
-#: Most RK4 substeps of one component in one communication step: 10^5 (about a second).
+#: Most RK4 substeps of one component in one communication step: 10^5 (about 3 s, the
+#: longest wait for a Ctrl-C to stop a run at its next communication point).
 MAX_SUBSTEPS_PER_STEP = 10 ** 5
 
 
@@ -92,7 +94,7 @@ def check_work(system, steps: int, what: str = "the run",
             raise WorkBudgetError(
                 "%s: component %r has substeps = %s, more than %s RK4 substeps in one "
                 "communication step (moto_cosim.work.MAX_SUBSTEPS_PER_STEP: a step could "
-                "not be interrupted for minutes); use fewer substeps or a smaller step"
+                "not be interrupted for minutes); use fewer substeps"
                 % (what, name, format(n, ","), format(MAX_SUBSTEPS_PER_STEP, ",")))
         if n * int(steps) > budget:
             raise WorkBudgetError(
