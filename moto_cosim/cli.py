@@ -334,14 +334,14 @@ def main(argv: Optional[List[str]] = None) -> int:
     clean-up (``atexit``) runs here, with Ctrl-C recorded, and SIGINT is
     ignored once ``main`` returns.
     """
-    own = argv is None
-    in_main = threading.current_thread() is threading.main_thread()
-    del _TERMINATED[:]
-    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
-    previous_int = signal.getsignal(signal.SIGINT) if in_main else None
-    command = None
+    own, in_main, previous, previous_int, command = argv is None, False, None, None, None
     try:
-        try:
+        try:  # the first statement: a Ctrl-C from here on is handled
+            in_main = threading.current_thread() is threading.main_thread()
+            del _TERMINATED[:]
+            if in_main:
+                previous_int = signal.getsignal(signal.SIGINT)
+                previous = signal.signal(signal.SIGTERM, _on_sigterm)
             args = make_parser().parse_args(argv)
             command = args.command
             code = _main(args)
@@ -351,7 +351,12 @@ def main(argv: Optional[List[str]] = None) -> int:
                 " " + command if command else "",
                 "terminated (SIGTERM)" if _TERMINATED else "interrupted"))
             code = 143 if _TERMINATED else 130
-        return _finish(code, command, own, in_main)
+        try:
+            return _finish(code, command, own, in_main)
+        except KeyboardInterrupt:  # before _finish records Ctrl-C
+            _ignore_sigint(in_main)
+            sys.stderr.write("moto-cosim%s: interrupted\n" % (" " + command if command else ""))
+            return 130 if code == 0 else code
     finally:
         if in_main and previous is not None:
             signal.signal(signal.SIGTERM, previous)
@@ -926,6 +931,12 @@ def _portable():
 if __name__ == "__main__":  # pragma: no cover
     # Run the imported module's main so that `python -m moto_cosim.cli` and the
     # console script share one module.
-    from moto_cosim.cli import main as _main
+    try:
+        from moto_cosim.cli import main as _main
 
-    sys.exit(_main())
+        _code = _main()
+    except KeyboardInterrupt:  # before main's first statement (its frame's entry)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        sys.stderr.write("moto-cosim: interrupted\n")
+        _code = 130
+    sys.exit(_code)

@@ -70,37 +70,43 @@ def test_ctrl_c_while_the_arguments_are_parsed(capsys, monkeypatch, default_sigi
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # given back
 
 
-def _main_has_started(pid) -> bool:
-    """Whether the process catches SIGTERM: the first line of moto_cosim.cli.main has run."""
-    try:
-        with open("/proc/%d/status" % pid) as fh:
-            caught = next(int(line.split()[1], 16) for line in fh if line.startswith("SigCgt:"))
-    except (OSError, StopIteration):
-        return False
-    return bool(caught & (1 << (signal.SIGTERM - 1)))
-
-
 @pytest.mark.parametrize("delay", [0.0, 0.05, 0.1, 0.2])
 def test_ctrl_c_soon_after_main_starts(fmus, tmp_path, delay):
-    """A real SIGINT 0 to 0.2 s after main's first line (argparse, the first imports)."""
+    """A real SIGINT 0 to 0.2 s after main is called (argparse, the first imports).
+
+    ``-X importtime`` tells when ``moto_cosim.cli`` is imported by the
+    ``__main__`` block of ``python -m moto_cosim.cli``: main is called next.
+    """
+    import threading
     import time
 
-    proc = subprocess.Popen([sys.executable, "-m", "moto_cosim.cli", "run", SCENARIO,
-                             "--stop", "1", "--out", str(tmp_path / "o")], cwd=REPO,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)  # Python's own SIGINT handler
-    deadline = time.monotonic() + 60
-    while not _main_has_started(proc.pid) and proc.poll() is None and \
-            time.monotonic() < deadline:
-        time.sleep(0.001)
+    proc = subprocess.Popen([sys.executable, "-X", "importtime", "-m", "moto_cosim.cli",
+                             "run", SCENARIO, "--stop", "1", "--out", str(tmp_path / "o")],
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)  # Python's own SIGINT handler
+    lines = []
+    imported = threading.Event()
+
+    def read():
+        for line in proc.stderr:
+            lines.append(line)
+            if line.rstrip().endswith("| moto_cosim.cli"):
+                imported.set()
+        imported.set()
+
+    reader = threading.Thread(target=read)
+    reader.start()
+    assert imported.wait(60)
     time.sleep(delay)
-    assert proc.poll() is None, proc.communicate()
+    assert proc.poll() is None, "".join(lines)
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
-    assert "Traceback" not in err, err
-    assert err.strip().splitlines()[-1].startswith("moto-cosim"), err
-    assert "interrupted" in err.strip().splitlines()[-1], err
+    proc.wait(timeout=120)
+    reader.join()
+    err = [line for line in lines if not line.startswith("import time:")]
+    text = "".join(err)
+    assert proc.returncode == 130, text  # today: a traceback through argparse, rc -2 or 1
+    assert "Traceback" not in text, text
+    assert err and err[-1].startswith("moto-cosim") and "interrupted" in err[-1], text
 
 
 # ------------------------------------------------------------ 17: the end of a command
@@ -148,20 +154,22 @@ def test_ctrl_c_during_the_check_of_export_is_not_lost(fmus, tmp_path, capsys, m
 def test_the_teardown_after_sigterm_prints_no_traceback():
     """What distributed logs when its comms close under a SIGTERM is not shown."""
     proc = _python("""
-        import logging, os, signal, sys, threading
+        import logging, os, signal, sys, threading, time
         from moto_cosim import cli
 
         def sweep_torn_down(args):
             log = logging.getLogger("distributed.core")  # as distributed configures it
             logging.getLogger("distributed").addHandler(logging.StreamHandler(sys.stderr))
-            os.kill(os.getpid(), signal.SIGTERM)  # the command is stopped here...
             try:
-                raise OSError("CommClosedError: in <TCP (closed)>: Stream is closed")
-            except OSError:  # ... and the cluster's comms close under it
-                log.exception("Exception while handling op register-client")
-            t = threading.Thread(target=lambda: 1 / 0)
-            t.start(); t.join()
-            raise KeyboardInterrupt
+                os.kill(os.getpid(), signal.SIGTERM)  # the command is stopped here...
+                time.sleep(5)
+            finally:  # ... and its cluster is closed: the comms close under it
+                try:
+                    raise OSError("CommClosedError: in <TCP (closed)>: Stream is closed")
+                except OSError:
+                    log.exception("Exception while handling op register-client")
+                t = threading.Thread(target=lambda: 1 / 0)
+                t.start(); t.join()
 
         cli._HANDLERS["list"] = sweep_torn_down
         sys.argv = ["moto-cosim", "list"]
