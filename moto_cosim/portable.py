@@ -274,7 +274,7 @@ def plan_simulation(path, stop: Optional[float] = None, step: Optional[float] = 
         from moto_cosim import untrusted
 
         try:
-            untrusted.check_regular_file(path, untrusted.MAX_ARCHIVE_SIZE if zipfile_suffix(
+            untrusted.check_regular_file(path, untrusted.MAX_ARCHIVE_SIZE if _named_as_archive(
                 path) else untrusted.MAX_XML_SIZE, "system file")
         except untrusted.UntrustedFileError as exc:
             raise UsageError(str(exc)) from None
@@ -351,7 +351,7 @@ def plan_simulation(path, stop: Optional[float] = None, step: Optional[float] = 
                           values, plot)
 
 
-def zipfile_suffix(path) -> bool:
+def _named_as_archive(path) -> bool:
     """Whether ``path`` is named as an archive (``.ssp``), for the size limit that applies."""
     return Path(path).suffix.lower() == ".ssp"
 
