@@ -353,10 +353,12 @@ def main(argv: Optional[List[str]] = None) -> int:
             code = 143 if _TERMINATED else 130
         try:
             return _finish(code, command, own, in_main)
-        except KeyboardInterrupt:  # before _finish records Ctrl-C
+        except KeyboardInterrupt:  # before _finish records Ctrl-C, or SIGTERM
             _ignore_sigint(in_main)
-            sys.stderr.write("moto-cosim%s: interrupted\n" % (" " + command if command else ""))
-            return 130 if code == 0 else code
+            sys.stderr.write("moto-cosim%s: %s\n" % (
+                " " + command if command else "",
+                "terminated (SIGTERM)" if _TERMINATED else "interrupted"))
+            return code if code else (143 if _TERMINATED else 130)
     finally:
         if in_main and previous is not None:
             signal.signal(signal.SIGTERM, previous)
