@@ -106,6 +106,8 @@ def _ssd_path(path):
             raise LibcosimError("%s holds no SystemStructure.ssd" % path)
         return path
     if not os.path.isfile(path):
+        if os.path.exists(path):  # a device, a FIFO: named, never opened
+            raise LibcosimError("SSP system %s is not a regular file" % path)
         raise LibcosimError("SSP system %s does not exist" % path)
     if not path.endswith((".ssd", ".ssp")):
         raise LibcosimError("%s is not an .ssd file, an .ssp archive or a folder holding "

@@ -560,16 +560,27 @@ def osp_step(path) -> "str | None":
     """
     from lxml import etree
 
+    from moto_cosim import untrusted
+
     path = Path(path)
     try:
         if path.is_dir():
-            root = etree.parse(str(path / "SystemStructure.ssd")).getroot()
-        elif zipfile.is_zipfile(path):
-            with zipfile.ZipFile(path) as zf:
-                root = etree.fromstring(zf.read("SystemStructure.ssd"))
+            ssd = path / "SystemStructure.ssd"
+            untrusted.check_regular_file(ssd, untrusted.MAX_XML_SIZE, "system file")
+            root = etree.parse(str(ssd)).getroot()
         else:
-            root = etree.parse(str(path)).getroot()
-    except (OSError, KeyError, zipfile.BadZipFile, etree.XMLSyntaxError):
+            size = untrusted.check_regular_file(path, untrusted.MAX_ARCHIVE_SIZE, "system file")
+            if zipfile.is_zipfile(path):
+                with untrusted.check_zip(path, "SSP archive") as zf:  # declared sizes first
+                    if zf.getinfo("SystemStructure.ssd").file_size > untrusted.MAX_XML_SIZE:
+                        return None
+                    root = etree.fromstring(zf.read("SystemStructure.ssd"))
+            elif size > untrusted.MAX_XML_SIZE:
+                return None
+            else:
+                root = etree.parse(str(path)).getroot()
+    except (OSError, KeyError, zipfile.BadZipFile, etree.XMLSyntaxError,
+            untrusted.UntrustedFileError):
         return None
     return _osp_base_step(root)
 

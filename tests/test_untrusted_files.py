@@ -210,3 +210,25 @@ def test_the_checks_are_motocosim_errors(tmp_path):
     with pytest.raises(UntrustedFileError) as info:
         untrusted.check_regular_file(tmp_path, 10, "file")
     assert isinstance(info.value, MotoCosimError) and isinstance(info.value, ValueError)
+
+
+# ------------------------------------------------------- the other readers
+def test_the_libcosim_step_reader_is_bounded_too(package, tmp_path, monkeypatch):
+    """ssp.osp_step (libcosim's macro step, read before the system) checks the archive."""
+    assert ssp.osp_step(package) is not None
+    assert ssp.osp_step("/dev/zero") is None  # not opened (before: read without bound)
+    bomb = tmp_path / "bomb.ssp"
+    members = _members(package)
+    with pytest.warns(UserWarning, match="Duplicate name"):
+        _write_zip(bomb, list(members.items()) + [("SystemStructure.ssd", b"<x/>")])
+    assert ssp.osp_step(bomb) is None  # refused, not the last member read
+    monkeypatch.setattr(untrusted, "MAX_XML_SIZE", 100)
+    assert ssp.osp_step(package) is None  # its SystemStructure.ssd declares more
+
+
+def test_libcosim_names_what_is_not_a_regular_file():
+    from moto_cosim import libcosim
+    from moto_cosim.errors import LibcosimError
+
+    with pytest.raises(LibcosimError, match="SSP system /dev/zero is not a regular file"):
+        libcosim._ssd_path("/dev/zero")
