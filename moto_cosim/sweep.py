@@ -227,6 +227,15 @@ class SweepSpec:
         if isinstance(n, bool) or not isinstance(n, (int, float)) or int(n) != n or n < 1:
             raise SweepError("substeps must be a whole number >= 1, got %r" % (self.substeps,))
         _check_run_memory(steps, self.step, self.stop)  # each run's rows, from the counts
+        from moto_cosim.errors import WorkBudgetError
+        from moto_cosim.work import check_work
+
+        try:  # each run's RK4 substeps, like `run` and `simulate`
+            check_work(None, steps, "each run of the sweep (step %r s, stop %r s)"
+                       % (self.step, self.stop), substeps={"plant": int(n)})
+        except WorkBudgetError as exc:
+            raise SweepError(str(exc).replace("a shorter --stop", "a shorter --stop (or "
+                                              "--substeps)")) from None
         if not isinstance(self.params, model.Params):
             raise SweepError("params must be a moto_cosim.model.Params, got %r" % (self.params,))
         if hasattr(self.points, "__len__"):  # before the points are copied

@@ -283,3 +283,13 @@ def test_export_on_a_full_disk_names_the_package(fmus, tmp_path, capsys, monkeyp
     assert _one_error_line(err, "export") == (
         "moto-cosim export: error: cannot write %s: No space left on device (nothing was "
         "written)" % out)
+
+
+def test_a_sweep_beyond_the_work_budget_is_refused_up_front(tmp_path, capsys):
+    code, err = _main(["sweep", "--substeps", "99999999", "--serial", "--quiet",
+                       "--out", tmp_path], capsys)
+    assert code == 2
+    assert ("each run of the sweep (step 0.01 s, stop 10.0 s): component 'plant' has "
+            "substeps = 99,999,999, more than 100,000 RK4 substeps in one communication "
+            "step") in _one_error_line(err, "sweep")
+    assert list(tmp_path.iterdir()) == []
