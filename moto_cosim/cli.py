@@ -224,6 +224,8 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--stop", type=float, default=20.0, help="stop time, s (20)")
     p.add_argument("--out", default="results/recovery", help="folder (results/recovery)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--resume", action="store_true", help="complete an interrupted study "
+                   "from OUT/points.partial.jsonl (its finished points are not recomputed)")
     return parser
 
 
@@ -245,6 +247,7 @@ def _on_sigterm(signum, frame):
     folders) runs.
     """
     _TERMINATED.append(signum)
+    _quiet_teardown()
     handler = signal.getsignal(signal.SIGINT)
     if callable(handler) and handler is not signal.default_int_handler:
         handler(signal.SIGINT, frame)  # the master's: stop at the next communication point
@@ -257,6 +260,39 @@ def _on_sigterm(signum, frame):
                         (threading.main_thread().ident, signal.SIGTERM)).start()
         return
     raise Terminated()
+
+
+def _quiet_teardown() -> None:
+    """After SIGTERM or Ctrl-C: the libraries' teardown prints no traceback.
+
+    A Dask cluster closed under a signal has its comms closed under it;
+    distributed and asyncio then log ``CommClosedError`` and its traceback
+    (once in six SIGTERMs), and a thread may die with one. The command says
+    ``terminated`` or ``interrupted`` itself: from here on the logging of
+    every library is off and a dying thread or an unraisable exception is
+    silent.
+    """
+    import logging
+
+    if not _QUIETED:
+        _QUIETED.append((logging.root.manager.disable, threading.excepthook,
+                         sys.unraisablehook))
+    logging.disable(logging.CRITICAL)
+    threading.excepthook = lambda args: None
+    sys.unraisablehook = lambda args: None
+
+
+#: (logging level disabled, threading.excepthook, sys.unraisablehook) before
+#: :func:`_quiet_teardown`, restored when ``main`` returns to a caller in this process.
+_QUIETED = []
+
+
+def _unquiet() -> None:
+    import logging
+
+    if _QUIETED:
+        level, threading.excepthook, sys.unraisablehook = _QUIETED.pop()
+        logging.disable(level)
 
 
 def _in_fmu_code(frame) -> bool:
@@ -289,41 +325,120 @@ def main(argv: Optional[List[str]] = None) -> int:
     Exit status 0, 2 for an error (one line on stderr, no traceback), 130
     after Ctrl-C, 143 after SIGTERM (handled like Ctrl-C: a run writes the
     rows so far, the extraction folders are removed at exit).
+
+    Signals are handled from the first line: a Ctrl-C while the parser is
+    made or the arguments are parsed, or after the command's work, while
+    its files are closed and its temporary folders removed, is exit status
+    130 with a message too (never lost, never a traceback). With ``argv``
+    None (the process's own command line, the console script) the exit
+    clean-up (``atexit``) runs here, with Ctrl-C recorded, and SIGINT is
+    ignored once ``main`` returns.
     """
-    parser = make_parser()
-    args = parser.parse_args(argv)
-    handler = _HANDLERS[args.command]
-    del _TERMINATED[:]
-    previous = None
-    if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    own, in_main, previous, previous_int, command = argv is None, False, None, None, None
     try:
+        try:  # the first statement: a Ctrl-C from here on is handled
+            in_main = threading.current_thread() is threading.main_thread()
+            del _TERMINATED[:]
+            if in_main:
+                previous_int = signal.getsignal(signal.SIGINT)
+                previous = signal.signal(signal.SIGTERM, _on_sigterm)
+            args = make_parser().parse_args(argv)
+            command = args.command
+            code = _main(args)
+        except KeyboardInterrupt:  # before the command's own handling, or after it
+            _ignore_sigint(in_main)
+            sys.stderr.write("moto-cosim%s: %s\n" % (
+                " " + command if command else "",
+                "terminated (SIGTERM)" if _TERMINATED else "interrupted"))
+            code = 143 if _TERMINATED else 130
         try:
-            code = int(handler(args) or 0)
-        except UsageError as exc:
-            sys.stderr.write("moto-cosim %s: error: %s\n" % (args.command, _one_line(exc)))
-            return 2
-        except KeyboardInterrupt:
-            if _TERMINATED:
-                sys.stderr.write("moto-cosim %s: terminated (SIGTERM)\n" % args.command)
-                return 143
-            sys.stderr.write("moto-cosim %s: interrupted\n" % args.command)
-            return 130
-        except BrokenPipeError:  # e.g. `moto-cosim design --json | head`
-            sys.stderr.close()
-            return 0
-        except MotoCosimError as exc:
-            sys.stderr.write("moto-cosim %s: error: %s\n" % (args.command, _one_line(exc)))
-            return 2
-        except OSError as exc:  # a full disk, a folder removed under the command, ...
-            sys.stderr.write("moto-cosim %s: error: %s\n" % (args.command, _os_error(exc)))
-            return 2
-        if code == 130 and _TERMINATED:
-            return 143
-        return code
+            return _finish(code, command, own, in_main)
+        except KeyboardInterrupt:  # before _finish records Ctrl-C, or SIGTERM
+            _ignore_sigint(in_main)
+            sys.stderr.write("moto-cosim%s: %s\n" % (
+                " " + command if command else "",
+                "terminated (SIGTERM)" if _TERMINATED else "interrupted"))
+            return code if code else (143 if _TERMINATED else 130)
     finally:
-        if previous is not None:
+        if in_main and previous is not None:
             signal.signal(signal.SIGTERM, previous)
+            if not own and previous_int is not None:  # the caller's SIGINT handler back
+                signal.signal(signal.SIGINT, previous_int)
+        if not own:
+            _unquiet()
+
+
+def _ignore_sigint(in_main) -> None:
+    """No second KeyboardInterrupt while an interrupted command reports and exits."""
+    if in_main and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, lambda signum, frame: None)
+
+
+def _finish(code, command, own, in_main) -> int:
+    """The end of a command: clean-up with Ctrl-C recorded; a Ctrl-C then is status 130.
+
+    For the process's own command (``own``) the exit clean-up (``atexit``:
+    the extraction folders) runs here, and SIGINT stays ignored afterwards,
+    so that the interpreter's exit is never killed by the signal (rc -2).
+    """
+    late = []
+    if in_main and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, lambda signum, frame: late.append(signum))
+    if own:
+        import atexit
+
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        atexit._run_exitfuncs()
+        if in_main:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if late and code == 0:
+        sys.stderr.write("moto-cosim %s: interrupted (after the work was done: its output "
+                         "is complete)\n" % command)
+        return 130
+    return code
+
+
+def _main(args) -> int:
+    """Run the command's handler; its errors become one line and an exit status."""
+    handler = _HANDLERS[args.command]
+    try:
+        _refuse_empty_paths(args)
+        code = int(handler(args) or 0)
+    except UsageError as exc:
+        sys.stderr.write("moto-cosim %s: error: %s\n" % (args.command, _one_line(exc)))
+        return 2
+    except KeyboardInterrupt:
+        if _TERMINATED:
+            sys.stderr.write("moto-cosim %s: terminated (SIGTERM)\n" % args.command)
+            return 143
+        sys.stderr.write("moto-cosim %s: interrupted\n" % args.command)
+        return 130
+    except BrokenPipeError:  # e.g. `moto-cosim design --json | head`
+        sys.stderr.close()
+        return 0
+    except MotoCosimError as exc:
+        sys.stderr.write("moto-cosim %s: error: %s\n" % (args.command, _one_line(exc)))
+        return 2
+    except OSError as exc:  # a full disk, a folder removed under the command, ...
+        sys.stderr.write("moto-cosim %s: error: %s\n" % (args.command, _os_error(exc)))
+        return 2
+    if code == 130 and _TERMINATED:
+        return 143
+    return code
+
+
+def _refuse_empty_paths(args) -> None:
+    """An empty path (``--out ''``) is refused: it must not mean the default folder."""
+    for option in ("out", "results", "path"):
+        value = getattr(args, option, None)
+        if isinstance(value, str) and not value.strip():
+            raise UsageError("%s %r: an empty path; give a file or folder name (or leave "
+                             "the option out for the default)"
+                             % (option if option == "path" else "--" + option, value))
 
 
 def _check_out(folder, what="--out") -> None:
@@ -696,6 +811,23 @@ def cli_sweep(args: argparse.Namespace) -> int:
     from moto_cosim import sweep
 
     _check_out(Path("results/sweeps" if args.out is None else args.out))
+    if not args.serial and threading.current_thread() is threading.main_thread() and \
+            signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        # Ctrl-C during a Dask sweep: its cluster's teardown prints no traceback
+        previous = signal.signal(signal.SIGINT, _on_sigint_dask)
+        try:
+            return _cli_sweep(args, sweep)
+        finally:
+            signal.signal(signal.SIGINT, previous)
+    return _cli_sweep(args, sweep)
+
+
+def _on_sigint_dask(signum, frame):
+    _quiet_teardown()
+    raise KeyboardInterrupt
+
+
+def _cli_sweep(args, sweep) -> int:
     try:
         controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
         budget = (sweep.MEMORY_BUDGET if getattr(args, "max_memory", None) is None
@@ -801,6 +933,12 @@ def _portable():
 if __name__ == "__main__":  # pragma: no cover
     # Run the imported module's main so that `python -m moto_cosim.cli` and the
     # console script share one module.
-    from moto_cosim.cli import main as _main
+    try:
+        from moto_cosim.cli import main as _main
 
-    sys.exit(_main())
+        _code = _main()
+    except KeyboardInterrupt:  # before main's first statement (its frame's entry)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        sys.stderr.write("moto-cosim: interrupted\n")
+        _code = 130
+    sys.exit(_code)

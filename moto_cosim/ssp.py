@@ -138,16 +138,12 @@ def _import_pyssp():
 
 def _extract_archive(path, folder):
     """Extract an .ssp archive into ``folder``, refusing members that would leave it."""
-    try:
-        with zipfile.ZipFile(path) as zf:
-            for member in zf.namelist():
-                target = (folder / member).resolve()
-                if folder.resolve() not in target.parents and target != folder.resolve():
-                    raise SystemDefinitionError(
-                        "archive member %r would be extracted outside the archive" % member,
-                        source=path,
-                    )
-            zf.extractall(folder)
+    from moto_cosim.untrusted import UntrustedFileError, extract_zip
+
+    try:  # declared sizes, compression ratio, total and duplicates checked first
+        extract_zip(path, folder, "SSP archive")
+    except UntrustedFileError as exc:
+        raise SystemDefinitionError(str(exc)) from None
     except zipfile.BadZipFile as exc:
         raise SystemDefinitionError("not an SSP archive: %s" % exc, source=path) from None
 
@@ -281,19 +277,47 @@ def read_system(path, validate=True) -> System:
     from pyssp_standard.ssd import System as SspSystem
     from pyssp_standard.ssv import SSVElem
 
+    from moto_cosim import untrusted
+    from moto_cosim.errors import ArgumentTypeError
+
+    if not isinstance(path, (str, os.PathLike)):
+        raise ArgumentTypeError("read_system: path must be an .ssp, an .ssd or a folder (a str "
+                                "or Path), got %r" % (path,))
     path = Path(path)
     if not path.exists():
         raise SystemDefinitionError("system file %s does not exist" % path)
+    archive = None
+    if not path.is_dir():  # a device, a FIFO, a huge file: refused before it is opened
+        try:
+            untrusted.check_regular_file(path, max(untrusted.MAX_XML_SIZE,
+                                                   untrusted.MAX_ARCHIVE_SIZE), "system file")
+        except untrusted.UntrustedFileError as exc:
+            raise SystemDefinitionError(str(exc)) from None
     if path.is_dir():
         ssd_path = path / "SystemStructure.ssd"
     elif zipfile.is_zipfile(path):
+        archive = _unpack_archive(path.resolve()).resolve()
         ssd_path = _unpack_archive(path.resolve()) / "SystemStructure.ssd"
         if not ssd_path.is_file():
             raise SystemDefinitionError("the archive has no SystemStructure.ssd", source=path)
     else:
         ssd_path = path
     base = ssd_path.parent
+    try:
+        untrusted.check_regular_file(ssd_path, untrusted.MAX_XML_SIZE, "system file")
+    except untrusted.UntrustedFileError as exc:
+        raise SystemDefinitionError(str(exc)) from None
     root = _parse_validated(ssd_path, "ssd")
+
+    def inside(resolved, what):
+        """Inside an .ssp archive, a source must resolve inside it (else a problem text)."""
+        if archive is None:
+            return None
+        real = Path(os.path.realpath(resolved))
+        if archive in real.parents:
+            return None
+        return ("%s resolves outside the archive (a source in an .ssp must name one of "
+                "its members)" % what)
     ns = NAMESPACES
     problems = []
 
@@ -342,9 +366,19 @@ def read_system(path, validate=True) -> System:
                 except ValueError as exc:
                     problems.append(Problem(owner, None, "%s: %s" % (owner_name, exc)))
                     continue
+                outside = inside(ssv_path, "parameter file %r" % b.source)
+                if outside:
+                    problems.append(Problem(owner, None, "%s: %s" % (owner_name, outside)))
+                    continue
                 if not ssv_path.is_file():
                     problems.append(Problem(owner, None, "%s: parameter file %s does not exist"
                                             % (owner_name, ssv_path)))
+                    continue
+                try:
+                    untrusted.check_regular_file(ssv_path, untrusted.MAX_XML_SIZE,
+                                                 "parameter file")
+                except untrusted.UntrustedFileError as exc:
+                    problems.append(Problem(owner, None, "%s: %s" % (owner_name, exc)))
                     continue
                 try:
                     ssv_root = _parse_validated(ssv_path, "ssv")
@@ -406,6 +440,10 @@ def read_system(path, validate=True) -> System:
             source = _source_path(base, element.source)
         except ValueError as exc:
             problems.append(Problem(name, None, "component %r: %s" % (name, exc)))
+            continue
+        outside = inside(source, "source %r" % element.source)
+        if outside:
+            problems.append(Problem(name, None, "component %r: %s" % (name, outside)))
             continue
         try:
             comp = system.add_component(name, source)
@@ -522,16 +560,27 @@ def osp_step(path) -> "str | None":
     """
     from lxml import etree
 
+    from moto_cosim import untrusted
+
     path = Path(path)
     try:
         if path.is_dir():
-            root = etree.parse(str(path / "SystemStructure.ssd")).getroot()
-        elif zipfile.is_zipfile(path):
-            with zipfile.ZipFile(path) as zf:
-                root = etree.fromstring(zf.read("SystemStructure.ssd"))
+            ssd = path / "SystemStructure.ssd"
+            untrusted.check_regular_file(ssd, untrusted.MAX_XML_SIZE, "system file")
+            root = etree.parse(str(ssd)).getroot()
         else:
-            root = etree.parse(str(path)).getroot()
-    except (OSError, KeyError, zipfile.BadZipFile, etree.XMLSyntaxError):
+            size = untrusted.check_regular_file(path, untrusted.MAX_ARCHIVE_SIZE, "system file")
+            if zipfile.is_zipfile(path):
+                with untrusted.check_zip(path, "SSP archive") as zf:  # declared sizes first
+                    if zf.getinfo("SystemStructure.ssd").file_size > untrusted.MAX_XML_SIZE:
+                        return None
+                    root = etree.fromstring(zf.read("SystemStructure.ssd"))
+            elif size > untrusted.MAX_XML_SIZE:
+                return None
+            else:
+                root = etree.parse(str(path)).getroot()
+    except (OSError, KeyError, zipfile.BadZipFile, etree.XMLSyntaxError,
+            untrusted.UntrustedFileError):
         return None
     return _osp_base_step(root)
 
@@ -573,6 +622,17 @@ def write_system(system, path, experiment=None) -> Path:
     Path
         The file written.
 
+    Raises
+    ------
+    ArgumentTypeError
+        (a TypeError) for a system that is not a System, or a path that is
+        not a str or Path (``None``).
+    ArgumentError
+        (a ValueError) for a name that does not end in ``.ssd`` or ``.ssp``;
+        :class:`moto_cosim.errors.FileArgumentError` (also a
+        FileNotFoundError) for a folder, or a place nothing can be written
+        (``/proc/x.ssd``), before any work.
+
     Notes
     -----
     Each component lists its inputs, outputs and parameters as connectors
@@ -594,10 +654,25 @@ def write_system(system, path, experiment=None) -> Path:
     from pyssp_standard.ssd import System as SspSystem
     from pyssp_standard.ssv import SSVElem
 
+    from moto_cosim.errors import ArgumentError, ArgumentTypeError, FileArgumentError
+
+    if not isinstance(system, System):
+        raise ArgumentTypeError("write_system: system must be a moto_cosim.system.System, "
+                                "got %r" % (system,))
+    if not isinstance(path, (str, os.PathLike)) or not str(path).strip():
+        raise ArgumentTypeError("write_system: path must be the .ssd or .ssp file to write "
+                                "(a str or Path), got %r" % (path,))
     path = Path(path)
     archive = path.suffix.lower() == ".ssp"
     if not archive and path.suffix.lower() != ".ssd":
-        raise ValueError("write_system: %s must end in .ssd or .ssp" % path)
+        raise ArgumentError("write_system: %s must end in .ssd or .ssp" % path)
+    if path.is_dir():
+        raise FileArgumentError("write_system: %s is a folder, not a file" % path)
+    from moto_cosim.files import unwritable
+
+    reason = unwritable(path.parent)
+    if reason is not None:  # before the work, naming the file (not a temporary one)
+        raise FileArgumentError("write_system: cannot write %s: %s" % (path, reason))
     resolved = system.resolve()
     experiment = system.experiment if experiment is None else experiment
 

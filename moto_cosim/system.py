@@ -303,6 +303,9 @@ class System:
         ------
         SystemDefinitionError
             For a duplicate or malformed name.
+        ArgumentTypeError
+            (a TypeError) for an FMU path that is not a str or Path, or
+            parameters that are not a dict.
         """
         if not isinstance(name, str) or not name or "." in name or name != name.strip():
             raise SystemDefinitionError(
@@ -313,6 +316,7 @@ class System:
             raise SystemDefinitionError(
                 Problem(name, None, "duplicate component name %r" % name)
             )
+        _check_component_arguments(name, fmu_path, parameters)
         component = Component(name, Path(fmu_path).absolute(), dict(parameters or {}))
         self.components[name] = component
         return component
@@ -553,13 +557,53 @@ def _a(noun):
     return ("an " if noun[:1] in "aeiou" else "a ") + noun
 
 
+def _check_component_arguments(name, fmu_path, parameters) -> None:
+    """ArgumentTypeError for an FMU path or parameters of the wrong type (add_component)."""
+    import os
+    from collections.abc import Mapping
+
+    from moto_cosim.errors import ArgumentTypeError
+
+    if not isinstance(fmu_path, (str, os.PathLike)) or not str(fmu_path).strip():
+        raise ArgumentTypeError("add_component(%r, ...): the FMU must be the path of an .fmu "
+                                "file (a str or Path), got %r" % (name, fmu_path))
+    if parameters is not None and not isinstance(parameters, Mapping):
+        raise ArgumentTypeError("add_component(%r, ...): parameters must be a dict "
+                                "{variable: value}, got %r" % (name, parameters))
+
+
+def _not_a_file(source) -> str:
+    """Why ``source`` is not an FMU file: it does not exist, or what it is instead."""
+    import os
+
+    from moto_cosim.untrusted import UntrustedFileError, check_regular_file
+
+    if source is None or not os.path.lexists(source):
+        return "FMU file %s does not exist" % source
+
+    try:
+        check_regular_file(source, None, "FMU file")
+    except UntrustedFileError as exc:
+        if Path(source).is_dir():
+            return "%s (an FMU is a zip archive; a folder of an extracted FMU is not read)" % exc
+        return str(exc)
+    return "FMU file %s is not a regular file" % source
+
+
 def _resolve(system, overrides):
     problems = []
     components = {}
     for name, comp in system.components.items():
         if comp.source is None or not Path(comp.source).is_file():
-            problems.append(Problem(name, None, "component %r: FMU file %s does not exist"
-                                    % (name, comp.source)))
+            problems.append(Problem(name, None, "component %r: %s" % (name, _not_a_file(
+                comp.source))))
+            continue
+        from moto_cosim.untrusted import UntrustedFileError, check_zip
+
+        try:  # declared sizes, compression ratio, duplicate members: before it is read
+            check_zip(comp.source, "FMU file").close()
+        except UntrustedFileError as exc:
+            problems.append(Problem(name, None, "component %r: %s" % (name, exc)))
             continue
         try:
             md = model_description(comp.source)
