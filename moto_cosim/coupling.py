@@ -18,6 +18,16 @@ from moto_cosim.errors import AlgebraicLoopError
 from moto_cosim.graph import analyse
 from moto_cosim.instances import _TYPES, _buffer, _Instance, _Stop, _vr_array
 from moto_cosim.result import Column
+from moto_cosim.system import element_names, storage_type
+
+#: Storage of a recorded numeric column, by the type whose getter fills it (Booleans and
+#: FMI 2.0 Enumerations come as C ints).
+_STORE = {"Real": np.float64, "Float32": np.float32, "Integer": np.int32,
+          "Boolean": np.int32, "Int8": np.int8, "UInt8": np.uint8, "Int16": np.int16,
+          "UInt16": np.uint16, "UInt32": np.uint32, "Int64": np.int64, "UInt64": np.uint64}
+
+#: Types recorded as text (a Binary as hexadecimal digits, see moto_cosim.values).
+_TEXT = ("String", "Binary")
 
 __all__ = []
 
@@ -50,9 +60,9 @@ class _Run:
 
     def _columns(self, outputs):
         rs = self.resolved
-        if outputs is None:
+        if outputs is None:  # every output once (an FMI 3.0 alias is its variable's)
             chosen = [(name, v) for name, rc in rs.components.items() for v in rc.outputs
-                      if v.type != "String"]
+                      if getattr(v, "alias", None) is None]
         else:
             if isinstance(outputs, str):
                 outputs = [outputs]
@@ -72,9 +82,6 @@ class _Run:
                     problems.append("output %r: component %r has no variable %r"
                                     % (item, cname, vname))
                     continue
-                if var.type == "String":
-                    problems.append("output %r: String variables cannot be recorded" % item)
-                    continue
                 wanted.append((cname, vname))
             if problems:
                 raise ValueError("; ".join(problems))
@@ -84,13 +91,21 @@ class _Run:
         self.recorded = chosen
         cols = {"time": Column("time", None, None, "s", "simulation time", "independent",
                                "Real")}
+        self.fields = [("time", np.float64)]
         for name, v in chosen:
-            key = "%s.%s" % (name, v.name)
+            rc = rs.components[name]
             unit = v.unit or (v.declaredType.unit if v.declaredType is not None and
                               v.declaredType.unit else "")
-            cols[key] = Column(key, name, v.name, unit or "", v.description or "",
-                               v.causality, v.type)
+            kind = storage_type(v, rc.md)
+            dtype = object if kind in _TEXT else (
+                np.bool_ if kind == "Boolean" else _STORE[kind])
+            for element in element_names(v.name, rc.shape(v)):
+                key = "%s.%s" % (name, element)
+                cols[key] = Column(key, name, element, unit or "", v.description or "",
+                                   v.causality, v.type)
+                self.fields.append((key, dtype))
         self.column_info = cols
+        self.n_columns = len(self.fields)
 
     # -- set-up ------------------------------------------------------------
 
@@ -115,10 +130,19 @@ class _Run:
     def set_parameters(self, t0, stop):
         for inst in self.instances:
             inst.call("setupExperiment", None, t0, stop, t=t0)
-            for var, value in inst.rc.parameters:
-                setter = {"Real": "setReal", "Integer": "setInteger", "Enumeration": "setInteger",
-                          "Boolean": "setBoolean", "String": "setString"}[var.type]
-                inst.call(setter, [var.valueReference], [value], t=t0)
+            params = inst.rc.parameters
+            structural = [p for p in params if p[0].causality == "structuralParameter"]
+            if structural:  # FMI 3.0: structural parameters are set in Configuration Mode
+                inst.call("enterConfigurationMode", t=t0)
+                for var, value in structural:
+                    inst.call(_setter(inst, var), [var.valueReference],
+                              value if isinstance(value, list) else [value], t=t0)
+                inst.call("exitConfigurationMode", t=t0)
+            for var, value in params:
+                if var.causality == "structuralParameter":
+                    continue
+                inst.call(_setter(inst, var), [var.valueReference],
+                          value if isinstance(value, list) else [value], t=t0)
 
     def prepare(self):
         """Transfers, recorders and step lists (after instantiation)."""
@@ -127,8 +151,7 @@ class _Run:
         # transfers grouped per (level, source, destination, type): one get + one set each
         groups = {}
         for rconn, lv in zip(rs.connections, self.transfer_level):
-            vtype = "Integer" if rconn.start_variable.type == "Enumeration" else \
-                rconn.start_variable.type
+            vtype = storage_type(rconn.start_variable, rconn.start.md)
             key = (lv, rconn.start.name, rconn.end.name, vtype)
             groups.setdefault(key, []).append(rconn)
         self.transfers = []
@@ -136,58 +159,70 @@ class _Run:
             lv, sname, dname, vtype = key
             conns = groups[key]
             n = len(conns)
+            count = sum(c.start.size(c.start_variable) for c in conns)  # array elements
             src, dst = inst[sname], inst[dname]
             svr = _vr_array([c.start_variable.valueReference for c in conns])
             dvr = _vr_array([c.end_variable.valueReference for c in conns])
-            buf = _buffer(_TYPES[vtype][0], n)
+            buf = _buffer(_TYPES[vtype][0], 2 * count if vtype == "Binary" else count)
             self.transfers.append(_Transfer(lv, src, dst, vtype, n, svr, dvr, buf,
-                                            [c.connection for c in conns]))
-        # record plan: per component and type, contiguous columns
-        self.real_cols = []
-        self.int_cols = []
+                                            [c.connection for c in conns], count))
+        # record plan: per component and type, contiguous columns of one array per type
         plan = {}
         for name, var in self.recorded:
-            vtype = "Integer" if var.type == "Enumeration" else var.type
+            vtype = storage_type(var, rs.components[name].md)
             plan.setdefault((name, vtype), []).append(var)
         self.record_plan = []
+        self.rec_cols = {}
+        self.text_plan = []
         for (name, vtype), variables in plan.items():
-            kind = "Real" if vtype == "Real" else "Int"
-            target = self.real_cols if kind == "Real" else self.int_cols
-            offset = len(target)
-            target.extend("%s.%s" % (name, v.name) for v in variables)
+            rc = rs.components[name]
+            keys = ["%s.%s" % (name, e) for v in variables
+                    for e in element_names(v.name, rc.shape(v))]
             vrs = _vr_array([v.valueReference for v in variables])
-            self.record_plan.append((inst[name], kind, vtype, vrs, len(variables), offset))
-        self.n_real = len(self.real_cols)
-        self.n_int = len(self.int_cols)
+            getter = inst[name].accessor("get", vtype, len(keys)) \
+                if len(keys) != len(variables) else inst[name].get[vtype]
+            fname = _TYPES[vtype][2]
+            if vtype in _TEXT:
+                buf = _buffer(_TYPES[vtype][0], 2 * len(keys) if vtype == "Binary"
+                              else len(keys))
+                self.text_plan.append((getter, inst[name], vrs, len(variables), buf, keys,
+                                       vtype, fname))
+                continue
+            target = self.rec_cols.setdefault(vtype, [])
+            offset = len(target)
+            target.extend(keys)
+            self.record_plan.append((inst[name], vtype, vrs, len(variables), offset, getter,
+                                     fname))
+        self.text = {key: [] for *_, keys, _, _ in self.text_plan for key in keys}
 
     def allocate(self, rows):
         self.capacity = rows
         self.time_rec = np.empty(rows)
-        self.real_rec = np.zeros((rows, max(self.n_real, 1)))
-        self.int_rec = np.zeros((rows, max(self.n_int, 1)), dtype=np.int32)
+        self.recs = {vtype: np.zeros((rows, max(len(cols), 1)), dtype=_STORE[vtype])
+                     for vtype, cols in self.rec_cols.items()}
         self._addresses()
 
     def grow(self):
         rows = 2 * self.capacity
-        for attr in ("time_rec", "real_rec", "int_rec"):
-            old = getattr(self, attr)
+        old = self.time_rec
+        self.time_rec = np.zeros(rows)
+        self.time_rec[: len(old)] = old
+        for vtype, old in list(self.recs.items()):
             new = np.zeros((rows,) + old.shape[1:], dtype=old.dtype)
             new[: len(old)] = old
-            setattr(self, attr, new)
+            self.recs[vtype] = new
         self.capacity = rows
         self._addresses()
 
     def _addresses(self):
         self.record_ops = []
-        for inst, kind, vtype, vrs, n, offset in self.record_plan:
-            if kind == "Real":
-                base = self.real_rec.ctypes.data + 8 * offset
-                stride = 8 * self.real_rec.shape[1]
-            else:
-                base = self.int_rec.ctypes.data + 4 * offset
-                stride = 4 * self.int_rec.shape[1]
-            self.record_ops.append((inst.get[vtype], inst.c, ctypes.addressof(vrs), n, base,
-                                    stride, inst))
+        for inst, vtype, vrs, n, offset, getter, fname in self.record_plan:
+            rec = self.recs[vtype]
+            size = rec.dtype.itemsize
+            base = rec.ctypes.data + size * offset
+            stride = size * rec.shape[1]
+            self.record_ops.append((getter, inst.c, ctypes.addressof(vrs), n, base,
+                                    stride, inst, fname))
 
     # -- primitives --------------------------------------------------------
 
@@ -196,11 +231,30 @@ class _Run:
         if k >= self.capacity:
             self.grow()
         self.time_rec[k] = t
-        for get, c, vrs, n, base, stride, inst in self.record_ops:
+        for get, c, vrs, n, base, stride, inst, fname in self.record_ops:
             st = get(c, vrs, n, base + k * stride)
             if st > 1:
-                raise _Stop(inst.error(_getter_name(get, inst), st, t))
+                raise _Stop(inst.error(fname, st, t))
+        if self.text_plan:
+            self._record_text(k, t)
         self.nrows = k + 1
+
+    def _record_text(self, k, t):
+        """String values (decoded) and Binary values (hexadecimal digits) of row k."""
+        for get, inst, vrs, n, buf, keys, vtype, fname in self.text_plan:
+            st = get(inst.c, ctypes.addressof(vrs), n, ctypes.addressof(buf))
+            if st > 1:
+                raise _Stop(inst.error(fname, st, t))
+            m = len(keys)
+            for j, key in enumerate(keys):
+                if vtype == "String":
+                    raw = buf[j]
+                    value = raw.decode("utf-8", "replace") if raw is not None else ""
+                else:
+                    value = ctypes.string_at(buf[j], buf[m + j]).hex() if buf[j] else ""
+                column = self.text[key]
+                del column[k:]
+                column.append(value)
 
     def propagate(self, t, transfers=None):
         """Set inputs from their sources in dependency order (fixed-point on loops)."""
@@ -218,7 +272,7 @@ class _Run:
                 st = tr.get(tr.src_c, tr.svr_a, tr.n, tr.buf_a)
                 if st > 1:
                     raise _Stop(tr.src.error(_TYPES[tr.vtype][2], st, t))
-                values.extend(tr.buf[: tr.n])
+                values.extend(tr.buf[: tr.count])
                 st = tr.set(tr.dst_c, tr.dvr_a, tr.n, tr.buf_a)
                 if st > 1:
                     raise _Stop(tr.dst.error(_TYPES[tr.vtype][3], st, t))
@@ -296,16 +350,56 @@ class _Run:
 
     def data(self):
         n = self.nrows
-        dtype = [("time", np.float64)]
-        for name, var in self.recorded:
-            dtype.append(("%s.%s" % (name, var.name), _TYPES[var.type][1]))
-        out = np.empty(n, dtype=dtype)
+        out = np.empty(n, dtype=self.fields)
         out["time"] = self.time_rec[:n]
-        for j, key in enumerate(self.real_cols):
-            out[key] = self.real_rec[:n, j]
-        for j, key in enumerate(self.int_cols):
-            out[key] = self.int_rec[:n, j]
+        for vtype, keys in self.rec_cols.items():
+            rec = self.recs[vtype]
+            for j, key in enumerate(keys):
+                out[key] = rec[:n, j]
+        for key, column in getattr(self, "text", {}).items():
+            out[key] = column[:n]
         return out
+
+    def empty(self):
+        """The result of a run that recorded no row."""
+        return np.empty(0, dtype=self.fields)
+
+    # -- the FMU's own end -----------------------------------------------------
+
+    def step_failed(self, inst, status, t, h):
+        """A doStep returned ``status`` > 1 at ``t``: raise its _Stop, unless the FMU ended
+        the run itself after completing (part of) the step -- FMI 3.0
+        terminateSimulation, or FMI 2.0 fmi2Discard with fmi2Terminated -- with a
+        lastSuccessfulTime after ``t``: then the end is noted (:meth:`finish` records the
+        row at that time) and the other FMUs complete the macro step."""
+        if status == 2:
+            last = inst.end_time(t)
+            if last is not None and last > t + 1e-12 * max(1.0, abs(t)):
+                if self.ending is None or last < self.ending[1]:
+                    self.ending = (inst, min(last, t + h), t)
+                return
+        raise _Stop(inst.error("fmi2DoStep", status, t))
+
+    ending = None
+
+    def finish(self, k):
+        """Record row ``k`` at the time the FMU that ended the run completed, then stop."""
+        inst, last, t = self.ending
+        self.record(k, last)
+        error = inst.error("fmi2DoStep", 2, t)
+        error.terminated_at = last
+        raise _Stop(error, "terminated")
+
+
+def _setter(inst, var):
+    """The fmpy-style setter name of ``var`` on ``inst`` (FMI 3.0: setFloat32, setInt64...)."""
+    vtype = storage_type(var, inst.rc.md)
+    if getattr(inst, "fmi", 2) == 3:
+        from moto_cosim.instances3 import SUFFIX
+
+        return "set" + (vtype if vtype in ("Boolean", "Binary") else SUFFIX[vtype])
+    return {"Real": "setReal", "Integer": "setInteger", "Boolean": "setBoolean",
+            "String": "setString"}[vtype]
 
 
 def _getter_name(getter, inst):
@@ -326,9 +420,9 @@ class _Transfer:
     """One get + set of values from a source component to a destination."""
 
     __slots__ = ("level", "src", "dst", "vtype", "n", "svr", "dvr", "buf", "connections",
-                 "get", "set", "src_c", "dst_c", "svr_a", "dvr_a", "buf_a")
+                 "get", "set", "src_c", "dst_c", "svr_a", "dvr_a", "buf_a", "count")
 
-    def __init__(self, level, src, dst, vtype, n, svr, dvr, buf, connections):
+    def __init__(self, level, src, dst, vtype, n, svr, dvr, buf, connections, count=None):
         self.level = level
         self.src = src
         self.dst = dst
@@ -338,8 +432,13 @@ class _Transfer:
         self.dvr = dvr
         self.buf = buf
         self.connections = connections
-        self.get = src.get[vtype]
-        self.set = dst.set[vtype]
+        self.count = n if count is None else count  # values (array elements) moved
+        if self.count == n:
+            self.get = src.get[vtype]
+            self.set = dst.set[vtype]
+        else:
+            self.get = src.accessor("get", vtype, self.count)
+            self.set = dst.accessor("set", vtype, self.count)
         self.src_c = src.c
         self.dst_c = dst.c
         self.svr_a = ctypes.addressof(svr)

@@ -70,6 +70,8 @@ _VALUE = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes
 _DO_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
                             ctypes.c_int)
 _STATE = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p)
+_STATUS_INT = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p)
+_STATUS_REAL = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p)
 
 #: FMI type -> (ctypes element type, numpy dtype of the recorded column, getter, setter)
 _TYPES = {
@@ -79,6 +81,21 @@ _TYPES = {
     "Boolean": (ctypes.c_int, np.bool_, "fmi2GetBoolean", "fmi2SetBoolean"),
     "String": (ctypes.c_char_p, None, "fmi2GetString", "fmi2SetString"),
 }
+
+#: The FMI 3.0 types that FMI 2.0 has not (their buffers, columns and functions). A
+#: Binary buffer holds the pointers, then the sizes; Binary and String columns hold str.
+_TYPES3 = {
+    "Float32": (ctypes.c_float, np.float32, "fmi3GetFloat32", "fmi3SetFloat32"),
+    "Int8": (ctypes.c_int8, np.int8, "fmi3GetInt8", "fmi3SetInt8"),
+    "UInt8": (ctypes.c_uint8, np.uint8, "fmi3GetUInt8", "fmi3SetUInt8"),
+    "Int16": (ctypes.c_int16, np.int16, "fmi3GetInt16", "fmi3SetInt16"),
+    "UInt16": (ctypes.c_uint16, np.uint16, "fmi3GetUInt16", "fmi3SetUInt16"),
+    "UInt32": (ctypes.c_uint32, np.uint32, "fmi3GetUInt32", "fmi3SetUInt32"),
+    "Int64": (ctypes.c_int64, np.int64, "fmi3GetInt64", "fmi3SetInt64"),
+    "UInt64": (ctypes.c_uint64, np.uint64, "fmi3GetUInt64", "fmi3SetUInt64"),
+    "Binary": (ctypes.c_size_t, None, "fmi3GetBinary", "fmi3SetBinary"),
+}
+_TYPES.update(_TYPES3)
 
 
 _LOG_SINKS = {}  # componentEnvironment -> deque of log lines
@@ -188,6 +205,8 @@ class _Instance:
         self.get = {}
         self.set = {}
         for vtype, (_, _, getter, setter) in _TYPES.items():
+            if vtype in _TYPES3:
+                continue
             self.get[vtype] = _entry(dll, getter, _VALUE)
             self.set[vtype] = _entry(dll, setter, _VALUE)
         self.do_step = _entry(dll, "fmi2DoStep", _DO_STEP)
@@ -196,6 +215,29 @@ class _Instance:
             self.get_state = _entry(dll, "fmi2GetFMUstate", _STATE)
             self.set_state = _entry(dll, "fmi2SetFMUstate", _STATE)
             self.free_state = _entry(dll, "fmi2FreeFMUstate", _STATE)
+
+    def accessor(self, way, vtype, count):
+        """The raw ``(c, vrs, n, values)`` getter (``way`` 'get') or setter of ``vtype``
+        (FMI 2.0 has no arrays: ``count`` is ``n``)."""
+        return (self.get if way == "get" else self.set)[vtype]
+
+    def end_time(self, t):
+        """After fmi2Discard: the FMU's fmi2LastSuccessfulTime when it also reports
+        fmi2Terminated (it ended the run itself), else None."""
+        if self.fmu is None or self.fatal:
+            return None
+        try:
+            dll = self.fmu.dll
+            boolean = _entry(dll, "fmi2GetBooleanStatus", _STATUS_INT)
+            real = _entry(dll, "fmi2GetRealStatus", _STATUS_REAL)
+        except AttributeError:
+            return None
+        flag, last = ctypes.c_int(0), ctypes.c_double(t)
+        if boolean(self.c, 3, ctypes.addressof(flag)) > 1 or not flag.value:  # fmi2Terminated
+            return None
+        if real(self.c, 2, ctypes.addressof(last)) > 1:  # fmi2LastSuccessfulTime
+            return None
+        return last.value
 
     def _start(self, index, rc):
         self.index = index

@@ -50,32 +50,55 @@ _STATUS3 = ("fmi3OK", "fmi3Warning", "fmi3Discard", "fmi3Error", "fmi3Fatal")
 
 _GET = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t,
                         ctypes.c_void_p, ctypes.c_size_t)
+_BINARY = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t,
+                           ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t)
 _DO_STEP3 = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
                              ctypes.c_bool, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
                              ctypes.c_void_p)
 
 
-def _values(fn):
-    """An FMI 2.0-style ``(c, vrs, n, values)`` function over an FMI 3.0 one."""
-    def call(c, vrs, n, values):
-        return fn(c, vrs, n, values, n)
+def _values(fn, count=None):
+    """An FMI 2.0-style ``(c, vrs, n, values)`` function over an FMI 3.0 one; ``count``:
+    the number of values when it is not ``n`` (arrays)."""
+    if count is None:
+        def call(c, vrs, n, values):
+            return fn(c, vrs, n, values, n)
+    else:
+        def call(c, vrs, n, values):
+            return fn(c, vrs, n, values, count)
     return call
 
 
-def _booleans(fn, getter):
+def _booleans(fn, getter, count=None):
     """Booleans: the master's int buffers <-> FMI 3.0's one-byte bools."""
     def call(c, vrs, n, values):
-        ints = (ctypes.c_int * max(n, 1)).from_address(values)
-        flags = (ctypes.c_bool * max(n, 1))()
+        m = n if count is None else count
+        ints = (ctypes.c_int * max(m, 1)).from_address(values)
+        flags = (ctypes.c_bool * max(m, 1))()
         if not getter:
-            for i in range(n):
+            for i in range(m):
                 flags[i] = bool(ints[i])
-        status = fn(c, vrs, n, ctypes.addressof(flags), n)
+        status = fn(c, vrs, n, ctypes.addressof(flags), m)
         if getter and status <= 1:
-            for i in range(n):
+            for i in range(m):
                 ints[i] = int(flags[i])
         return status
     return call
+
+
+def _binaries(fn, count=None):
+    """Binary values: the master's buffer holds ``m`` pointers, then their ``m`` sizes
+    (``fmi3GetBinary``/``fmi3SetBinary`` take the sizes separately)."""
+    def call(c, vrs, n, values):
+        m = n if count is None else count
+        return fn(c, vrs, n, values + ctypes.sizeof(ctypes.c_size_t) * max(m, 1), values, m)
+    return call
+
+
+#: The master's type names -> the FMI 3.0 function suffix.
+SUFFIX = {"Real": "Float64", "Float32": "Float32", "Integer": "Int32", "Int8": "Int8",
+          "UInt8": "UInt8", "Int16": "Int16", "UInt16": "UInt16", "UInt32": "UInt32",
+          "Int64": "Int64", "UInt64": "UInt64", "Enumeration": "Int64", "String": "String"}
 
 
 class _Instance3(_Instance):
@@ -114,12 +137,19 @@ class _Instance3(_Instance):
         self.callbacks = self.fmu.logMessage
         dll = self._instantiated(folder)
         self.get, self.set = {}, {}
-        for vtype, suffix in (("Real", "Float64"), ("Integer", "Int32"),
-                              ("Enumeration", "Int32"), ("String", "String")):
-            self.get[vtype] = _values(_entry(dll, "fmi3Get" + suffix, _GET))
-            self.set[vtype] = _values(_entry(dll, "fmi3Set" + suffix, _GET))
-        self.get["Boolean"] = _booleans(_entry(dll, "fmi3GetBoolean", _GET), True)
-        self.set["Boolean"] = _booleans(_entry(dll, "fmi3SetBoolean", _GET), False)
+        self._raw = {}
+        for vtype, suffix in SUFFIX.items():
+            self._raw[("get", vtype)] = _entry(dll, "fmi3Get" + suffix, _GET)
+            self._raw[("set", vtype)] = _entry(dll, "fmi3Set" + suffix, _GET)
+            self.get[vtype] = _values(self._raw[("get", vtype)])
+            self.set[vtype] = _values(self._raw[("set", vtype)])
+        for way in ("get", "set"):
+            self._raw[(way, "Boolean")] = _entry(dll, "fmi3%sBoolean" % way.title(), _GET)
+            self._raw[(way, "Binary")] = _entry(dll, "fmi3%sBinary" % way.title(), _BINARY)
+        self.get["Boolean"] = _booleans(self._raw[("get", "Boolean")], True)
+        self.set["Boolean"] = _booleans(self._raw[("set", "Boolean")], False)
+        self.get["Binary"] = _binaries(self._raw[("get", "Binary")])
+        self.set["Binary"] = _binaries(self._raw[("set", "Binary")])
         self._do_step = _entry(dll, "fmi3DoStep", _DO_STEP3)
         self._flags = [ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool()]
         self._last = ctypes.c_double()
@@ -130,6 +160,21 @@ class _Instance3(_Instance):
             self.get_state = _entry(dll, "fmi3GetFMUState", _STATE)
             self.set_state = _entry(dll, "fmi3SetFMUState", _STATE)
             self.free_state = _entry(dll, "fmi3FreeFMUState", _STATE)
+
+    def accessor(self, way, vtype, count):
+        """The raw ``(c, vrs, n, values)`` getter (``way`` 'get') or setter of ``vtype`` for
+        ``count`` values in all (arrays: more values than value references)."""
+        raw = self._raw[(way, vtype)]
+        if vtype == "Boolean":
+            return _booleans(raw, way == "get", count)
+        if vtype == "Binary":
+            return _binaries(raw, count)
+        return _values(raw, count)
+
+    def end_time(self, t):
+        """The time up to which the FMU completed the step it ended the run in (its
+        lastSuccessfulTime), or None when it did not ask to end it."""
+        return self.terminated_at
 
     def do_step(self, c, t, h, no_set_prior):
         """fmi3DoStep with the FMI 2.0 signature; 2 when the FMU asks to terminate."""
@@ -161,6 +206,9 @@ class _Instance3(_Instance):
                 return fmu.enterInitializationMode(tolerance=tolerance, startTime=start,
                                                    stopTime=stop)
             method = {"setReal": "setFloat64", "setInteger": "setInt32"}.get(function, function)
+            if method == "setBinary":  # fmpy's setBinary(vr, values) takes bytes
+                vrs, values = args
+                return fmu.setBinary(vrs, [bytes(v) for v in values])
             return getattr(fmu, method)(*args)
         except FMICallException as exc:
             raise _Stop(self.error(exc.function, exc.status, t)) from None

@@ -324,7 +324,9 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
     """
     if not isinstance(system, System):
         system = read_system(system)
-    exp = system.experiment
+    from moto_cosim.system import effective_experiment
+
+    exp = effective_experiment(system)
     algorithm = algorithm or exp.algorithm or "sampled"
     if algorithm not in ALGORITHMS:
         raise ValueError("algorithm must be one of %s, got %r" % (", ".join(ALGORITHMS),
@@ -387,7 +389,7 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
 
     resolved = system.resolve(parameters)
     run = _Run(resolved, outputs, loop_tolerance, loop_max_iterations)
-    columns = 1 + len(run.recorded)
+    columns = run.n_columns
     if adaptive:
         check_memory(max_rows, columns, memory_budget,
                      "the adaptive run (max_rows = %s)" % format(max_rows, ","))
@@ -438,9 +440,13 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
             failure = stop_exc.error
             if failure.status == 2 and failure.function in ("fmi2DoStep", "fmi3DoStep"):
                 status = stop_exc.outcome or _discard_outcome(run)
+                if status == "terminated":  # the FMU ended the run: unless a plant fell
+                    status = _discard_outcome(run).replace("discarded", "terminated")
                 last = run.time_rec[run.nrows - 1] if run.nrows else t0
                 message = "%s: %s; the result ends at t = %.12g s" % (
                     "step discarded" if status == "discarded" else
+                    "the FMU ended the simulation itself (terminated)"
+                    if status == "terminated" else
                     "%s (a component's output %r is true)"
                     % (status, _OUTCOME_FLAGS[status]), failure, last)
             else:
@@ -488,9 +494,7 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
 
 
 def _empty(run):
-    dtype = [("time", np.float64)] + [("%s.%s" % (n, v.name), _TYPES[v.type][1])
-                                      for n, v in run.recorded]
-    return np.empty(0, dtype=dtype)
+    return run.empty()
 
 
 class _Interrupted(Exception):
@@ -633,7 +637,9 @@ def _loop_sampled(run, t0, h, n_steps, watch):
         for do_step, c, inst in steps:
             st = do_step(c, t, h, 1)
             if st > 1:
-                raise _Stop(inst.error("fmi2DoStep", st, t))
+                run.step_failed(inst, st, t, h)
+        if run.ending is not None:  # an FMU ended the run itself: its last row
+            run.finish(k + 1)
         if not k & 255:
             watch.check(t)
 
@@ -649,7 +655,9 @@ def _loop_jacobi(run, t0, h, n_steps, watch):
         for do_step, c, inst in steps:
             st = do_step(c, t, h, 1)
             if st > 1:
-                raise _Stop(inst.error("fmi2DoStep", st, t))
+                run.step_failed(inst, st, t, h)
+        if run.ending is not None:  # an FMU ended the run itself: its last row
+            run.finish(k + 1)
         t1 = t0 + (k + 1) * h
         for tr in transfers:  # gather every exchanged value first ...
             st = tr.get(tr.src_c, tr.svr_a, tr.n, tr.buf_a)
@@ -682,7 +690,9 @@ def _loop_gauss_seidel(run, t0, h, n_steps, watch):
             _move(into, t)
             st = do_step(c, t, h, 1)
             if st > 1:
-                raise _Stop(inst.error("fmi2DoStep", st, t))
+                run.step_failed(inst, st, t, h)
+        if run.ending is not None:  # an FMU ended the run itself: its last row
+            run.finish(k + 1)
         record(k + 1, t0 + (k + 1) * h)
         if watch.signalled:
             watch.check(t0 + (k + 1) * h)

@@ -7,7 +7,10 @@ Two levels of words, each defined once here:
 * :data:`MASTER_STATUSES` of :class:`moto_cosim.master.Result`:
   ``completed``, ``fell``, ``diverged`` (a plant flag said so when it
   discarded a step), ``discarded`` (a step discarded for another reason),
-  ``error`` (an FMU failed), ``interrupted`` (Ctrl-C or a timeout);
+  ``error`` (an FMU failed), ``interrupted`` (Ctrl-C or a timeout),
+  ``terminated`` (an FMU ended the run itself: FMI 3.0 terminateSimulation,
+  FMI 2.0 fmi2Discard with fmi2Terminated, after completing its step up to
+  its lastSuccessfulTime; the row at that time is kept);
 * :data:`REFERENCE_STATUSES` of the monolithic references
   (:mod:`moto_cosim.reference`): ``completed``, ``fell``, ``diverged``,
   ``failed`` (the solver or the control law failed).
@@ -89,7 +92,8 @@ SETTLING_FRACTION = 0.02
 SETTLING_FLOOR = 1e-3
 
 #: How the master ended a run (:attr:`moto_cosim.master.Result.status`).
-MASTER_STATUSES = ("completed", "fell", "diverged", "discarded", "error", "interrupted")
+MASTER_STATUSES = ("completed", "fell", "diverged", "discarded", "error", "interrupted",
+                   "terminated")
 #: How a monolithic reference ended a run.
 REFERENCE_STATUSES = ("completed", "fell", "diverged", "failed")
 #: The outcomes of a scenario run.

@@ -46,10 +46,14 @@ __all__ = [
     "ResolvedComponent",
     "ResolvedConnection",
     "model_description",
+    "effective_experiment",
+    "storage_type",
+    "shape_of",
+    "element_names",
 ]
 
 #: Causalities whose values a system may set before initialization.
-_SETTABLE = ("parameter", "input")
+_SETTABLE = ("parameter", "input", "structuralParameter")
 
 #: FMI 2.0 variable types and their SSP connector type names.
 _SSC_TYPE = {
@@ -58,7 +62,16 @@ _SSC_TYPE = {
     "Enumeration": "Integer",
     "Boolean": "Boolean",
     "String": "String",
+    # FMI 3.0 types: SSP 1.0 knows Real, Integer, Boolean, String, Enumeration, Binary
+    "Float32": "Real",
+    "Int8": "Integer", "UInt8": "Integer", "Int16": "Integer", "UInt16": "Integer",
+    "UInt32": "Integer", "Int64": "Integer", "UInt64": "Integer",
+    "Binary": "Binary",
 }
+
+#: FMI 3.0 variable types the master does not run (refused in one line, naming the variable).
+_UNSUPPORTED3 = {"Clock": "FMI 3.0 clocks (scheduled execution, clocked partitions) are not "
+                          "supported"}
 
 
 # ---------------------------------------------------------------------------
@@ -103,8 +116,62 @@ def model_description(path) -> object:
     return md
 
 
-#: FMI 3.0 types -> the FMI 2.0 names the master and the SSP files use.
+#: FMI 3.0 types -> the FMI 2.0 names the master and the SSP files use (the other FMI 3.0
+#: types -- Float32, Int8 .. UInt64, Binary, Enumeration, Clock -- keep their names).
 _FMI3_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "String": "String"}
+
+
+def is_fmi3(md) -> bool:
+    """True for an FMI 3.0 model description."""
+    return str(getattr(md, "fmiVersion", "")).startswith("3")
+
+
+def storage_type(var, md) -> str:
+    """The FMI type whose get/set functions move ``var`` (an FMI 2.0 Enumeration is an
+    Integer, an FMI 3.0 Enumeration an Int64)."""
+    if var.type == "Enumeration":
+        return "Int64" if is_fmi3(md) else "Integer"
+    return var.type
+
+
+def shape_of(rc, var) -> tuple:
+    """The array shape of ``var`` (``()`` for a scalar): FMI 3.0 ``<Dimension>`` sizes,
+    fixed (``start``) or from a structural parameter (its value in the run, else its
+    start value)."""
+    dims = getattr(var, "dimensions", None) or []
+    if not dims:
+        return ()
+    shape = []
+    values = {v.name: value for v, value in rc.parameters}
+    by_vr = {}
+    for v in rc.md.modelVariables:
+        if v.alias is None:
+            by_vr.setdefault(v.valueReference, v)
+    for d in dims:
+        if d.start is not None:
+            shape.append(int(d.start))
+            continue
+        sp = by_vr.get(d.valueReference)
+        if sp is None:
+            raise ValueError("its <Dimension> refers to value reference %s, which is no "
+                             "variable" % d.valueReference)
+        size = values.get(sp.name, sp.start)
+        try:
+            shape.append(int(size))
+        except (TypeError, ValueError):
+            raise ValueError("its <Dimension> size %r (structural parameter %r) is not an "
+                             "integer" % (size, sp.name)) from None
+    return tuple(shape)
+
+
+def element_names(name, shape) -> list:
+    """``name`` for a scalar, else ``name[1]``, ``name[1,2]``, ... (1-based, row-major)."""
+    if not shape:
+        return [name]
+    import itertools
+
+    return ["%s[%s]" % (name, ",".join(str(i + 1) for i in idx))
+            for idx in itertools.product(*(range(n) for n in shape))]
 
 
 # ---------------------------------------------------------------------------
@@ -152,6 +219,33 @@ class Experiment:
             raise SystemDefinitionError(
                 "experiment algorithm must be a string, got %r" % (self.algorithm,)
             )
+
+
+def effective_experiment(system) -> "Experiment":
+    """The system's experiment; for a system of one FMU, what it leaves open (stop time,
+    step) taken from that FMU's own ``DefaultExperiment`` (its start time too when the
+    system gives neither stop nor step)."""
+    exp = system.experiment
+    if len(system.components) != 1 or (exp.stop_time is not None and exp.step is not None):
+        return exp
+    (comp,) = system.components.values()
+    try:
+        de = model_description(comp.source).defaultExperiment
+    except Exception:  # unreadable: System.resolve reports it
+        return exp
+    if de is None:
+        return exp
+    start, stop, step = exp.start_time, exp.stop_time, exp.step
+    if stop is None and step is None and de.startTime is not None:
+        start = float(de.startTime)
+    if stop is None and de.stopTime is not None:
+        stop = float(de.stopTime)
+    if step is None and de.stepSize is not None:
+        step = float(de.stepSize)
+    try:
+        return Experiment(start, stop, step, exp.algorithm)
+    except SystemDefinitionError:
+        return exp
 
 
 def _finite_time(name, value):
@@ -399,6 +493,18 @@ class ResolvedComponent:
     md: object
     variables: dict
     parameters: list
+    shapes: dict = field(default_factory=dict)
+
+    def shape(self, var) -> tuple:
+        """The array shape of ``var`` in this run (``()`` for a scalar)."""
+        return self.shapes.get(var.name, ())
+
+    def size(self, var) -> int:
+        """The number of elements of ``var`` (1 for a scalar)."""
+        n = 1
+        for d in self.shapes.get(var.name, ()):
+            n *= d
+        return n
 
     @property
     def inputs(self) -> list:
@@ -445,8 +551,47 @@ class ResolvedSystem:
     connections: list
 
 
-def _type_of(variable):
-    return "Integer" if variable.type == "Enumeration" else variable.type
+def _type_of(variable, md=None):
+    if variable.type == "Enumeration":
+        return "Enumeration3" if md is not None and is_fmi3(md) else "Integer"
+    return variable.type
+
+
+def _type_name(variable, md):
+    """The type as the FMU names it (FMI 3.0: Float64, Int32; FMI 2.0: Real, Integer)."""
+    if is_fmi3(md):
+        return {"Real": "Float64", "Integer": "Int32"}.get(variable.type, variable.type)
+    return variable.type
+
+
+def _shape_name(shape):
+    return "a scalar" if not shape else "an array of shape [%s]" % ", ".join(map(str, shape))
+
+
+def _shapes(rc, problems):
+    """The shapes of ``rc``'s array variables (structural sizes from the run's values);
+    convert the array parameters whose size was structural."""
+    for v in rc.md.modelVariables:
+        if not getattr(v, "dimensions", None):
+            continue
+        try:
+            rc.shapes[v.name] = shape_of(rc, v)
+        except ValueError as exc:
+            problems.append(Problem(rc.name, v.name, "component %r: array %r: %s"
+                                    % (rc.name, v.name, exc)))
+    from moto_cosim.values import convert
+
+    for i, (var, value) in enumerate(rc.parameters):
+        if var.dimensions and any(d.start is None for d in var.dimensions) \
+                and var.name in rc.shapes:
+            try:
+                rc.parameters[i] = (var, convert(storage_type(var, rc.md), value,
+                                                 rc.shapes[var.name],
+                                                 lambda x, var=var: _convert(var, x)))
+            except (TypeError, ValueError) as exc:
+                problems.append(Problem(rc.name, var.name, "component %r: parameter %r (%s): "
+                                        "bad value %r: %s" % (rc.name, var.name, var.type,
+                                                              value, exc)))
 
 
 def _convert(variable, value):
@@ -576,6 +721,17 @@ def _resolve(system, overrides):
                                     "interface" % (name, comp.source)))
             continue
         variables = {v.name: v for v in md.modelVariables}
+        unsupported = [(v, _UNSUPPORTED3[v.type]) for v in md.modelVariables
+                       if v.type in _UNSUPPORTED3] + [
+            (v, "a clocked variable (its clocks: %s); %s" % (
+                " ".join(map(str, v.clocks)), _UNSUPPORTED3["Clock"]))
+            for v in md.modelVariables if getattr(v, "clocks", None)]
+        if unsupported:
+            v, why = unsupported[0]
+            problems.append(Problem(name, v.name, "component %r: variable %r of %s is %s%s"
+                                    % (name, v.name, comp.source.name,
+                                       "a Clock: " if v.type == "Clock" else "", why)))
+            continue
         components[name] = ResolvedComponent(name, Path(comp.source), md, variables, [])
 
         # connectors declared in an SSP file must exist in the FMU, same kind and type
@@ -645,7 +801,17 @@ def _resolve(system, overrides):
                                         % (cname, vname, var.variability or "", var.causality)))
                 continue
             try:
-                converted = _convert(var, value)
+                if var.dimensions or is_fmi3(rc.md):
+                    from moto_cosim.values import convert
+
+                    shape = var.shape if var.dimensions else ()
+                    if var.dimensions and any(d.start is None for d in var.dimensions):
+                        shape = None  # a structural size: checked once they are all known
+                    converted = (value if shape is None else
+                                 convert(storage_type(var, rc.md), value, shape,
+                                         lambda x, var=var: _convert(var, x)))
+                else:
+                    converted = _convert(var, value)
             except (TypeError, ValueError) as exc:
                 problems.append(Problem(cname, vname, "component %r: parameter %r (%s): bad "
                                         "value %r: %s" % (cname, vname, var.type, value, exc)))
@@ -653,6 +819,7 @@ def _resolve(system, overrides):
             rc.parameters.append((var, converted))
         order = {v.name: i for i, v in enumerate(rc.md.modelVariables)}
         rc.parameters.sort(key=lambda p: order[p[0].name])
+        _shapes(rc, problems)
 
     # connections
     resolved = []
@@ -695,10 +862,23 @@ def _resolve(system, overrides):
         if None in ends:
             continue
         (src, svar), (dst, dvar) = ends
-        if _type_of(svar) != _type_of(dvar):
+        if _type_of(svar, src.md) != _type_of(dvar, dst.md):
             problems.append(Problem(dst.name, dvar.name, "connection %s: type mismatch, %s is "
+                                    "%s but %s is %s%s"
+                                    % (conn, conn.start, _type_name(svar, src.md), conn.end,
+                                       _type_name(dvar, dst.md),
+                                       " (SSP connects variables of the same type only)"
+                                       if svar.type not in ("Real", "Integer", "Boolean",
+                                                            "String", "Enumeration")
+                                       or dvar.type not in ("Real", "Integer", "Boolean",
+                                                            "String", "Enumeration")
+                                       else "")))
+            continue
+        if src.shape(svar) != dst.shape(dvar):
+            problems.append(Problem(dst.name, dvar.name, "connection %s: shape mismatch, %s is "
                                     "%s but %s is %s"
-                                    % (conn, conn.start, svar.type, conn.end, dvar.type)))
+                                    % (conn, conn.start, _shape_name(src.shape(svar)),
+                                       conn.end, _shape_name(dst.shape(dvar)))))
             continue
         fed.setdefault(conn.end, []).append(conn)
         resolved.append(ResolvedConnection(conn, src, svar, dst, dvar))
