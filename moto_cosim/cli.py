@@ -136,6 +136,9 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--plot", nargs="+", metavar="VAR", help="draw these component.variable "
                    "outputs in figure.png")
+    p.add_argument("--loop-tolerance", type=_positive_float, default=None, metavar="TOL",
+                   help="solve algebraic loops by fixed-point iteration to this relative "
+                   "tolerance (default: refuse them)")
 
     p = sub.add_parser("report", help="write results/REPORT.md from the committed results")
     p.add_argument("--results", default="results",

@@ -35,9 +35,10 @@ class Graph:
         no connected feedthrough, else 1 + the highest level of the sources
         of that output's inputs.
     step_order : list of str
-        The Gauss-Seidel order: components with an output that depends on no
-        connected input first (insertion order), then by the topological
-        rank of their first output.
+        The Gauss-Seidel order, by the connections only: components with a
+        connected output that depends on no connected input first (insertion
+        order), then by the topological rank of their first connected output,
+        then those with no connected output.
     """
 
     feedthrough: Dict[Tuple[str, str], list]
@@ -117,10 +118,13 @@ def analyse(resolved) -> Graph:
     ]
     # gauss-seidel step order: components with an output that depends on no connected
     # input first (insertion order), then by the topological rank of their first output
+    # -- by the connections that exist, and only those: an output no connection starts
+    # at (an unconnected Integer or Boolean port of a pass-through) says nothing
     key = {}
     big = len(order) + 1
+    connected_outputs = {(r.start.name, r.start_variable.name) for r in rs.connections}
     for name, rc in rs.components.items():
-        outs = rc.outputs
+        outs = [v for v in rc.outputs if (name, v.name) in connected_outputs]
         if not outs:
             key[name] = (2, 0, index[name])
         elif any(not any((name, d) in connected_inputs for d in feedthrough[(name, v.name)])

@@ -36,10 +36,12 @@ Coupling schemes (``algorithm``)
     before an FMU steps, each of its inputs is set from its source's current
     output: the value at t_k+1 for sources that already stepped in this
     macro step, at t_k for the others. Row k+1 is recorded when all have
-    stepped. Step order: first the components with an output that depends
-    on no connected input (plants, observers, signal sources), in the order
-    they were added; then the others by the rank of their first output in
-    the feedthrough graph's topological order. So a plant steps before a
+    stepped. Step order, by the connections that exist only: first the
+    components with a connected output that depends on no connected input
+    (plants, observers, signal sources), in the order they were added; then
+    the others by the rank of their first connected output in the
+    feedthrough graph's topological order (unconnected ports count for
+    nothing: a pass-through steps after its source). So a plant steps before a
     static controller that reads it, and the controller steps seeing
     x_k+1 (for a plant with a static controller this equals 'sampled').
 ``'jacobi'``

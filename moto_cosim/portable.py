@@ -144,6 +144,9 @@ class SimulationPlan:
         variables' types).
     plot : tuple of str
         'component.variable' names to draw.
+    loop_tolerance : float or None
+        Solve algebraic loops by fixed-point iteration to this tolerance
+        (``--loop-tolerance``); None refuses them.
     """
 
     path: Path
@@ -155,6 +158,7 @@ class SimulationPlan:
     algorithm: str
     overrides: dict
     plot: tuple = ()
+    loop_tolerance: Optional[float] = None  # fixed-point tolerance of algebraic loops
 
 
 @dataclass
@@ -196,7 +200,8 @@ def _parse_set(items, system) -> Dict[str, object]:
         md = model_description(system.components[comp].source)
         variables = {v.name: v for v in md.modelVariables}
         var = variables.get(param)
-        settable = sorted(v.name for v in md.modelVariables if v.causality == "parameter"
+        settable = sorted(v.name for v in md.modelVariables
+                          if v.causality in ("parameter", "structuralParameter")
                           and v.variability in ("fixed", "tunable"))
         if var is None or var.name not in settable:
             what = ("no parameter %r" % param if var is None else
@@ -205,6 +210,19 @@ def _parse_set(items, system) -> Dict[str, object]:
             raise UsageError("--set %r: component %r has %s (parameters: %s)"
                              % (text, comp, what, ", ".join(settable) or "none"))
         kind = _FMI3_TYPES.get(var.type, var.type)
+        if var.dimensions or kind not in ("Real", "Integer", "Boolean", "String"):
+            # FMI 3.0 types and arrays ([[1, 2], [3, 4]]): converted and checked (range,
+            # shape) by System.resolve, as a value of the system file is
+            from moto_cosim.values import parse_text
+
+            if kind in ("Clock",):
+                raise UsageError("--set %r: parameter %r is of type %s, which --set cannot "
+                                 "set" % (text, param, var.type))
+            try:
+                out["%s.%s" % (comp, param)] = parse_text(value)
+            except ValueError as exc:
+                raise UsageError("--set %r: %s" % (text, exc)) from None
+            continue
         if kind not in ("Real", "Integer", "Boolean", "String"):
             raise UsageError("--set %r: parameter %r is of type %s, which --set cannot set"
                              % (text, param, var.type))
@@ -285,7 +303,9 @@ def plan_simulation(path, stop: Optional[float] = None, step: Optional[float] = 
     system = system.copy()
     for key, value in values.items():
         system.set_parameter(key, value)
-    exp = system.experiment
+    from moto_cosim.system import effective_experiment
+
+    exp = effective_experiment(system)  # a lone FMU's own DefaultExperiment fills gaps
     start = float(exp.start_time)
     if stop is None:
         stop = exp.stop_time
@@ -375,13 +395,15 @@ def run_simulation(plan: SimulationPlan, progress=False) -> SimulationRun:
                                  start_time=plan.start,
                                  algorithm="sampled" if adaptive else plan.algorithm,
                                  adaptive=adaptive, on_error="return", progress=progress,
+                                 loop_tolerance=plan.loop_tolerance,
                                  **(dict(min_step=plan.step / ADAPTIVE_MIN_STEP_DIVISOR,
                                          initial_step=plan.step,
                                          max_rows=_max_rows(plan.n, plan.algorithm))
                                     if adaptive else {}))
     except (SystemDefinitionError, ValueError) as exc:  # refused before any FMU ran
-        raise UsageError(exc.one_line() if isinstance(exc, SystemDefinitionError)
-                         else str(exc)) from None
+        text = exc.one_line() if isinstance(exc, SystemDefinitionError) else str(exc)
+        raise UsageError(text.replace("pass loop_tolerance", "give --loop-tolerance TOL")) \
+            from None
     if len(result.data) == 0:
         # nothing was computed: an FMU refused its parameters at initialization (a
         # user error, in the FMU's words) or could not start
@@ -532,6 +554,9 @@ def cli_simulate(args) -> int:
 
     plan = plan_simulation(args.path, stop=args.stop, step=args.step,
                            algorithm=args.algorithm, overrides=args.set, plot=args.plot or ())
+    import dataclasses
+
+    plan = dataclasses.replace(plan, loop_tolerance=getattr(args, "loop_tolerance", None))
     out = Path(args.out) if args.out else Path("results") / "simulations" / _folder_name(
         plan.system.name)
     _check_out(out, "--out" if args.out else "result folder")  # before the first step
@@ -544,7 +569,7 @@ def cli_simulate(args) -> int:
                          % (out, _os_error(exc))) from None
     s = run.summary
     report = sys.stderr if args.json else sys.stdout
-    if s["status"] not in ("completed", "interrupted"):
+    if s["status"] not in ("completed", "interrupted", "terminated"):  # terminated: its own end
         print("moto-cosim simulate: warning: the run ended %s: %s" % (s["status"], s["message"]),
               file=sys.stderr)
     print("%s: %s at t = %s (%d rows, %s, h = %g s), wall time %.2f s"

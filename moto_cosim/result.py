@@ -35,7 +35,9 @@ class Column:
     description : str
     causality : str
     type : str
-        FMI type: 'Real', 'Integer', 'Enumeration' or 'Boolean'.
+        FMI type: 'Real' (FMI 3.0 Float64), 'Integer' (Int32), 'Enumeration',
+        'Boolean', 'String', or another FMI 3.0 type by its name ('Float32',
+        'Int8' .. 'UInt64', 'Binary').
     """
 
     name: str
@@ -137,8 +139,11 @@ def write_csv(result, path, columns=None, sidecar=True) -> Path:
     """Write a result in the style of the FMI cross-check CSV files.
 
     A header of quoted names (``"time","plant.beta",...``), then one line
-    per row: Real values with 17 significant digits (round trip), Integers
-    as integers, Booleans as 0/1. ``fmpy.util.read_csv`` reads it.
+    per row: Real values with 17 significant digits (round trip; Float32 with
+    9), Integers of every width as integers, Booleans as 0/1, Strings as
+    quoted CSV text, Binary values as quoted hexadecimal digits (two per
+    byte, ``"0a0bff"``). ``fmpy.util.read_csv`` reads it when it has no text
+    column.
     The file (and the sidecar) is written atomically: a temporary file in
     the same folder, renamed over ``path`` when complete
     (:func:`moto_cosim.files.atomic_file`).
@@ -168,11 +173,17 @@ def write_csv(result, path, columns=None, sidecar=True) -> Path:
     fmts = []
     for n in names:
         kind = data.dtype[n].kind
-        fmts.append("%.17g" if kind == "f" else "%d")
+        # Float32 columns: 9 significant digits (its round trip); String and Binary
+        # columns (text: a Binary as hexadecimal digits) quoted as CSV text
+        fmts.append(("%.9g" if data.dtype[n].itemsize == 4 else "%.17g") if kind == "f"
+                    else "%s" if kind == "O" else "%d")
     table = np.empty((len(data), len(names)), dtype=object)
     for j, n in enumerate(names):
         col = data[n]
-        table[:, j] = col.astype(np.int64) if col.dtype.kind == "b" else col
+        if col.dtype.kind == "O":
+            table[:, j] = ['"%s"' % str(v).replace('"', '""') for v in col]
+        else:
+            table[:, j] = col.astype(np.int64) if col.dtype.kind == "b" else col
     with atomic_file(path, "w", newline="\n") as f:
         f.write(",".join('"%s"' % n for n in names) + "\n")
         if len(data):
@@ -193,6 +204,8 @@ def write_csv(result, path, columns=None, sidecar=True) -> Path:
                     "variable": result.columns[n].variable,
                     "causality": result.columns[n].causality,
                     "type": result.columns[n].type,
+                    **({"encoding": "hexadecimal digits, two per byte"}
+                       if result.columns[n].type == "Binary" else {}),
                 }
                 for n in names
             },

@@ -680,8 +680,8 @@ def _unit_text(definition):
 def _unit_problem(system, md, var, unit):
     """Why ``unit`` (declared in the SSP file) is not the FMU variable's, or ''."""
     fmu = variable_unit(var)
-    if var.type != "Real":
-        return "but the FMU variable is %s (only a Real has a unit)" % var.type
+    if var.type not in ("Real", "Float32"):
+        return "but the FMU variable is %s (only a Real or Float32 has a unit)" % var.type
     if fmu is None:
         return "but the FMU variable has no unit"
     if fmu != unit:

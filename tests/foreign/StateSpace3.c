@@ -15,7 +15,7 @@ static const Var VARS[] = {
     V(5, T_F64, u, 0), V(6, T_F64, x, 0), V(7, T_F64, P, -1), V(8, T_F64, w, 3),
 };
 #include "frame3.h"
-static size_t model_n(const Model *m) { return (size_t)m->n; }
+static size_t model_n(const Model *m) { return m->n <= NMAX ? (size_t)m->n : NMAX; }
 static void model_defaults(Model *m) {
     m->n = 2;
     m->A[0] = -1.0; m->A[1] = 2.0; m->A[2] = -2.0; m->A[3] = -1.0;

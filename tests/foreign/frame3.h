@@ -222,8 +222,18 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance i, const fmi3Byte b[], size_t n,
     }
 DERIV(fmi3GetDirectionalDerivative)
 DERIV(fmi3GetAdjointDerivative)
-fmi3Status fmi3EnterConfigurationMode(fmi3Instance i) { (void)i; return fmi3Error; }
-fmi3Status fmi3ExitConfigurationMode(fmi3Instance i) { (void)i; return fmi3Error; }
+fmi3Status fmi3EnterConfigurationMode(fmi3Instance i) {
+    Inst *x = (Inst *)i;
+    if (x->state != 0) return fmi3Error;
+    x->state = 4; /* structural parameters may be set */
+    return fmi3OK;
+}
+fmi3Status fmi3ExitConfigurationMode(fmi3Instance i) {
+    Inst *x = (Inst *)i;
+    if (x->state != 4) return fmi3Error;
+    x->state = 0;
+    return fmi3OK;
+}
 fmi3Status fmi3GetIntervalDecimal(fmi3Instance i, const fmi3ValueReference v[], size_t n,
                                   fmi3Float64 a[], fmi3IntervalQualifier q[]) {
     (void)i; (void)v; (void)n; (void)a; (void)q; return fmi3Error;
