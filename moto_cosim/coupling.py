@@ -152,11 +152,12 @@ class _Run:
         groups = {}
         for rconn, lv in zip(rs.connections, self.transfer_level):
             vtype = storage_type(rconn.start_variable, rconn.start.md)
-            key = (lv, rconn.start.name, rconn.end.name, vtype)
+            key = (lv, rconn.start.name, rconn.end.name, vtype, rconn.conversion)
             groups.setdefault(key, []).append(rconn)
         self.transfers = []
-        for key in sorted(groups, key=lambda k: (k[0], self.index[k[1]], self.index[k[2]])):
-            lv, sname, dname, vtype = key
+        for key in sorted(groups, key=lambda k: (k[0], self.index[k[1]], self.index[k[2]],
+                                                 k[4] is not None)):
+            lv, sname, dname, vtype, conversion = key
             conns = groups[key]
             n = len(conns)
             count = sum(c.start.size(c.start_variable) for c in conns)  # array elements
@@ -164,8 +165,11 @@ class _Run:
             svr = _vr_array([c.start_variable.valueReference for c in conns])
             dvr = _vr_array([c.end_variable.valueReference for c in conns])
             buf = _buffer(_TYPES[vtype][0], 2 * count if vtype == "Binary" else count)
-            self.transfers.append(_Transfer(lv, src, dst, vtype, n, svr, dvr, buf,
-                                            [c.connection for c in conns], count))
+            tr = _Transfer(lv, src, dst, vtype, n, svr, dvr, buf,
+                           [c.connection for c in conns], count)
+            if conversion is not None:  # units with a factor: converted on the way
+                tr.set = _converting(tr.set, _TYPES[vtype][0], count, *conversion)
+            self.transfers.append(tr)
         # record plan: per component and type, contiguous columns of one array per type
         plan = {}
         for name, var in self.recorded:
@@ -389,6 +393,16 @@ class _Run:
         error = inst.error("fmi2DoStep", 2, t)
         error.terminated_at = last
         raise _Stop(error, "terminated")
+
+
+def _converting(setter, ctype, count, scale, shift):
+    """``setter`` of values converted first: ``y = scale * y + shift`` in the buffer."""
+    def call(c, vrs, n, values):
+        buf = (ctype * count).from_address(values)
+        for i in range(count):
+            buf[i] = scale * buf[i] + shift
+        return setter(c, vrs, n, values)
+    return call
 
 
 def _setter(inst, var):

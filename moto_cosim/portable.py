@@ -436,9 +436,21 @@ def _summary(run) -> dict:
         "parameters": {k: v for k, v in plan.system.parameters.items()
                        if isinstance(v, (int, float, str, bool))},
         "columns": {name: col.unit for name, col in result.columns.items()},
+        "connection_units": _connection_units(plan),
         "units": {"start_time": "s", "stop_time": "s", "stop_time_reached": "s", "step": "s",
                   "wall_time": "s"},
     }
+
+
+def _connection_units(plan) -> dict:
+    """The connections whose units were converted (factor, offset) or not checked (an end
+    without a unit, or an undefined one): :func:`moto_cosim.units.report`."""
+    from moto_cosim.units import report
+
+    try:
+        return report(plan.system.resolve(plan.overrides))
+    except SystemDefinitionError:  # pragma: no cover - the run resolved it already
+        return {"converted": [], "unchecked": []}
 
 
 def write_simulation(run: SimulationRun, out_dir) -> Dict[str, Path]:

@@ -540,6 +540,14 @@ class ResolvedConnection:
     start_variable: object
     end: ResolvedComponent
     end_variable: object
+    units: object = None  # moto_cosim.units.UnitCheck of the two ends
+
+    @property
+    def conversion(self):
+        """``(scale, shift)`` of a unit conversion on the way (``y_to = scale * y_from +
+        shift``), or None."""
+        u = self.units
+        return (u.scale, u.shift) if u is not None and u.verdict == "converted" else None
 
 
 @dataclass
@@ -880,8 +888,16 @@ def _resolve(system, overrides):
                                     % (conn, conn.start, _shape_name(src.shape(svar)),
                                        conn.end, _shape_name(dst.shape(dvar)))))
             continue
+        rconn = ResolvedConnection(conn, src, svar, dst, dvar)
+        from moto_cosim.units import check as _check_units
+
+        rconn.units = _check_units(system, rconn)
+        if rconn.units.verdict == "incompatible":
+            problems.append(Problem(dst.name, dvar.name, "connection %s: incompatible units: %s"
+                                    % (conn, rconn.units.reason)))
+            continue
         fed.setdefault(conn.end, []).append(conn)
-        resolved.append(ResolvedConnection(conn, src, svar, dst, dvar))
+        resolved.append(rconn)
     for end, conns in fed.items():
         if len(conns) > 1:
             cname, vname = _split(end, "input")
