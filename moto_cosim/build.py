@@ -27,14 +27,10 @@ build is needed, never by the FMUs.
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import os
 import shutil
-import subprocess
 import sys
-import tempfile
-from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Dict, Iterable, Optional, Union
 
@@ -130,6 +126,8 @@ def fmu_defaults(names: Union[str, Iterable[str], None] = None,
 
 
 def _version(dist):
+    from importlib import metadata  # deferred, as hashlib, subprocess, tempfile: a fast CLI
+
     try:
         return metadata.version(dist)
     except metadata.PackageNotFoundError:
@@ -144,6 +142,8 @@ def _check_runtime(runtime):
 
 def _source_key(name, runtime="native"):
     """SHA-256 of everything FMU ``name`` is built from."""
+    import hashlib
+
     digest = hashlib.sha256()
     digest.update(("runtime=%s;" % runtime).encode())
     if runtime == "native":
@@ -182,6 +182,8 @@ def _is_fresh(name, out, runtime="native"):
 
 
 def _file_digest(path):
+    import hashlib
+
     try:
         return hashlib.sha256(Path(path).read_bytes()).hexdigest()
     except OSError:
@@ -262,6 +264,9 @@ def build_fmus(out: Optional[_PathArg] = None, names: Union[str, Iterable[str], 
     BuildError
         When ``pythonfmu build`` fails; the FMUs built before stay in place.
     """
+    import subprocess
+    import tempfile
+
     names = _check_names(names)
     runtime = _check_runtime(runtime)
     out = Path(DEFAULT_OUT if out is None else out).resolve()
@@ -331,6 +336,8 @@ def fmu_path(name: str, out: Optional[_PathArg] = None) -> Path:
 
 
 def _fmi3_key(fmu2):
+    import hashlib
+
     from moto_cosim import fmi3, native
 
     digest = hashlib.sha256(Path(fmu2).read_bytes())
@@ -355,6 +362,8 @@ def build_fmus3(out: Optional[_PathArg] = None, names: Union[str, Iterable[str],
     dict
         FMU name -> Path of ``<out>/<name>.fmu``.
     """
+    import tempfile
+
     from moto_cosim import fmi3, native
 
     names = _check_names(names)

@@ -183,11 +183,12 @@ class SimulationRun:
 
 def _parse_set(items, system) -> Dict[str, object]:
     """``COMPONENT.PARAM=VALUE`` strings -> {'component.param': value} checked on the FMUs."""
-    from moto_cosim.overrides import parse_value
     from moto_cosim.system import model_description, _FMI3_TYPES
 
     out = {}
     for item in items:
+        from moto_cosim.overrides import parse_value  # deferred: a run without --set is faster
+
         text = str(item)
         target, sep, value = text.partition("=")
         comp, dot, param = target.strip().partition(".")
