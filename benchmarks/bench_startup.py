@@ -13,7 +13,10 @@ is written as an ``.ssp`` and run ``--repeat`` times, alternating:
 
 It prints the median wall time and the median process time (user + system
 CPU of the child) of both, and their ratio (moto-cosim / fmpy; the goal is
-<= 1.0), and the time of ``moto-cosim --help``. Run::
+<= 1.0), and the time of ``moto-cosim --help``. The children run with Python's
+default bytecode cache (``--as-is`` keeps a PYTHONDONTWRITEBYTECODE of the
+environment, under which an editable install recompiles the package at every
+start). Run::
 
     python benchmarks/bench_startup.py [--repeat N] [--json]
 """
@@ -34,11 +37,18 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests" / "foreign"))
 
 
+#: The children run with Python's default bytecode cache: PYTHONDONTWRITEBYTECODE (set in
+#: some CI images) makes an editable install compile every module of the package at every
+#: start (0.2-0.3 s here), which no installed package pays. ``--as-is`` keeps the variable.
+_ENV = dict(os.environ)
+
+
 def _timed(command):
     """(wall s, CPU s of the child) of one run of ``command``."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
-    subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                   env=_ENV)
     wall = time.perf_counter() - t
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -86,10 +96,14 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5, help="runs of each (default 5)")
     parser.add_argument("--json", action="store_true", help="print the numbers as JSON")
+    parser.add_argument("--as-is", action="store_true", help="keep PYTHONDONTWRITEBYTECODE "
+                        "in the children's environment (no bytecode cache)")
     args = parser.parse_args(argv)
+    if not args.as_is:
+        _ENV.pop("PYTHONDONTWRITEBYTECODE", None)
     import foreign_fmus
 
-    results = {"cases": []}
+    results = {"cases": [], "bytecode_cache": "PYTHONDONTWRITEBYTECODE" not in _ENV}
     with tempfile.TemporaryDirectory(prefix="moto_cosim_bench_startup_") as tmp:
         fmus = [("ball", foreign_fmus.build("Ball3", tmp))]
         disturbance = ROOT / "build" / "fmu" / "Disturbance.fmu"
@@ -117,6 +131,8 @@ def main(argv=None):
               % (case["ratio_wall"], case["ratio_cpu"]))
     print("moto-cosim --help: wall %.3f s, process %.3f s (goal < 0.2 s)"
           % (results["help"]["wall_s"], results["help"]["cpu_s"]))
+    print("bytecode cache: %s" % ("on (Python's default)" if results["bytecode_cache"] else
+                                  "off (PYTHONDONTWRITEBYTECODE kept, --as-is)"))
     if "load" in results:
         print("load average: %.2f %.2f %.2f (2 cores shared)" % tuple(results["load"]))
     return 0

@@ -195,8 +195,12 @@ class _Run:
             target = self.rec_cols.setdefault(vtype, [])
             offset = len(target)
             target.extend(keys)
-            self.record_plan.append((inst[name], vtype, vrs, len(variables), offset, getter,
-                                     fname))
+            raw = None  # FMI 3.0: its own 5-argument getter, called directly (no wrapper)
+            if getattr(inst[name], "fmi", 2) == 3 and vtype not in ("Boolean", "Binary"):
+                raw = inst[name]._raw[("get", vtype)]
+            self.record_plan.append((inst[name], vtype, vrs, len(variables), offset,
+                                     getter if raw is None else raw, fname,
+                                     None if raw is None else len(keys)))
         self.text = {key: [] for *_, keys, _, _ in self.text_plan for key in keys}
 
     def allocate(self, rows):
@@ -220,13 +224,13 @@ class _Run:
 
     def _addresses(self):
         self.record_ops = []
-        for inst, vtype, vrs, n, offset, getter, fname in self.record_plan:
+        for inst, vtype, vrs, n, offset, getter, fname, m in self.record_plan:
             rec = self.recs[vtype]
             size = rec.dtype.itemsize
             base = rec.ctypes.data + size * offset
             stride = size * rec.shape[1]
             self.record_ops.append((getter, inst.c, ctypes.addressof(vrs), n, base,
-                                    stride, inst, fname))
+                                    stride, inst, fname, m))
 
     # -- primitives --------------------------------------------------------
 
@@ -235,8 +239,9 @@ class _Run:
         if k >= self.capacity:
             self.grow()
         self.time_rec[k] = t
-        for get, c, vrs, n, base, stride, inst, fname in self.record_ops:
-            st = get(c, vrs, n, base + k * stride)
+        for get, c, vrs, n, base, stride, inst, fname, m in self.record_ops:
+            st = get(c, vrs, n, base + k * stride) if m is None else \
+                get(c, vrs, n, base + k * stride, m)
             if st > 1:
                 raise _Stop(inst.error(fname, st, t))
         if self.text_plan:
