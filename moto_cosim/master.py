@@ -79,7 +79,11 @@ An FMU that returns fmi2Discard from doStep (e.g. the motorcycle fell) stops
 the run cleanly: the result holds every row up to the last accepted
 communication point, its status is ``'fell'`` when a component has a
 Boolean output ``fallen`` that is true, ``'diverged'`` when one has a
-Boolean output ``diverged`` that is true, ``'discarded'`` otherwise, and its
+Boolean output ``diverged`` that is true, ``'discarded'`` otherwise (``'terminated'``
+when the FMU ended the run itself after completing its step up to a
+lastSuccessfulTime past the step's start -- FMI 3.0 terminateSimulation, FMI 2.0
+fmi2Discard with fmi2Terminated: the other FMUs complete the macro step and
+the last row, at that time, is kept), and its
 ``failure`` is a :class:`MasterError` naming component, function, status,
 time and the FMU's last log lines. An fmi2Error or fmi2Fatal raises that
 :class:`MasterError` with the partial result (status ``'error'``) attached
