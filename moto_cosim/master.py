@@ -714,11 +714,13 @@ def _error_variables(run, resolved, error_outputs):
     chosen = []
     if error_outputs is None:
         for name, rc in resolved.components.items():
-            for v in rc.outputs:
-                if v.type == "Real" and not run.feedthrough[(name, v.name)]:
+            for v in rc.outputs:  # (scalars: an FMI 3.0 array is not measured)
+                if v.type == "Real" and not run.feedthrough[(name, v.name)] \
+                        and not rc.shape(v):
                     chosen.append((name, v))
         if not chosen:
-            chosen = [(n, v) for n, v in run.recorded if v.type == "Real"]
+            chosen = [(n, v) for n, v in run.recorded if v.type == "Real"
+                      and not resolved.components[n].shape(v)]
     else:
         problems = []
         for item in error_outputs:

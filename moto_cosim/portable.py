@@ -374,9 +374,12 @@ def _in_archive(text, path) -> str:
 
 def _recordable(system) -> List[str]:
     """The 'component.variable' names the master records by default (every output)."""
-    resolved = system.resolve()
-    return ["%s.%s" % (name, v.name) for name, rc in resolved.components.items()
-            for v in rc.outputs]
+    from moto_cosim.system import element_names
+
+    resolved = system.resolve()  # an FMI 3.0 alias once, an array element-wise
+    return ["%s.%s" % (name, e) for name, rc in resolved.components.items()
+            for v in rc.outputs if getattr(v, "alias", None) is None
+            for e in element_names(v.name, rc.shape(v))]
 
 
 def run_simulation(plan: SimulationPlan, progress=False) -> SimulationRun:

@@ -568,7 +568,11 @@ def _type_of(variable, md=None):
 def _type_name(variable, md):
     """The type as the FMU names it (FMI 3.0: Float64, Int32; FMI 2.0: Real, Integer)."""
     if is_fmi3(md):
-        return {"Real": "Float64", "Integer": "Int32"}.get(variable.type, variable.type)
+        return {"Real": "Float64", "Integer": "Int32",
+                "Enumeration": "Enumeration (FMI 3.0: an Int64)"}.get(variable.type,
+                                                                     variable.type)
+    if variable.type == "Enumeration":
+        return "Enumeration (FMI 2.0: an Integer)"
     return variable.type
 
 
