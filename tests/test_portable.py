@@ -479,6 +479,7 @@ def test_simulate_refuses_unreadable_files(fmus, user_loop, tmp_path, capsys):
     no_stop = tmp_path / "no-stop.ssd"
     system = ssp.System("s")
     system.add_component("plant", fmus["MotorcyclePlant"])
+    system.add_component("plant2", fmus["MotorcyclePlant"])  # (a lone FMU: its own experiment)
     ssp.write_system(system, no_stop)
     cases = [
         (tmp_path / "nothing.ssp", "does not exist"),
