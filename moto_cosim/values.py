@@ -38,6 +38,7 @@ INT_RANGE = {
 FLOAT_TYPES = {"Real": 1.7976931348623157e308, "Float32": 3.4028234663852886e38}
 
 _INTEGER = re.compile(r"^[+-]?[0-9]+$")
+_DECIMAL = re.compile(r"^[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?$")
 _HEX = re.compile(r"^([0-9a-fA-F]{2})*$")
 
 
@@ -124,6 +125,8 @@ def convert(vtype, value, shape=(), scalar=None):
     if vtype in FLOAT_TYPES and vtype != "Real":
         if isinstance(value, bool):
             raise ValueError("a %s takes a number, not a bool" % vtype)
+        if isinstance(value, str) and not _DECIMAL.match(value.strip()):
+            raise ValueError("%r is not a decimal number" % value)
         number = float(value)
         if not math.isfinite(number):
             raise ValueError("a %s must be finite" % vtype)

@@ -193,6 +193,7 @@ def test_a_connection_between_two_types_is_refused_in_one_line(foreign, tmp_path
     ("UInt64_input", 2 ** 64, "is outside the range of an UInt64"),
     ("Binary_input", "abc", "a Binary takes hexadecimal digits"),
     ("Float32_input", 1e39, "outside the range of a Float32"),
+    ("Float32_input", "1_0", "'1_0' is not a decimal number"),
     ("Int16_input", 1.5, "1.5 is not an integer"),
     ("Enumeration_input", True, "takes an integer, not a bool"),
 ])
