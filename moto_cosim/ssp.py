@@ -99,8 +99,9 @@ FMU_TYPE = "application/x-fmu-sharedlibrary"
 #: nothing moto_cosim calls in it uses: ``pint`` (for ``SSVElem.add_unit``
 #: without a base unit; we write the units ourselves) and ``xmlschema`` (the
 #: validation of pyssp's own file classes; we validate with lxml). Together
-#: about 0.3 s of every ``moto-cosim run``, so they are imported on first use.
-_PYSSP_DEFERRED = ("pint", "xmlschema")
+#: about 0.3 s of every ``moto-cosim run``, so they are imported on first use;
+#: and ``hashlib`` (pyssp's SRMD checksums, 16 ms of OpenSSL start-up).
+_PYSSP_DEFERRED = ("pint", "xmlschema", "hashlib")
 
 
 class _Deferred(types.ModuleType):
