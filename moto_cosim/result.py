@@ -177,17 +177,18 @@ def write_csv(result, path, columns=None, sidecar=True) -> Path:
         # columns (text: a Binary as hexadecimal digits) quoted as CSV text
         fmts.append(("%.9g" if data.dtype[n].itemsize == 4 else "%.17g") if kind == "f"
                     else "%s" if kind == "O" else "%d")
-    table = np.empty((len(data), len(names)), dtype=object)
-    for j, n in enumerate(names):
+    values = []  # columns as Python lists: one % per row (20 % less than np.savetxt)
+    for n in names:
         col = data[n]
         if col.dtype.kind == "O":
-            table[:, j] = ['"%s"' % str(v).replace('"', '""') for v in col]
+            values.append(['"%s"' % str(v).replace('"', '""') for v in col])
         else:
-            table[:, j] = col.astype(np.int64) if col.dtype.kind == "b" else col
+            values.append((col.astype(np.int64) if col.dtype.kind == "b" else col).tolist())
+    line = ",".join(fmts) + "\n"
     with atomic_file(path, "w", newline="\n") as f:
         f.write(",".join('"%s"' % n for n in names) + "\n")
         if len(data):
-            np.savetxt(f, table, fmt=fmts, delimiter=",")
+            f.write("".join([line % row for row in zip(*values)]))
     if sidecar:
         meta = {
             "status": result.status,
