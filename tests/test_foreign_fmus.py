@@ -394,6 +394,16 @@ def test_the_bouncing_ball_matches_fmpy_and_its_closed_form(foreign):
 # 4. gauss-seidel by the connections that exist
 
 
+def test_the_pass_through_alone_matches_fmpy(foreign):
+    values = {"u": 0.75, "int_in": -3, "bool_in": True}
+    res = master.simulate(_lone(foreign["Pass3"], parameters=values), stop_time=1.0, step=0.25)
+    ref = _fmpy(foreign["Pass3"], start_values=values, stop_time=1.0, output_interval=0.25)
+    assert len(res.data) == len(ref) == 5
+    for ours, theirs in (("a.y", "y"), ("a.int_out", "int_out"), ("a.bool_out", "bool_out")):
+        np.testing.assert_array_equal(res[ours], ref[theirs], err_msg=ours)
+    assert list(res["a.y"]) == [0.75] * 5 and list(res["a.int_out"]) == [-3] * 5
+
+
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "sampled", "jacobi"])
 def test_a_pass_through_adds_no_step_of_delay(foreign, algorithm):
     s = System("through")
