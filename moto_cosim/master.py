@@ -36,10 +36,12 @@ Coupling schemes (``algorithm``)
     before an FMU steps, each of its inputs is set from its source's current
     output: the value at t_k+1 for sources that already stepped in this
     macro step, at t_k for the others. Row k+1 is recorded when all have
-    stepped. Step order: first the components with an output that depends
-    on no connected input (plants, observers, signal sources), in the order
-    they were added; then the others by the rank of their first output in
-    the feedthrough graph's topological order. So a plant steps before a
+    stepped. Step order, by the connections that exist only: first the
+    components with a connected output that depends on no connected input
+    (plants, observers, signal sources), in the order they were added; then
+    the others by the rank of their first connected output in the
+    feedthrough graph's topological order (unconnected ports count for
+    nothing: a pass-through steps after its source). So a plant steps before a
     static controller that reads it, and the controller steps seeing
     x_k+1 (for a plant with a static controller this equals 'sampled').
 ``'jacobi'``
@@ -77,7 +79,11 @@ An FMU that returns fmi2Discard from doStep (e.g. the motorcycle fell) stops
 the run cleanly: the result holds every row up to the last accepted
 communication point, its status is ``'fell'`` when a component has a
 Boolean output ``fallen`` that is true, ``'diverged'`` when one has a
-Boolean output ``diverged`` that is true, ``'discarded'`` otherwise, and its
+Boolean output ``diverged`` that is true, ``'discarded'`` otherwise (``'terminated'``
+when the FMU ended the run itself after completing its step up to a
+lastSuccessfulTime past the step's start -- FMI 3.0 terminateSimulation, FMI 2.0
+fmi2Discard with fmi2Terminated: the other FMUs complete the macro step and
+the last row, at that time, is kept), and its
 ``failure`` is a :class:`MasterError` naming component, function, status,
 time and the FMU's last log lines. An fmi2Error or fmi2Fatal raises that
 :class:`MasterError` with the partial result (status ``'error'``) attached
@@ -342,7 +348,9 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
                                 or not isinstance(outputs, Iterable)):
         raise ArgumentTypeError("outputs must be a list of 'component.variable' names, got %r"
                                 % (outputs,))
-    exp = system.experiment
+    from moto_cosim.system import effective_experiment
+
+    exp = effective_experiment(system)
     algorithm = algorithm or exp.algorithm or "sampled"
     if algorithm not in ALGORITHMS:
         raise ArgumentError("algorithm must be one of %s, got %r" % (", ".join(ALGORITHMS),
@@ -414,7 +422,7 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
         raise
     except ValueError as exc:  # an unknown output
         raise ArgumentError(str(exc)) from None
-    columns = 1 + len(run.recorded)
+    columns = run.n_columns
     if adaptive:
         check_memory(max_rows, columns, memory_budget,
                      "the adaptive run (max_rows = %s)" % format(max_rows, ","))
@@ -465,9 +473,13 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
             failure = stop_exc.error
             if failure.status == 2 and failure.function in ("fmi2DoStep", "fmi3DoStep"):
                 status = stop_exc.outcome or _discard_outcome(run)
+                if status == "terminated":  # the FMU ended the run: unless a plant fell
+                    status = _discard_outcome(run).replace("discarded", "terminated")
                 last = run.time_rec[run.nrows - 1] if run.nrows else t0
                 message = "%s: %s; the result ends at t = %.12g s" % (
                     "step discarded" if status == "discarded" else
+                    "the FMU ended the simulation itself (terminated)"
+                    if status == "terminated" else
                     "%s (a component's output %r is true)"
                     % (status, _OUTCOME_FLAGS[status]), failure, last)
             else:
@@ -515,9 +527,7 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
 
 
 def _empty(run):
-    dtype = [("time", np.float64)] + [("%s.%s" % (n, v.name), _TYPES[v.type][1])
-                                      for n, v in run.recorded]
-    return np.empty(0, dtype=dtype)
+    return run.empty()
 
 
 class _Interrupted(Exception):
@@ -660,7 +670,9 @@ def _loop_sampled(run, t0, h, n_steps, watch):
         for do_step, c, inst in steps:
             st = do_step(c, t, h, 1)
             if st > 1:
-                raise _Stop(inst.error("fmi2DoStep", st, t))
+                run.step_failed(inst, st, t, h)
+        if run.ending is not None:  # an FMU ended the run itself: its last row
+            run.finish(k + 1)
         if not k & 255:
             watch.check(t)
 
@@ -676,7 +688,9 @@ def _loop_jacobi(run, t0, h, n_steps, watch):
         for do_step, c, inst in steps:
             st = do_step(c, t, h, 1)
             if st > 1:
-                raise _Stop(inst.error("fmi2DoStep", st, t))
+                run.step_failed(inst, st, t, h)
+        if run.ending is not None:  # an FMU ended the run itself: its last row
+            run.finish(k + 1)
         t1 = t0 + (k + 1) * h
         for tr in transfers:  # gather every exchanged value first ...
             st = tr.get(tr.src_c, tr.svr_a, tr.n, tr.buf_a)
@@ -709,7 +723,9 @@ def _loop_gauss_seidel(run, t0, h, n_steps, watch):
             _move(into, t)
             st = do_step(c, t, h, 1)
             if st > 1:
-                raise _Stop(inst.error("fmi2DoStep", st, t))
+                run.step_failed(inst, st, t, h)
+        if run.ending is not None:  # an FMU ended the run itself: its last row
+            run.finish(k + 1)
         record(k + 1, t0 + (k + 1) * h)
         if watch.signalled:
             watch.check(t0 + (k + 1) * h)
@@ -725,11 +741,13 @@ def _error_variables(run, resolved, error_outputs):
     chosen = []
     if error_outputs is None:
         for name, rc in resolved.components.items():
-            for v in rc.outputs:
-                if v.type == "Real" and not run.feedthrough[(name, v.name)]:
+            for v in rc.outputs:  # (scalars: an FMI 3.0 array is not measured)
+                if v.type == "Real" and not run.feedthrough[(name, v.name)] \
+                        and not rc.shape(v):
                     chosen.append((name, v))
         if not chosen:
-            chosen = [(n, v) for n, v in run.recorded if v.type == "Real"]
+            chosen = [(n, v) for n, v in run.recorded if v.type == "Real"
+                      and not resolved.components[n].shape(v)]
     else:
         problems = []
         for item in error_outputs:

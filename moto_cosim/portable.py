@@ -146,6 +146,9 @@ class SimulationPlan:
         variables' types).
     plot : tuple of str
         'component.variable' names to draw.
+    loop_tolerance : float or None
+        Solve algebraic loops by fixed-point iteration to this tolerance
+        (``--loop-tolerance``); None refuses them.
     """
 
     path: Path
@@ -157,6 +160,7 @@ class SimulationPlan:
     algorithm: str
     overrides: dict
     plot: tuple = ()
+    loop_tolerance: Optional[float] = None  # fixed-point tolerance of algebraic loops
 
 
 @dataclass
@@ -181,11 +185,12 @@ class SimulationRun:
 
 def _parse_set(items, system) -> Dict[str, object]:
     """``COMPONENT.PARAM=VALUE`` strings -> {'component.param': value} checked on the FMUs."""
-    from moto_cosim.overrides import parse_value
     from moto_cosim.system import model_description, _FMI3_TYPES
 
     out = {}
     for item in items:
+        from moto_cosim.overrides import parse_value  # deferred: a run without --set is faster
+
         text = str(item)
         target, sep, value = text.partition("=")
         comp, dot, param = target.strip().partition(".")
@@ -198,7 +203,8 @@ def _parse_set(items, system) -> Dict[str, object]:
         md = model_description(system.components[comp].source)
         variables = {v.name: v for v in md.modelVariables}
         var = variables.get(param)
-        settable = sorted(v.name for v in md.modelVariables if v.causality == "parameter"
+        settable = sorted(v.name for v in md.modelVariables
+                          if v.causality in ("parameter", "structuralParameter")
                           and v.variability in ("fixed", "tunable"))
         if var is None or var.name not in settable:
             what = ("no parameter %r" % param if var is None else
@@ -207,6 +213,19 @@ def _parse_set(items, system) -> Dict[str, object]:
             raise UsageError("--set %r: component %r has %s (parameters: %s)"
                              % (text, comp, what, ", ".join(settable) or "none"))
         kind = _FMI3_TYPES.get(var.type, var.type)
+        if var.dimensions or kind not in ("Real", "Integer", "Boolean", "String"):
+            # FMI 3.0 types and arrays ([[1, 2], [3, 4]]): converted and checked (range,
+            # shape) by System.resolve, as a value of the system file is
+            from moto_cosim.values import parse_text
+
+            if kind in ("Clock",):
+                raise UsageError("--set %r: parameter %r is of type %s, which --set cannot "
+                                 "set" % (text, param, var.type))
+            try:
+                out["%s.%s" % (comp, param)] = parse_text(value)
+            except ValueError as exc:
+                raise UsageError("--set %r: %s" % (text, exc)) from None
+            continue
         if kind not in ("Real", "Integer", "Boolean", "String"):
             raise UsageError("--set %r: parameter %r is of type %s, which --set cannot set"
                              % (text, param, var.type))
@@ -295,7 +314,9 @@ def plan_simulation(path, stop: Optional[float] = None, step: Optional[float] = 
     system = system.copy()
     for key, value in values.items():
         system.set_parameter(key, value)
-    exp = system.experiment
+    from moto_cosim.system import effective_experiment
+
+    exp = effective_experiment(system)  # a lone FMU's own DefaultExperiment fills gaps
     start = float(exp.start_time)
     if stop is None:
         stop = exp.stop_time
@@ -376,9 +397,12 @@ def _in_archive(text, path) -> str:
 
 def _recordable(system) -> List[str]:
     """The 'component.variable' names the master records by default (every output)."""
-    resolved = system.resolve()
-    return ["%s.%s" % (name, v.name) for name, rc in resolved.components.items()
-            for v in rc.outputs]
+    from moto_cosim.system import element_names
+
+    resolved = system.resolve()  # an FMI 3.0 alias once, an array element-wise
+    return ["%s.%s" % (name, e) for name, rc in resolved.components.items()
+            for v in rc.outputs if getattr(v, "alias", None) is None
+            for e in element_names(v.name, rc.shape(v))]
 
 
 def run_simulation(plan: SimulationPlan, progress=False) -> SimulationRun:
@@ -398,13 +422,15 @@ def run_simulation(plan: SimulationPlan, progress=False) -> SimulationRun:
                                  start_time=plan.start,
                                  algorithm="sampled" if adaptive else plan.algorithm,
                                  adaptive=adaptive, on_error="return", progress=progress,
+                                 loop_tolerance=plan.loop_tolerance,
                                  **(dict(min_step=plan.step / ADAPTIVE_MIN_STEP_DIVISOR,
                                          initial_step=plan.step,
                                          max_rows=_max_rows(plan.n, plan.algorithm))
                                     if adaptive else {}))
     except (SystemDefinitionError, ValueError) as exc:  # refused before any FMU ran
-        raise UsageError(exc.one_line() if isinstance(exc, SystemDefinitionError)
-                         else str(exc)) from None
+        text = exc.one_line() if isinstance(exc, SystemDefinitionError) else str(exc)
+        raise UsageError(text.replace("pass loop_tolerance", "give --loop-tolerance TOL")) \
+            from None
     if len(result.data) == 0:
         # nothing was computed: an FMU refused its parameters at initialization (a
         # user error, in the FMU's words) or could not start
@@ -437,9 +463,21 @@ def _summary(run) -> dict:
         "parameters": {k: v for k, v in plan.system.parameters.items()
                        if isinstance(v, (int, float, str, bool))},
         "columns": {name: col.unit for name, col in result.columns.items()},
+        "connection_units": _connection_units(plan),
         "units": {"start_time": "s", "stop_time": "s", "stop_time_reached": "s", "step": "s",
                   "wall_time": "s"},
     }
+
+
+def _connection_units(plan) -> dict:
+    """The connections whose units were converted (factor, offset) or not checked (an end
+    without a unit, or an undefined one): :func:`moto_cosim.units.report`."""
+    from moto_cosim.units import report
+
+    try:
+        return report(plan.system.resolve(plan.overrides))
+    except SystemDefinitionError:  # pragma: no cover - the run resolved it already
+        return {"converted": [], "unchecked": []}
 
 
 def write_simulation(run: SimulationRun, out_dir) -> Dict[str, Path]:
@@ -562,6 +600,9 @@ def cli_simulate(args) -> int:
 
     plan = plan_simulation(args.path, stop=args.stop, step=args.step,
                            algorithm=args.algorithm, overrides=args.set, plot=args.plot or ())
+    import dataclasses
+
+    plan = dataclasses.replace(plan, loop_tolerance=getattr(args, "loop_tolerance", None))
     out = Path(args.out) if args.out else Path("results") / "simulations" / _folder_name(
         plan.system.name)
     _check_out(out, "--out" if args.out else "result folder")  # before the first step
@@ -574,7 +615,7 @@ def cli_simulate(args) -> int:
                          % (out, _os_error(exc))) from None
     s = run.summary
     report = sys.stderr if args.json else sys.stdout
-    if s["status"] not in ("completed", "interrupted"):
+    if s["status"] not in ("completed", "interrupted", "terminated"):  # terminated: its own end
         print("moto-cosim simulate: warning: the run ended %s: %s" % (s["status"], s["message"]),
               file=sys.stderr)
     print("%s: %s at t = %s (%d rows, %s, h = %g s), wall time %.2f s"
