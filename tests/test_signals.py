@@ -268,3 +268,36 @@ def test_a_resumed_study_of_other_arguments_is_refused(tmp_path, monkeypatch, ca
                        "--resume"], capsys)
     assert code == 2
     assert "was started with other arguments (points differ)" in err
+
+
+# ------------------------------------------------------------ 18: before main's first line
+@pytest.mark.parametrize("signum, code, word", [(signal.SIGINT, 130, "interrupted"),
+                                                (signal.SIGTERM, 143, "terminated")])
+def test_a_signal_while_the_command_line_is_imported(signum, code, word):
+    """The console script's entry point (``moto_cosim._entry``) imports the CLI.
+
+    A signal that lands while ``moto_cosim.cli`` (and what it imports) is
+    being imported is the exit status with one line, not a traceback: the
+    signal is sent by an import hook at the moment ``moto_cosim.cli`` is
+    looked up, so the test does not depend on timing.
+    """
+    proc = _python("""
+        import os, signal, sys
+        class Hook:
+            def find_spec(self, name, path=None, target=None):
+                if name == "moto_cosim.cli":
+                    os.kill(os.getpid(), %d)
+                return None
+        sys.meta_path.insert(0, Hook())
+        from moto_cosim._entry import main
+        sys.exit(main())
+        """ % int(signum))
+    assert proc.returncode == code, proc.stderr
+    assert "Traceback" not in proc.stderr, proc.stderr
+    assert proc.stderr.strip().splitlines() == ["moto-cosim: %s%s" % (
+        word, " (SIGTERM)" if signum == signal.SIGTERM else "")], proc.stderr
+
+
+def test_the_console_script_enters_through_the_guarded_entry_point():
+    text = (REPO / "pyproject.toml").read_text()
+    assert 'moto-cosim = "moto_cosim._entry:main"' in text
