@@ -5,6 +5,7 @@ and the embedded ``moto_cosim`` package only.
 """
 
 import inspect
+import math
 import re
 
 import moto_cosim_fmu as base
@@ -118,3 +119,29 @@ class Disturbance(base.MotoSlave):
         self._checked()
         self._time = current_time + step_size
         return True
+
+    # ------------------------------------------------------ model exchange
+    # No continuous states: the outputs are functions of time (fmi2SetTime).
+    # Where a profile is not smooth in time (the sample-and-hold noise, the
+    # start of a step or sine, the end of Appendix C's dv at 17.99 s) the FMU
+    # asks for a time event (nextEventTime).
+
+    def update_discrete_states(self):
+        return {"next_event_time": self._next_event_time(self._time)}
+
+    def _next_event_time(self, t):
+        kwargs = self._checked()
+        profile = self._values["profile"]
+        if profile == "gaussian":
+            period = kwargs["noise_period"]
+            # signals.evaluate holds sample k = floor(t / period + 1e-9): the
+            # next sample starts half that slack before (k + 1) period
+            k = int(math.floor(t / period + 1e-9))
+            return (k + 1 - 0.5e-9) * period
+        if profile in ("step", "sine"):
+            return kwargs["start_time"] if t < kwargs["start_time"] else None
+        if profile in ("appendix-c", "ch4-case1", "ch4-case2", "ch4-case3", "ch5-case3",
+                       "ch5-case4"):
+            hold = signals.APPENDIX_C_DV_HOLD
+            return hold if t < hold else None
+        return None

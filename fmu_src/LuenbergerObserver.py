@@ -112,3 +112,32 @@ class LuenbergerObserver(base.MotoSlave):
 
     def _restore_internal(self, internal):
         self._xhat = None if internal["xhat"] is None else list(internal["xhat"])
+
+    # ------------------------------------------------------ model exchange
+    continuous_states = _HAT
+
+    def get_continuous_states(self):
+        return list(self._estimate())
+
+    def set_continuous_states(self, x):
+        self._xhat = [float(q) for q in x]
+
+    def get_derivatives(self):
+        params, Ke = self._checked()
+        u = self._input_value("u")
+        y = (self._input_value("y1"), self._input_value("y2"))
+        return model.observer_dynamics(self._estimate(), u, y, params, Ke)
+
+    def model_exchange_structure(self):
+        gains = tuple("Ke%d%d" % (i + 1, j + 1) for i in range(4) for j in range(2))
+        start = tuple(n + "_hat0" for n in model.STATE_NAMES)
+        error = ("beta_hat", "alpha_hat", "y1", "y2")
+        rows = {}
+        own = (("psi_beta_hat", "v"), ("u",), ("psi_alpha_hat",),
+               ("psi_beta_hat", "alpha_hat", "u", "v", "p", "c", "g"))
+        units = ("rad/s", "1/(m.s)", "rad/s", "rad/s2")
+        for i, name in enumerate(_HAT):
+            deps = tuple(d for d in own[i] + error if d in _HAT or d in ("u", "y1", "y2"))
+            initial = tuple(d for d in own[i] if d not in _HAT) + start + gains + ("y1", "y2")
+            rows[name] = (units[i], deps, initial)
+        return self._me_structure(rows)

@@ -266,3 +266,110 @@ class MotorcyclePlant(base.MotoSlave):
         self._s = None if internal["s"] is None else list(internal["s"])
         self._fallen = internal["fallen"]
         self._diverged = internal["diverged"]
+
+    # ------------------------------------------------------ model exchange
+    #: (beta, psi_beta, alpha, psi_alpha, x, y); the full model (2.1), whose
+    #: speed is a seventh state, is co-simulation only.
+    continuous_states = model.STATE_NAMES + ("x", "y")
+    #: fall_angle - |alpha|, psi_beta_max - |psi_beta|, psi_alpha_max - |psi_alpha|
+    event_indicators = 3
+    #: position of the ME states in the stored state (x, y, beta, psi_beta, v, alpha, psi_alpha)
+    _ME_IN_FULL = _IN_FULL + (0, 1)
+
+    def get_continuous_states(self):
+        s = self._state()
+        return [s[k] for k in self._ME_IN_FULL]
+
+    def set_continuous_states(self, x):
+        s = list(self._state())
+        for k, value in zip(self._ME_IN_FULL, x):
+            s[k] = float(value)
+        self._s = s
+
+    def _me_params(self):
+        params = self._checked()
+        if self._values["model"] == "full":
+            raise self._parameter_error(
+                "parameter 'model' = 'full' has no Model Exchange interface (its speed is "
+                "a seventh state): use 'reduced' or 'linear', or co-simulation")
+        return params
+
+    def get_derivatives(self):
+        params = self._me_params()
+        u, w1, w2, w3, w4 = self._input_values(_STEP_INPUTS)
+        dv = self._input_value("dv")
+        s = self._state()
+        dyn = (model.reduced_dynamics if self._values["model"] == "reduced"
+               else model.linear_dynamics)
+        d = dyn(self._time, [s[2], s[3], s[5], s[6]], u, params, dv, [w1, w2, w3, w4])
+        d.extend(model.position_rates(s[2], params.v + dv))
+        return d
+
+    def get_event_indicators(self):
+        s = self._state()
+        val = self._values
+        return [val["fall_angle"] - abs(s[5]), val["psi_beta_max"] - abs(s[3]),
+                val["psi_alpha_max"] - abs(s[6])]
+
+    def _me_problem(self):
+        s = self._state()
+        x = [s[k] for k in _IN_FULL]
+        if not all(math.isfinite(q) for q in s):
+            return self._problem(x, s)
+        val = self._values
+        tol = self.EVENT_TOLERANCE
+        # at an event the integrator has located the crossing to within its
+        # tolerance: an indicator within EVENT_TOLERANCE of zero has crossed
+        near = dict(zip(("fall_angle", "psi_beta_max", "psi_alpha_max"),
+                        (abs(x[2]), abs(x[1]), abs(x[3]))))
+        for name, value in near.items():
+            if value >= val[name] * (1.0 - tol):
+                bound = dict(val)
+                bound[name] = value  # _problem names the bound that was reached
+                if name == "fall_angle":
+                    return "fallen", "|alpha| = %r rad reached fall_angle = %r rad" % (
+                        value, val[name])
+                what = "psi_beta" if name == "psi_beta_max" else "psi_alpha"
+                return "diverged", "|%s| = %r reached %s = %r" % (what, value, name,
+                                                                   val[name])
+        return None
+
+    def update_discrete_states(self):
+        """Event mode: a fall or a divergence ends the run (terminateSimulation)."""
+        problem = self._me_problem()
+        if problem is None:
+            return None
+        if not (self._fallen or self._diverged):
+            what, why = problem
+            self._fallen = what == "fallen"
+            self._diverged = what == "diverged"
+            state = ", ".join("%s = %r" % kv for kv in
+                              zip(model.STATE_NAMES, [self._state()[k] for k in _IN_FULL]))
+            self.log(
+                "MotorcyclePlant '%s': %s at t = %r s (%s); state there: %s; the FMU asks "
+                "to terminate the simulation (terminateSimulation)"
+                % (self.instance_name,
+                   "the motorcycle fell" if self._fallen else "diverged",
+                   self._time, why, state),
+                Fmi2Status.warning,
+            )
+        return {"terminate": True}
+
+    def completed_integrator_step(self):
+        """A state that is no longer finite ends the run at once."""
+        if all(math.isfinite(q) for q in self._state()):
+            return False, False
+        return True, False
+
+    def model_exchange_structure(self):
+        common = ("model",)
+        return self._me_structure({
+            "beta": ("rad/s", ("psi_beta", "dv", "w1"), ("psi_beta0", "v", "dv", "w1")),
+            "psi_beta": ("1/(m.s)", ("u", "w2"), ("u", "w2")),
+            "alpha": ("rad/s", ("psi_alpha", "w3"), ("psi_alpha0", "w3")),
+            "psi_alpha": ("rad/s2", ("psi_beta", "alpha", "u", "dv", "w4"),
+                          ("psi_beta0", "alpha0", "u", "dv", "w4", "p", "c", "v", "g")
+                          + common),
+            "x": ("m/s", ("beta", "dv"), ("beta0", "v", "dv")),
+            "y": ("m/s", ("beta", "dv"), ("beta0", "v", "dv")),
+        })

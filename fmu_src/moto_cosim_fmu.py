@@ -462,13 +462,56 @@ class MotoSlave(Fmi2Slave):
         self._initialized = state["initialized"]
         self._restore_internal(state["internal"])
 
+    # --------------------------------------------------------- model exchange
+    # The FMI Model Exchange interface (the native runtime's protocol, see
+    # runtime/runtime.py): a subclass lists its continuous states (names of
+    # its Real variables) in ``continuous_states`` and the number of its event
+    # indicators in ``event_indicators``, and implements
+    # ``get_continuous_states``/``set_continuous_states``, ``get_derivatives``
+    # (from moto_cosim.model), ``get_event_indicators``,
+    # ``update_discrete_states`` (event mode) and ``model_exchange_structure``
+    # (units and exact dependencies of the derivatives, for the model
+    # description). A class without states (the controllers) has only outputs
+    # computed from the inputs at the time set by fmi2SetTime.
+
+    #: This class offers Model Exchange besides co-simulation.
+    model_exchange = True
+    #: Names of the continuous states (Real variables of the class).
+    continuous_states = ()
+    #: Number of event indicators.
+    event_indicators = 0
+    #: Relative tolerance of an event indicator that is zero at an event:
+    #: the integrator locates the crossing to within it.
+    EVENT_TOLERANCE = 1e-9
+
+    def set_time(self, t):
+        """fmi2SetTime: the time of the next derivatives and outputs."""
+        self._time = float(t)
+
+    def model_exchange_started(self):
+        """The instance is a Model Exchange one (fmi2Instantiate)."""
+        self._model_exchange = True
+
+    def _me_structure(self, rows):
+        """``model_exchange_structure`` from ``{state: (unit, deps, initial_deps)}``."""
+        return {name: {"unit": unit, "dependencies": list(deps),
+                       "initial_dependencies": list(initial),
+                       "description": "time derivative of %s" % name}
+                for name, (unit, deps, initial) in rows.items()}
+
+    def _me_units(self):
+        structure = getattr(self, "model_exchange_structure", None)
+        if not callable(structure):
+            return ()
+        return tuple(d["unit"] for d in structure().values() if d.get("unit"))
+
     # ------------------------------------------------------ model description
     def to_xml(self, model_options=dict()):
         """The model description, with units and an exact ModelStructure."""
         root = super().to_xml(model_options)
         index = {v.name: i + 1 for i, v in enumerate(self.vars.values())}
 
-        used = sorted(set(self._units.values()))
+        used = sorted(set(self._units.values()) | set(self._me_units()))
         unknown = [u for u in used if u not in UNITS]
         if unknown:
             raise ValueError("units without definition: %s" % ", ".join(unknown))

@@ -302,6 +302,7 @@ def build_fmus(out: Optional[_PathArg] = None, names: Union[str, Iterable[str], 
                     continue
                 if binary is not None:
                     native.install_runtime(dest, binary, name)
+                    native.add_model_exchange(dest)
                 key = _source_key(name, runtime)
                 os.replace(dest, paths[name])
                 _stamp_path(paths[name]).write_text(

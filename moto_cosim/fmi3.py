@@ -101,6 +101,10 @@ def model_description(xml2: bytes | str) -> bytes:
     index_to_vr = {}
     last = -1
     svs = list(root2.find("ModelVariables"))
+    # the Model Exchange derivatives (FMI 2.0 only, for now) are left out:
+    # the co-simulation interface is the same as before they existed
+    derivative = {i for i, sv in enumerate(svs, start=1) if sv[0].get("derivative")}
+    svs = [sv for sv in svs if not sv[0].get("derivative")]
     for sv in svs:
         last = max(last, int(sv.get("valueReference")))
     time_vr = last + 1
@@ -134,6 +138,8 @@ def model_description(xml2: bytes | str) -> bytes:
     for section, tag in (("Outputs", "Output"), ("InitialUnknowns", "InitialUnknown")):
         node = old.find(section) if old is not None else None
         for unknown in (node if node is not None else ()):
+            if int(unknown.get("index")) in derivative:
+                continue
             a = {"valueReference": index_to_vr[int(unknown.get("index"))]}
             deps = unknown.get("dependencies")
             if deps is not None:

@@ -41,6 +41,9 @@ __all__ = [
     "install_runtime",
     "use_native_runtime",
     "write_binary",
+    "model_exchange_info",
+    "model_exchange_description",
+    "add_model_exchange",
 ]
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
@@ -254,4 +257,159 @@ def use_native_runtime(fmu: str | os.PathLike, verbose: bool = False) -> Path:
         binary = compile_runtime(folder / "runtime.so", verbose=verbose)
         _COMPILED[key] = binary
     install_runtime(fmu, binary, cs.get("modelIdentifier"))
+    add_model_exchange(fmu)
     return fmu
+
+
+# ------------------------------------------------------------ model exchange
+
+_PROBE = r"""
+import importlib.util, json, sys
+spec = importlib.util.spec_from_file_location("moto_cosim_me_probe", sys.argv[1])
+rt = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(rt)
+handles = rt.instantiate(sys.argv[2], "model_exchange_probe", False, sys.argv[3])
+info = rt.model_exchange_info(handles[0])
+rt.free(handles[0])
+sys.stdout.write("MOTO_ME_INFO " + json.dumps(info) + "\n")
+"""
+
+
+def model_exchange_info(fmu: str | os.PathLike) -> dict | None:
+    """What the slave class of ``fmu`` says about Model Exchange.
+
+    The class is instantiated once in a separate, isolated interpreter
+    (``python -I``, as pythonfmu's builder does) through the runtime's Python
+    half. Returns None when the class does not declare ``model_exchange``,
+    else the dict of ``runtime.model_exchange_info`` (value references of the
+    states and of their derivative variables, dependencies, the number of event
+    indicators, whether it gives directional derivatives).
+    """
+    import json
+
+    fmu = Path(fmu)
+    with tempfile.TemporaryDirectory(prefix="moto_cosim_me_") as tmp:
+        with zipfile.ZipFile(fmu) as z:
+            z.extractall(tmp)
+        import xml.etree.ElementTree as ET
+
+        guid = ET.parse(Path(tmp) / "modelDescription.xml").getroot().get("guid") or ""
+        proc = subprocess.run(
+            [sys.executable, "-I", "-B", "-c", _PROBE, str(RUNTIME_DIR / "runtime.py"),
+             str(Path(tmp) / "resources"), guid],
+            cwd=tmp, capture_output=True, text=True)
+    for line in proc.stdout.splitlines():
+        if line.startswith("MOTO_ME_INFO "):
+            return json.loads(line[len("MOTO_ME_INFO "):])
+    raise RuntimeError("%s: the slave class could not be instantiated to describe its model "
+                       "exchange interface:\n%s%s" % (fmu, proc.stdout, proc.stderr))
+
+
+def model_exchange_description(xml: bytes | str, info: dict) -> bytes:
+    """The FMI 2.0 model description ``xml`` with the Model Exchange interface of ``info``.
+
+    Adds ``<ModelExchange>`` (before ``<CoSimulation>``, the same
+    ``modelIdentifier`` and state flags), ``numberOfEventIndicators``, one
+    local variable ``der(NAME)`` per state (``derivative`` = the state's
+    index), ``ModelStructure/Derivatives`` and the derivatives among the
+    ``InitialUnknowns``, with the dependencies the class gives (none given:
+    the attribute is left out, i.e. depends on everything).
+    """
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(xml)
+    cs = root.find("CoSimulation")
+    if cs is None:
+        raise ValueError("not a co-simulation model description")
+    if root.find("ModelExchange") is not None:
+        return xml if isinstance(xml, bytes) else xml.encode("utf-8")
+    me = ET.Element("ModelExchange", {
+        "modelIdentifier": cs.get("modelIdentifier"),
+        "needsExecutionTool": cs.get("needsExecutionTool", "false"),
+        "completedIntegratorStepNotNeeded": "false",
+        "canBeInstantiatedOnlyOncePerProcess":
+            cs.get("canBeInstantiatedOnlyOncePerProcess", "false"),
+        "canNotUseMemoryManagementFunctions":
+            cs.get("canNotUseMemoryManagementFunctions", "true"),
+        "canGetAndSetFMUstate": cs.get("canGetAndSetFMUstate", "false"),
+        "canSerializeFMUstate": cs.get("canSerializeFMUstate", "false"),
+        "providesDirectionalDerivative": "true" if info["directional"] else "false",
+    })
+    if info["directional"]:
+        cs.set("providesDirectionalDerivative", "true")
+    root.insert(list(root).index(cs), me)
+    root.set("numberOfEventIndicators", str(info["event_indicators"]))
+    variables = root.find("ModelVariables")
+    index = {int(sv.get("valueReference")): i + 1 for i, sv in enumerate(variables)}
+    units = {u.get("name") for u in root.iter("Unit")}
+    for d in info["derivatives"]:
+        sv = ET.SubElement(variables, "ScalarVariable", {
+            "name": d["name"], "valueReference": str(d["vr"]),
+            "description": d["description"], "causality": "local",
+            "variability": "continuous", "initial": "calculated"})
+        real = {"derivative": str(index[d["state_vr"]])}
+        if d.get("unit") and d["unit"] in units:
+            real["unit"] = d["unit"]
+        ET.SubElement(sv, "Real", real)
+        index[d["vr"]] = len(variables)
+
+    def unknown(vr, deps):
+        a = {"index": str(index[vr])}
+        if deps is not None:
+            a["dependencies"] = " ".join(str(i) for i in sorted(index[v] for v in deps))
+        return ET.Element("Unknown", a)
+
+    structure = root.find("ModelStructure")
+    if info["derivatives"]:
+        node = ET.Element("Derivatives")
+        for d in info["derivatives"]:
+            node.append(unknown(d["vr"], d["dependencies"]))
+        children = [c.tag for c in structure]
+        at = children.index("Outputs") + 1 if "Outputs" in children else 0
+        structure.insert(at, node)
+        initial = structure.find("InitialUnknowns")
+        if initial is None:
+            initial = ET.SubElement(structure, "InitialUnknowns")
+        listed = {int(u.get("index")) for u in initial}
+        # FMI 2.0, 2.2.8: the outputs and states with initial approx/calculated
+        # too (pythonfmu writes no InitialUnknowns at all)
+        by_vr = {int(sv.get("valueReference")): sv for sv in variables}
+        wanted = [vr for vr, sv in by_vr.items()
+                  if (sv.get("causality") == "output" or vr in info["states"])
+                  and sv.get("initial", "calculated") != "exact"
+                  and not sv.get("name").startswith("der(")]
+        for vr in wanted:
+            if index[vr] not in listed:
+                initial.append(unknown(vr, None))
+        for d in info["derivatives"]:
+            initial.append(unknown(d["vr"], d["initial_dependencies"]))
+        initial[:] = sorted(initial, key=lambda u: int(u.get("index")))
+    ET.indent(root, "\t")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
+
+
+def add_model_exchange(fmu: str | os.PathLike) -> bool:
+    """Declare the Model Exchange interface in ``fmu`` (in place) if its class has one.
+
+    Returns whether it did. The archive is rewritten to a temporary file next
+    to it and renamed (as :func:`install_runtime`).
+    """
+    fmu = Path(fmu)
+    info = model_exchange_info(fmu)
+    if info is None:
+        return False
+    fd, tmp = tempfile.mkstemp(prefix=fmu.name + ".", suffix=".tmp", dir=fmu.parent)
+    os.close(fd)
+    try:
+        with zipfile.ZipFile(fmu) as src, \
+                zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as out:
+            for item in src.infolist():
+                data = src.read(item.filename)
+                if item.filename == "modelDescription.xml":
+                    data = model_exchange_description(data, info)
+                out.writestr(item, data)
+        os.replace(tmp, fmu)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+    return True

@@ -103,6 +103,9 @@ _GROUPS = {"w": (1, 2, 3, 4), "n": (5, 6, 7, 8)}
 
 #: Appendix C computes dv on t = 0:0.01:20 up to index 1800 and holds it.
 _DV_HOLD = 17.99
+#: The time (s) from which Appendix C's dv is held (a kink: a time event of the
+#: Disturbance FMU in Model Exchange).
+APPENDIX_C_DV_HOLD = _DV_HOLD
 
 
 def appendix_c_dv(t):

@@ -37,6 +37,12 @@ typedef enum {
     Fatal = 1 << 8
 } State;
 
+/* The states of a Model Exchange instance besides the shared ones (FMI 2.0,
+ * section 3.2.3): Instantiated -> InitializationMode -> EventMode <->
+ * ContinuousTimeMode -> Terminated. */
+enum { EventMode = 1 << 9, ContinuousTimeMode = 1 << 10 };
+#define M_ME (EventMode | ContinuousTimeMode)
+
 static const char *state_name(int s)
 {
     switch (s) {
@@ -49,6 +55,8 @@ static const char *state_name(int s)
     case Terminated: return "Terminated";
     case Error: return "Error";
     case Fatal: return "Fatal";
+    case EventMode: return "EventMode";
+    case ContinuousTimeMode: return "ContinuousTimeMode";
     }
     return "?";
 }
@@ -56,19 +64,19 @@ static const char *state_name(int s)
 /* The FMI 2.0 co-simulation calling sequence (section 4.2.4 of the standard):
  * in which states each function may be called. */
 #define M_ALIVE (Instantiated | InitializationMode | StepComplete | StepInProgress | \
-                 StepFailed | StepCanceled | Terminated | Error)
+                 StepFailed | StepCanceled | Terminated | Error | M_ME)
 #define M_LIFE (Instantiated | InitializationMode | StepComplete | StepFailed | \
-                StepCanceled | Terminated | Error)
+                StepCanceled | Terminated | Error | M_ME)
 #define M_GET (InitializationMode | StepComplete | StepFailed | StepCanceled | \
-               Terminated | Error)
-#define M_SET (Instantiated | InitializationMode | StepComplete)
+               Terminated | Error | M_ME)
+#define M_SET (Instantiated | InitializationMode | StepComplete | M_ME)
 
 #define M_fmi2SetDebugLogging M_ALIVE
 #define M_fmi2FreeInstance M_LIFE
 #define M_fmi2SetupExperiment Instantiated
 #define M_fmi2EnterInitializationMode Instantiated
 #define M_fmi2ExitInitializationMode InitializationMode
-#define M_fmi2Terminate (StepComplete | StepFailed)
+#define M_fmi2Terminate (StepComplete | StepFailed | M_ME)
 #define M_fmi2Reset M_LIFE
 #define M_fmi2GetReal M_GET
 #define M_fmi2GetInteger M_GET
@@ -157,11 +165,16 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     if (!instanceName || !instanceName[0]) {
         slave_emit(s, fmi2Error, "logStatusError", "fmi2Instantiate: no instance name given");
-    } else if (fmuType != fmi2CoSimulation) {
+    } else if (fmuType != fmi2CoSimulation && fmuType != fmi2ModelExchange) {
         slave_emit(s, fmi2Error, "logStatusError",
-                   "fmi2Instantiate: this FMU implements co-simulation only (fmi2CoSimulation)");
+                   "fmi2Instantiate: fmuType must be fmi2ModelExchange or fmi2CoSimulation");
     } else if (slave_create(s, "fmi2Instantiate", fmuResourceLocation, visible, fmuGUID) == 0) {
-        return s;
+        if (fmuType == fmi2CoSimulation) return s;
+        s->error_state = Instantiated; /* for slave_me_start's refusal only */
+        if (slave_me_start(s, "fmi2Instantiate") <= fmi2Warning) {
+            s->error_state = Error;
+            return s;
+        }
     }
     slave_free(s);
     free(cb);
@@ -206,7 +219,7 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     ENTER(fmi2ExitInitializationMode);
-    return plain(s, M_EXIT_INIT, "fmi2ExitInitializationMode", StepComplete);
+    return plain(s, M_EXIT_INIT, "fmi2ExitInitializationMode", s->me ? EventMode : StepComplete);
 }
 
 fmi2Status fmi2Terminate(fmi2Component c)
@@ -333,6 +346,9 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         fmi2Real dvUnknown[])
 {
     ENTER(fmi2GetDirectionalDerivative);
+    if (s->directional)
+        return (fmi2Status)slave_directional(s, "fmi2GetDirectionalDerivative", vUnknown_ref,
+                                             nUnknown, vKnown_ref, nKnown, dvKnown, dvUnknown);
     (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown;
     (void)dvKnown; (void)dvUnknown;
     return (fmi2Status)slave_refuse(s, "fmi2GetDirectionalDerivative: not provided by this "
@@ -417,4 +433,133 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind kind, fmi2S
     ENTER(fmi2GetStringStatus);
     (void)kind; (void)value; (void)s;
     return fmi2Discard;
+}
+
+/* ------------------------------------------------------- model exchange */
+
+/* The FMI 2.0 Model Exchange calling sequence (section 3.2.3). */
+#define M_fmi2SetTime M_ME
+#define M_fmi2SetContinuousStates ContinuousTimeMode
+#define M_fmi2GetDerivatives (InitializationMode | M_ME | Terminated | Error)
+#define M_fmi2GetEventIndicators M_fmi2GetDerivatives
+#define M_fmi2GetContinuousStates M_fmi2GetDerivatives
+#define M_fmi2GetNominalsOfContinuousStates (Instantiated | M_fmi2GetDerivatives)
+#define M_fmi2NewDiscreteStates EventMode
+#define M_fmi2EnterEventMode ContinuousTimeMode
+#define M_fmi2EnterContinuousTimeMode EventMode
+#define M_fmi2CompletedIntegratorStep ContinuousTimeMode
+
+/* A Model Exchange function called on a co-simulation instance. */
+#define ENTER_ME(function)                                                          \
+    ENTER(function);                                                                \
+    if (!s->me) {                                                                   \
+        slave_emit(s, fmi2Error, "logStatusError",                                 \
+                   #function " called on a co-simulation instance");                \
+        return fmi2Error;                                                           \
+    }
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
+{
+    int status;
+    ENTER_ME(fmi2SetTime);
+    status = slave_me(s, "fmi2SetTime", ME_SET_TIME, &time, 1, NULL, 0);
+    if (status <= fmi2Warning) s->time = time;
+    return (fmi2Status)status;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
+{
+    ENTER_ME(fmi2SetContinuousStates);
+    if (slave_check_size(s, "fmi2SetContinuousStates", "nx", nx, s->n_states, x) != fmi2OK)
+        return fmi2Error;
+    return (fmi2Status)slave_me(s, "fmi2SetContinuousStates", ME_SET_STATES, x, nx, NULL, 0);
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx)
+{
+    ENTER_ME(fmi2GetDerivatives);
+    if (slave_check_size(s, "fmi2GetDerivatives", "nx", nx, s->n_states, derivatives) != fmi2OK)
+        return fmi2Error;
+    return (fmi2Status)slave_me(s, "fmi2GetDerivatives", ME_DERIVATIVES, NULL, 0, derivatives, nx);
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)
+{
+    ENTER_ME(fmi2GetEventIndicators);
+    if (slave_check_size(s, "fmi2GetEventIndicators", "ni", ni, s->n_indicators,
+                         eventIndicators) != fmi2OK)
+        return fmi2Error;
+    return (fmi2Status)slave_me(s, "fmi2GetEventIndicators", ME_INDICATORS, NULL, 0,
+                                eventIndicators, ni);
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
+{
+    ENTER_ME(fmi2GetContinuousStates);
+    if (slave_check_size(s, "fmi2GetContinuousStates", "nx", nx, s->n_states, x) != fmi2OK)
+        return fmi2Error;
+    return (fmi2Status)slave_me(s, "fmi2GetContinuousStates", ME_GET_STATES, NULL, 0, x, nx);
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx)
+{
+    ENTER_ME(fmi2GetNominalsOfContinuousStates);
+    if (slave_check_size(s, "fmi2GetNominalsOfContinuousStates", "nx", nx, s->n_states,
+                         x_nominal) != fmi2OK)
+        return fmi2Error;
+    return (fmi2Status)slave_me(s, "fmi2GetNominalsOfContinuousStates", ME_NOMINALS, NULL, 0,
+                                x_nominal, nx);
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *fmi2eventInfo)
+{
+    double r[6];
+    int status;
+    ENTER_ME(fmi2NewDiscreteStates);
+    if (!fmi2eventInfo) return (fmi2Status)slave_refuse(s, "fmi2NewDiscreteStates: NULL eventInfo");
+    status = slave_me(s, "fmi2NewDiscreteStates", ME_EVENT_UPDATE, NULL, 0, r, 6);
+    if (status > fmi2Warning) return (fmi2Status)status;
+    fmi2eventInfo->newDiscreteStatesNeeded = r[0] != 0.0;
+    fmi2eventInfo->terminateSimulation = r[1] != 0.0;
+    fmi2eventInfo->nominalsOfContinuousStatesChanged = r[2] != 0.0;
+    fmi2eventInfo->valuesOfContinuousStatesChanged = r[3] != 0.0;
+    fmi2eventInfo->nextEventTimeDefined = r[4] != 0.0;
+    fmi2eventInfo->nextEventTime = r[5];
+    return (fmi2Status)status;
+}
+
+fmi2Status fmi2EnterEventMode(fmi2Component c)
+{
+    int status;
+    ENTER_ME(fmi2EnterEventMode);
+    status = slave_me(s, "fmi2EnterEventMode", ME_ENTER_EVENT, NULL, 0, NULL, 0);
+    if (status <= fmi2Warning) s->state = EventMode;
+    return (fmi2Status)status;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
+{
+    int status;
+    ENTER_ME(fmi2EnterContinuousTimeMode);
+    status = slave_me(s, "fmi2EnterContinuousTimeMode", ME_ENTER_CT, NULL, 0, NULL, 0);
+    if (status <= fmi2Warning) s->state = ContinuousTimeMode;
+    return (fmi2Status)status;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
+                                       fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode,
+                                       fmi2Boolean *terminateSimulation)
+{
+    double r[2];
+    int status;
+    ENTER_ME(fmi2CompletedIntegratorStep);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (!enterEventMode || !terminateSimulation)
+        return (fmi2Status)slave_refuse(s, "fmi2CompletedIntegratorStep: NULL argument");
+    status = slave_me(s, "fmi2CompletedIntegratorStep", ME_COMPLETED, NULL, 0, r, 2);
+    if (status > fmi2Warning) return (fmi2Status)status;
+    *enterEventMode = r[0] != 0.0;
+    *terminateSimulation = r[1] != 0.0;
+    return (fmi2Status)status;
 }

@@ -274,6 +274,9 @@ METHODS = ("setup_experiment", "enter_initialization_mode", "exit_initialization
 
 def _handles(slave):
     kinds, getters, setters = _tables(slave)
+    me = _model_exchange(slave)
+    if me is not None:
+        kinds, getters, setters = me.extend_tables(kinds, getters, setters)
     methods = tuple(getattr(slave, m) for m in METHODS)
     return slave, _log_queue(slave), kinds, getters, setters, methods
 
@@ -333,3 +336,263 @@ def describe(kind, value, tb):
     except Exception:  # pragma: no cover - a broken exception object
         trace = line
     return line, trace
+
+
+# ------------------------------------------------------------ model exchange
+#
+# A slave class offers FMI Model Exchange (besides co-simulation) when it has
+# the class attribute ``model_exchange = True``. It then lists
+#
+#   continuous_states   names of its continuous Real state variables (may be empty)
+#   event_indicators    the number of its event indicators (default 0)
+#
+# and defines ``get_derivatives()`` (a list: d/dt of the states, at the current
+# time, states and inputs), if it has states. Optional methods (the defaults
+# in brackets):
+#
+#   get_continuous_states()       [the values of the state variables]
+#   set_continuous_states(x)      [the variables' setters]
+#   get_nominals_of_continuous_states()   [1.0 each]
+#   get_event_indicators()        [required when event_indicators > 0]
+#   set_time(t)                   [sets the attribute ``time``]
+#   update_discrete_states()      event mode: a dict with any of ``terminate``,
+#                                 ``next_event_time`` (float or None),
+#                                 ``values_changed``, ``states_changed``,
+#                                 ``nominals_changed``, ``again`` [nothing]
+#   completed_integrator_step()   (enter_event_mode, terminate) [(False, False)]
+#   enter_event_mode(), enter_continuous_time_mode(), model_exchange_started()
+#   model_exchange_structure()    for the model description: per state name a
+#                                 dict (unit, dependencies, initial_dependencies
+#                                 as variable names; der(NAME) for derivatives)
+#   jacobian(unknowns, knowns)    d unknowns / d knowns (names) as a list of rows:
+#                                 the FMU then provides directional derivatives
+#
+# The runtime adds one variable ``der(NAME)`` per state (causality local), with
+# value references after the slave's last one plus one (the gap is the FMI
+# 3.0 ``time``), readable with get_real.
+
+#: Operations of me_call, shared with the C half (slave.h, ME_*).
+(ME_START, ME_SET_TIME, ME_SET_STATES, ME_GET_STATES, ME_DERIVATIVES, ME_INDICATORS,
+ ME_NOMINALS, ME_EVENT_UPDATE, ME_COMPLETED, ME_ENTER_EVENT, ME_ENTER_CT, ME_DIRECTIONAL,
+ ME_INFO) = range(13)
+
+
+class ModelExchangeError(ValueError):
+    """A slave class declares Model Exchange but cannot provide it."""
+
+
+def _model_exchange(slave):
+    me = slave.__dict__.get("_moto_runtime_me")
+    if me is None and getattr(type(slave), "model_exchange", False):
+        me = slave.__dict__["_moto_runtime_me"] = _ModelExchange(slave)
+    return me
+
+
+class _ModelExchange:
+    """The Model Exchange side of one slave (see the protocol above)."""
+
+    def __init__(self, slave):
+        self.slave = slave
+        by_name = {v.name: (vr, v) for vr, v in slave.vars.items()}
+        self.states = tuple(getattr(slave, "continuous_states", ()) or ())
+        for name in self.states:
+            if name not in by_name:
+                raise ModelExchangeError(
+                    "%s: continuous state %r is not a registered variable"
+                    % (type(slave).__name__, name))
+        self.state_vrs = tuple(by_name[n][0] for n in self.states)
+        self.state_vars = tuple(by_name[n][1] for n in self.states)
+        self.n = len(self.states)
+        self.m = int(getattr(slave, "event_indicators", 0) or 0)
+        if self.n and not callable(getattr(slave, "get_derivatives", None)):
+            raise ModelExchangeError("%s: model_exchange with continuous states needs "
+                                     "get_derivatives()" % type(slave).__name__)
+        if self.m and not callable(getattr(slave, "get_event_indicators", None)):
+            raise ModelExchangeError("%s: %d event indicators need get_event_indicators()"
+                                     % (type(slave).__name__, self.m))
+        first = (max(slave.vars) + 2) if slave.vars else 1
+        self.derivative_vrs = tuple(range(first, first + self.n))
+        self.names = {v.name: vr for vr, v in slave.vars.items()}
+        for name, vr in zip(self.states, self.derivative_vrs):
+            self.names["der(%s)" % name] = vr
+        self.directional = callable(getattr(slave, "jacobian", None))
+
+    def extend_tables(self, kinds, getters, setters):
+        size = self.derivative_vrs[-1] + 1 if self.n else len(kinds)
+        grow = size - len(kinds)
+        kinds = tuple(kinds) + (-1,) * grow
+        kinds = list(kinds)
+        for vr in self.derivative_vrs:
+            kinds[vr] = REAL
+        if getters is not None:
+            getters = list(getters) + [None] * grow
+            for i, vr in enumerate(self.derivative_vrs):
+                getters[vr] = self._derivative_getter(i)
+            getters = tuple(getters)
+        if setters is not None:
+            setters = tuple(setters) + (None,) * grow
+        return tuple(kinds), getters, setters
+
+    def _derivative_getter(self, i):
+        return lambda: self.derivatives()[i]
+
+    def _floats(self, values, n, what):
+        out = [float(v) for v in values]
+        if len(out) != n:
+            raise ModelExchangeError("%s: %s gave %d values, the FMU declares %d"
+                                     % (type(self.slave).__name__, what, len(out), n))
+        return out
+
+    def derivatives(self):
+        if not self.n:
+            return []
+        return self._floats(self.slave.get_derivatives(), self.n, "get_derivatives()")
+
+    def states_now(self):
+        f = getattr(self.slave, "get_continuous_states", None)
+        if callable(f):
+            return self._floats(f(), self.n, "get_continuous_states()")
+        return [float(v.getter()) for v in self.state_vars]
+
+    def set_states(self, x):
+        f = getattr(self.slave, "set_continuous_states", None)
+        if callable(f):
+            f(list(x))
+            return
+        for var, value in zip(self.state_vars, x):
+            var.setter(value)
+
+    def indicators(self):
+        if not self.m:
+            return []
+        return self._floats(self.slave.get_event_indicators(), self.m,
+                            "get_event_indicators()")
+
+    def nominals(self):
+        f = getattr(self.slave, "get_nominals_of_continuous_states", None)
+        if callable(f):
+            return self._floats(f(), self.n, "get_nominals_of_continuous_states()")
+        return [1.0] * self.n
+
+    def set_time(self, t):
+        f = getattr(self.slave, "set_time", None)
+        if callable(f):
+            f(t)
+        else:
+            self.slave.time = t
+
+    def event_update(self):
+        f = getattr(self.slave, "update_discrete_states", None)
+        info = (f() if callable(f) else None) or {}
+        nxt = info.get("next_event_time")
+        return [1.0 if info.get("again") else 0.0,
+                1.0 if info.get("terminate") else 0.0,
+                1.0 if info.get("nominals_changed") else 0.0,
+                1.0 if info.get("states_changed") else 0.0,
+                0.0 if nxt is None else 1.0,
+                0.0 if nxt is None else float(nxt)]
+
+    def completed(self):
+        f = getattr(self.slave, "completed_integrator_step", None)
+        r = f() if callable(f) else None
+        enter, terminate = r if r else (False, False)
+        return [1.0 if enter else 0.0, 1.0 if terminate else 0.0]
+
+    def hook(self, name):
+        f = getattr(self.slave, name, None)
+        if callable(f):
+            f()
+        return []
+
+    def directional(self, values):
+        """values: [n_unknown, vr..., n_known, vr..., seed...] -> d unknown."""
+        nu = int(values[0])
+        unknown = [int(v) for v in values[1:1 + nu]]
+        nk = int(values[1 + nu])
+        known = [int(v) for v in values[2 + nu:2 + nu + nk]]
+        seed = values[2 + nu + nk:]
+        names = {vr: n for n, vr in self.names.items()}
+        for vr in unknown + known:
+            if vr not in names:
+                raise ModelExchangeError("directional derivative: value reference %d "
+                                         "does not exist" % vr)
+        J = self.slave.jacobian([names[v] for v in unknown], [names[v] for v in known])
+        return [float(sum(J[i][j] * seed[j] for j in range(nk))) for i in range(nu)]
+
+    def info(self):
+        return [float(self.n), float(self.m), 1.0 if self.directional else 0.0]
+
+    def describe(self):
+        """What the model description needs (JSON-compatible)."""
+        slave = self.slave
+        structure = {}
+        f = getattr(slave, "model_exchange_structure", None)
+        if callable(f):
+            structure = f() or {}
+
+        def vrs(names):
+            if names is None:
+                return None
+            out = []
+            for n in names:
+                if n not in self.names:
+                    raise ModelExchangeError("%s: model_exchange_structure names %r, "
+                                             "not a variable" % (type(slave).__name__, n))
+                out.append(self.names[n])
+            return sorted(set(out))
+
+        derivatives = []
+        for name, vr, svr in zip(self.states, self.derivative_vrs, self.state_vrs):
+            s = structure.get(name, {})
+            derivatives.append({
+                "name": "der(%s)" % name, "vr": vr, "state_vr": svr,
+                "unit": s.get("unit"),
+                "description": s.get("description", "time derivative of %s" % name),
+                "dependencies": vrs(s.get("dependencies")),
+                "initial_dependencies": vrs(s.get("initial_dependencies")),
+            })
+        return {"states": list(self.state_vrs), "derivatives": derivatives,
+                "event_indicators": self.m, "directional": self.directional}
+
+
+def model_exchange_info(slave):
+    """The Model Exchange description of ``slave`` (None without Model Exchange)."""
+    me = _model_exchange(slave)
+    return None if me is None else me.describe()
+
+
+def me_call(slave, op, values):
+    """One Model Exchange call of the C half: a list of floats in, one out."""
+    me = _model_exchange(slave)
+    if me is None:
+        raise ModelExchangeError("%s does not implement model exchange (no "
+                                 "model_exchange = True)" % type(slave).__name__)
+    if op == ME_SET_TIME:
+        me.set_time(values[0])
+        return []
+    if op == ME_SET_STATES:
+        me.set_states(values)
+        return []
+    if op == ME_GET_STATES:
+        return me.states_now()
+    if op == ME_DERIVATIVES:
+        return me.derivatives()
+    if op == ME_INDICATORS:
+        return me.indicators()
+    if op == ME_NOMINALS:
+        return me.nominals()
+    if op == ME_EVENT_UPDATE:
+        return me.event_update()
+    if op == ME_COMPLETED:
+        return me.completed()
+    if op == ME_ENTER_EVENT:
+        return me.hook("enter_event_mode")
+    if op == ME_ENTER_CT:
+        return me.hook("enter_continuous_time_mode")
+    if op == ME_START:
+        return me.hook("model_exchange_started")
+    if op == ME_DIRECTIONAL:
+        return me.directional(values)
+    if op == ME_INFO:
+        return me.info()
+    raise ModelExchangeError("unknown model exchange operation %r" % (op,))

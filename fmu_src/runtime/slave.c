@@ -835,3 +835,95 @@ int slave_deserialize(Slave *s, const char *function, const unsigned char *buf, 
     pyr_leave(gil);
     return status;
 }
+
+/* ---------------------------------------------------------- model exchange */
+
+static int me_call(Slave *s, const char *function, int op, const double in[], size_t nin,
+                   double out[], size_t nout)
+{
+    PyObject *f = pyr_function("me_call"), *args, *values, *r;
+    size_t i;
+    int status = ST_OK;
+    if (!f) return slave_refuse(s, "%s: the runtime has no model exchange", function);
+    values = py.List_New((Py_ssize_t)nin);
+    args = py.Tuple_New(3);
+    if (!values || !args) {
+        if (values) py.DecRef(values);
+        if (args) py.DecRef(args);
+        return failed(s, function);
+    }
+    for (i = 0; i < nin; i++) py.List_SetItem(values, (Py_ssize_t)i, py.Float_FromDouble(in[i]));
+    py.IncRef(s->object);
+    py.Tuple_SetItem(args, 0, s->object);
+    py.Tuple_SetItem(args, 1, py.Long_FromLong(op));
+    py.Tuple_SetItem(args, 2, values);
+    r = call_with(f, args);
+    if (!r) return failed(s, function);
+    if (py.Sequence_Size(r) != (Py_ssize_t)nout) {
+        py.DecRef(r);
+        flush_log(s);
+        return slave_refuse(s, "%s: the slave gave a result of the wrong size", function);
+    }
+    for (i = 0; i < nout; i++) {
+        PyObject *x = py.Sequence_GetItem(r, (Py_ssize_t)i);
+        out[i] = x ? py.Float_AsDouble(x) : 0.0;
+        if (x) py.DecRef(x);
+    }
+    py.DecRef(r);
+    if (py.Err_Occurred()) return failed(s, function);
+    status = done(s);
+    return status;
+}
+
+int slave_me(Slave *s, const char *function, int op, const double in[], size_t nin,
+             double out[], size_t nout)
+{
+    int status, gil;
+    if ((nin && !in) || (nout && !out)) return slave_refuse(s, "%s: NULL array", function);
+    gil = pyr_enter();
+    status = me_call(s, function, op, in, nin, out, nout);
+    pyr_leave(gil);
+    return status;
+}
+
+int slave_me_start(Slave *s, const char *function)
+{
+    double info[3];
+    int status = slave_me(s, function, ME_INFO, NULL, 0, info, 3);
+    if (status > ST_WARNING) return status;
+    s->me = 1;
+    s->n_states = (size_t)info[0];
+    s->n_indicators = (size_t)info[1];
+    s->directional = info[2] != 0.0;
+    return slave_me(s, function, ME_START, NULL, 0, NULL, 0);
+}
+
+int slave_check_size(Slave *s, const char *function, const char *what, size_t given,
+                     size_t expected, const void *array)
+{
+    if (given != expected)
+        return slave_refuse(s, "%s: %s = %lu, the FMU has %lu", function, what,
+                            (unsigned long)given, (unsigned long)expected);
+    if (given && !array) return slave_refuse(s, "%s: NULL array", function);
+    return ST_OK;
+}
+
+int slave_directional(Slave *s, const char *function, const unsigned unknown[], size_t nu,
+                      const unsigned known[], size_t nk, const double seed[], double out[])
+{
+    double *in;
+    size_t i, n = 2 + nu + 2 * nk;
+    int status;
+    if ((nu && (!unknown || !out)) || (nk && (!known || !seed)))
+        return slave_refuse(s, "%s: NULL array", function);
+    in = (double *)malloc(n * sizeof *in);
+    if (!in) return slave_refuse(s, "%s: out of memory", function);
+    in[0] = (double)nu;
+    for (i = 0; i < nu; i++) in[1 + i] = (double)unknown[i];
+    in[1 + nu] = (double)nk;
+    for (i = 0; i < nk; i++) in[2 + nu + i] = (double)known[i];
+    for (i = 0; i < nk; i++) in[2 + nu + nk + i] = seed[i];
+    status = slave_me(s, function, ME_DIRECTIONAL, in, n, out, nu);
+    free(in);
+    return status;
+}

@@ -61,6 +61,11 @@ struct Slave {
     PyObject *method[N_METHODS];
     char **strings;   /* the values of the last string get, valid until the next */
     size_t n_strings;
+    /* Model Exchange (slave_me_start): an instance of fmi2ModelExchange /
+     * fmi3InstantiateModelExchange, its numbers of states and event indicators */
+    int me;
+    size_t n_states, n_indicators;
+    int directional; /* the class provides jacobian() */
 };
 
 /* A saved state: the slave's (what _get_fmu_state returned) and the API's. */
@@ -128,5 +133,24 @@ int slave_serialize(Slave *s, const char *function, void *state, unsigned char *
 /* valid: the API states (bit flags) a serialized state may hold. */
 int slave_deserialize(Slave *s, const char *function, const unsigned char *buf, size_t size,
                       int valid, void **state);
+
+/* Model Exchange: the operations of runtime.me_call (runtime.ME_*). */
+enum {
+    ME_START, ME_SET_TIME, ME_SET_STATES, ME_GET_STATES, ME_DERIVATIVES, ME_INDICATORS,
+    ME_NOMINALS, ME_EVENT_UPDATE, ME_COMPLETED, ME_ENTER_EVENT, ME_ENTER_CT, ME_DIRECTIONAL,
+    ME_INFO
+};
+/* Make s a Model Exchange instance: check that the class provides it, read
+ * its numbers of states and event indicators, call its start hook. */
+int slave_me_start(Slave *s, const char *function);
+/* One Model Exchange call: `nin` values in, exactly `nout` values out. */
+int slave_me(Slave *s, const char *function, int op, const double in[], size_t nin,
+             double out[], size_t nout);
+/* The directional derivative d unknown = J d known (ME_DIRECTIONAL). */
+int slave_directional(Slave *s, const char *function, const unsigned unknown[], size_t nu,
+                      const unsigned known[], size_t nk, const double seed[], double out[]);
+/* Refuse an array of the wrong length: "<function>: nx = 3, the FMU has 6 ..." */
+int slave_check_size(Slave *s, const char *function, const char *what, size_t given,
+                     size_t expected, const void *array);
 
 #endif
