@@ -141,3 +141,16 @@ class LuenbergerObserver(base.MotoSlave):
             initial = tuple(d for d in own[i] if d not in _HAT) + start + gains + ("y1", "y2")
             rows[name] = (units[i], deps, initial)
         return self._me_structure(rows)
+
+    # ----------------------------------------------- directional derivatives
+    def jacobian(self, unknowns, knowns):
+        """d unknowns / d knowns (names): model.observer_jacobian (A - Ke C, B, Ke)."""
+        params, Ke = self._checked()
+        J, B, K = model.observer_jacobian(params, Ke)
+        rows = {}
+        for i, name in enumerate(_HAT):
+            row = {_HAT[j]: J[i][j] for j in range(4)}
+            row.update({"u": B[i], "y1": K[i][0], "y2": K[i][1]})
+            rows["der(%s)" % name] = row
+            rows[name] = {name: 1.0}
+        return base.jacobian_rows(self, rows, unknowns, knowns)

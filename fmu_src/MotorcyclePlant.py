@@ -273,6 +273,10 @@ class MotorcyclePlant(base.MotoSlave):
     continuous_states = model.STATE_NAMES + ("x", "y")
     #: fall_angle - |alpha|, psi_beta_max - |psi_beta|, psi_alpha_max - |psi_alpha|
     event_indicators = 3
+    event_indicator_names = ("fall_margin", "psi_beta_margin", "psi_alpha_margin")
+    event_indicator_descriptions = ("fall_angle - |alpha| (the fall)",
+                                    "psi_beta_max - |psi_beta| (divergence)",
+                                    "psi_alpha_max - |psi_alpha| (divergence)")
     #: position of the ME states in the stored state (x, y, beta, psi_beta, v, alpha, psi_alpha)
     _ME_IN_FULL = _IN_FULL + (0, 1)
 
@@ -373,3 +377,35 @@ class MotorcyclePlant(base.MotoSlave):
             "x": ("m/s", ("beta", "dv"), ("beta0", "v", "dv")),
             "y": ("m/s", ("beta", "dv"), ("beta0", "v", "dv")),
         })
+
+    # ----------------------------------------------- directional derivatives
+    def jacobian(self, unknowns, knowns):
+        """d unknowns / d knowns (names) at the current state, inputs and time.
+
+        Unknowns: the derivatives der(...) and the Real outputs; knowns: the
+        continuous states and the inputs. From moto_cosim.model's exact
+        Jacobians (reduced_jacobian, linear_jacobian).
+        """
+        params = self._me_params()
+        s = self._state()
+        x4 = [s[k] for k in _IN_FULL]
+        u, dv = self._input_value("u"), self._input_value("dv")
+        jac = (model.reduced_jacobian if self._values["model"] == "reduced"
+               else model.linear_jacobian)
+        Jx, Ju, Jdv = jac(x4, u, params, dv)
+        rows = {}
+        for i, name in enumerate(model.STATE_NAMES):
+            row = {model.STATE_NAMES[j]: Jx[i][j] for j in range(4)}
+            row.update({"u": Ju[i], "dv": Jdv[i], "w%d" % (i + 1): 1.0})
+            rows["der(%s)" % name] = row
+        speed, beta = params.v + dv, s[2]
+        rows["der(x)"] = {"beta": -speed * math.sin(beta), "dv": math.cos(beta)}
+        rows["der(y)"] = {"beta": speed * math.cos(beta), "dv": math.sin(beta)}
+        for name in self.continuous_states:
+            rows[name] = {name: 1.0}
+        bp = params.b * s[3]
+        rows["phi"] = {"psi_beta": params.b / (1.0 + bp * bp)}
+        rows["speed"] = {"dv": 1.0}
+        for j, name in enumerate(model.STATE_NAMES):
+            rows[name + "_meas"] = {name: 1.0, "n%d" % (j + 1): 1.0}
+        return base.jacobian_rows(self, rows, unknowns, knowns)

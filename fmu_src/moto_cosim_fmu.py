@@ -564,6 +564,29 @@ class MotoSlave(Fmi2Slave):
         return root
 
 
+def jacobian_rows(slave, rows, unknowns, knowns):
+    """The matrix d unknowns / d knowns from ``rows`` {unknown: {known: value}}.
+
+    Knowns are the slave's continuous states and inputs (zero where a row has
+    no entry); an unknown without a row or another known raises a
+    :class:`FmuInputError` naming it.
+    """
+    allowed = set(slave.continuous_states) | {
+        n for n, c in slave._causality.items() if c == "input"}
+    for name in knowns:
+        if name not in allowed:
+            raise FmuInputError(
+                "%s '%s': directional derivative with respect to %r: only the continuous "
+                "states and the inputs are knowns" % (type(slave).__name__,
+                                                      slave.instance_name, name))
+    for name in unknowns:
+        if name not in rows:
+            raise FmuInputError(
+                "%s '%s': no directional derivative of %r (the derivatives and the Real "
+                "outputs have one)" % (type(slave).__name__, slave.instance_name, name))
+    return [[float(rows[u].get(k, 0.0)) for k in knowns] for u in unknowns]
+
+
 def _element(tag, **attrib):
     from xml.etree.ElementTree import Element
 

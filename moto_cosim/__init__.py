@@ -30,6 +30,7 @@ _LAZY = {
     "Result": "moto_cosim.master",
     "run_scenario": "moto_cosim.runs",
     "get_scenario": "moto_cosim.scenarios",
+    "linearize": "moto_cosim.linearization",
 }
 
 __all__ = [
@@ -43,6 +44,7 @@ __all__ = [
     "Result",
     "run_scenario",
     "get_scenario",
+    "linearize",
 ] + list(_errors.__all__)
 
 

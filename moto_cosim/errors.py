@@ -37,6 +37,7 @@ __all__ = [
     "CrosscheckError",
     "ContainerError",
     "LibcosimError",
+    "LinearizationError",
 ]
 
 
@@ -269,3 +270,8 @@ class MasterError(MotoCosimError, RuntimeError):
             message += "; FMU log: " + " | ".join(
                 " ".join(line.split()) for line in self.log[-5:])
         super().__init__(message)
+
+
+class LinearizationError(MotoCosimError, ValueError):
+    """An FMU cannot be linearized as asked (no Model Exchange, no directional
+    derivatives, an unknown variable in ``at``)."""

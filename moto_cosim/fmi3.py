@@ -77,6 +77,16 @@ def model_description(xml2: bytes | str) -> bytes:
         if cs2.get(old) is not None:
             cs[new] = cs2.get(old)
     cs["hasEventMode"] = "false"
+    me2 = root2.find("ModelExchange")
+    if me2 is not None:
+        me = {"modelIdentifier": me2.get("modelIdentifier"), "needsCompletedIntegratorStep": "true"}
+        for old, new in _CS_FLAGS:
+            if old != "canHandleVariableCommunicationStepSize" and me2.get(old) is not None:
+                me[new] = me2.get(old)
+        if me2.get("providesDirectionalDerivative") == "true":
+            me["providesDirectionalDerivatives"] = "true"
+            cs["providesDirectionalDerivatives"] = "true"
+        ET.SubElement(root, "ModelExchange", me)
     ET.SubElement(root, "CoSimulation", cs)
 
     units = root2.find("UnitDefinitions")
@@ -101,12 +111,17 @@ def model_description(xml2: bytes | str) -> bytes:
     index_to_vr = {}
     last = -1
     svs = list(root2.find("ModelVariables"))
-    # the Model Exchange derivatives (FMI 2.0 only, for now) are left out:
-    # the co-simulation interface is the same as before they existed
-    derivative = {i for i, sv in enumerate(svs, start=1) if sv[0].get("derivative")}
-    svs = [sv for sv in svs if not sv[0].get("derivative")]
-    for sv in svs:
-        last = max(last, int(sv.get("valueReference")))
+    # the runtime's Model Exchange variables (derivatives, event indicators)
+    # come after a gap: the value reference of ``time``
+    indicators = {i for i, sv in enumerate(svs, start=1)
+                  if me2 is not None and sv.get("causality") == "local"
+                  and (sv.get("description") or "").startswith("event indicator ")}
+    runtime_vars = indicators | {i for i, sv in enumerate(svs, start=1)
+                                 if sv[0].get("derivative")}
+    for i, sv in enumerate(svs, start=1):
+        if i not in runtime_vars:
+            last = max(last, int(sv.get("valueReference")))
+    all_vrs = {i: sv.get("valueReference") for i, sv in enumerate(svs, start=1)}
     time_vr = last + 1
     ET.SubElement(variables, "Float64", {
         "name": "time", "valueReference": str(time_vr), "causality": "independent",
@@ -123,6 +138,8 @@ def model_description(xml2: bytes | str) -> bytes:
         for k in ("unit", "displayUnit", "min", "max", "nominal", "quantity"):
             if typed.get(k) is not None:
                 a[k] = typed.get(k)
+        if typed.get("derivative") is not None:
+            a["derivative"] = all_vrs[int(typed.get("derivative"))]
         start = typed.get("start")
         if tag == "String":
             node = ET.SubElement(variables, tag, a)
@@ -135,16 +152,17 @@ def model_description(xml2: bytes | str) -> bytes:
 
     structure = ET.SubElement(root, "ModelStructure")
     old = root2.find("ModelStructure")
-    for section, tag in (("Outputs", "Output"), ("InitialUnknowns", "InitialUnknown")):
+    for section, tag in (("Outputs", "Output"), ("Derivatives", "ContinuousStateDerivative"),
+                         ("InitialUnknowns", "InitialUnknown")):
         node = old.find(section) if old is not None else None
         for unknown in (node if node is not None else ()):
-            if int(unknown.get("index")) in derivative:
-                continue
             a = {"valueReference": index_to_vr[int(unknown.get("index"))]}
             deps = unknown.get("dependencies")
             if deps is not None:
                 a["dependencies"] = " ".join(index_to_vr[int(d)] for d in deps.split())
             ET.SubElement(structure, tag, a)
+    for i in sorted(indicators):
+        ET.SubElement(structure, "EventIndicator", {"valueReference": all_vrs[i]})
     ET.indent(root, "\t")
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
 

@@ -352,6 +352,15 @@ def model_exchange_description(xml: bytes | str, info: dict) -> bytes:
             real["unit"] = d["unit"]
         ET.SubElement(sv, "Real", real)
         index[d["vr"]] = len(variables)
+    for d in info.get("indicators", ()):
+        # FMI 2.0 has no event indicator variables: locals, readable (FMI 3.0
+        # lists them as EventIndicator, moto_cosim.fmi3)
+        sv = ET.SubElement(variables, "ScalarVariable", {
+            "name": d["name"], "valueReference": str(d["vr"]),
+            "description": d["description"], "causality": "local",
+            "variability": "continuous", "initial": "calculated"})
+        ET.SubElement(sv, "Real")
+        index[d["vr"]] = len(variables)
 
     def unknown(vr, deps):
         a = {"index": str(index[vr])}

@@ -41,7 +41,10 @@ def test_same_variables_units_starts_and_structure(fmus, fmus3, name):
     by_name = {v.name: v for v in md3.modelVariables}
     time = by_name.pop("time")
     assert time.causality == "independent"
-    assert time.valueReference == max(v.valueReference for v in md2.modelVariables) + 1
+    # after the class's last variable (the runtime's Model Exchange variables,
+    # der(...) and the event indicators, come after it)
+    assert time.valueReference == max(v.valueReference for v in md2.modelVariables
+                                      if v.causality != "local") + 1
     assert len(by_name) == len(md2.modelVariables)
     for v2 in md2.modelVariables:
         v3 = by_name[v2.name]

@@ -167,10 +167,10 @@ def test_co_simulation_value_references_are_unchanged(fmus):
     """The ME variables come after every co-simulation one (and after FMI 3.0's time)."""
     root = _md(fmus["MotorcyclePlant"])
     svs = list(root.find("ModelVariables"))
-    cs = [int(sv.get("valueReference")) for sv in svs if not sv.get("name").startswith("der(")]
-    der = [int(sv.get("valueReference")) for sv in svs if sv.get("name").startswith("der(")]
+    cs = [int(sv.get("valueReference")) for sv in svs if sv.get("causality") != "local"]
+    me = [int(sv.get("valueReference")) for sv in svs if sv.get("causality") == "local"]
     assert cs == list(range(len(cs)))
-    assert der == list(range(len(cs) + 1, len(cs) + 1 + len(der)))
+    assert me == list(range(len(cs) + 1, len(cs) + 1 + 6 + 3))  # der(...), event indicators
 
 
 # --------------------------------------------------------- runtime, direct
@@ -486,3 +486,76 @@ def test_use_native_runtime_gives_a_users_class_model_exchange(tmp_path):
     r = fmpy.simulate_fmu(str(fmu), fmi_type="CoSimulation", stop_time=0.1,
                           output_interval=0.05)
     assert r["x"][-1] == pytest.approx((1 - 2 * 0.05) ** 2)
+
+
+# ---------------------------------------------------------------- FMI 3.0
+@pytest.fixture(scope="module")
+def fmus3():
+    return build.build_fmus3()
+
+
+def _fmi3_model(fmus3, name, tmp_path_factory, log):
+    from fmpy.fmi3 import FMU3Model, fmi3LogMessageCallback  # noqa: F401
+
+    md = read_model_description(str(fmus3[name]))
+    folder = extract(str(fmus3[name]), str(tmp_path_factory.mktemp("me3_" + name)))
+    fmu = FMU3Model(guid=md.guid, unzipDirectory=folder,
+                    modelIdentifier=md.modelExchange.modelIdentifier, instanceName="me3")
+
+    def logger(env, status, category, message):
+        log.append((status, message.decode()))
+
+    fmu.instantiate(loggingOn=True, logMessage=logger)
+    return fmu, md
+
+
+def test_fmi3_declares_model_exchange_with_derivatives_and_event_indicators(fmus3):
+    md = read_model_description(str(fmus3["MotorcyclePlant"]))
+    assert md.modelExchange.modelIdentifier == md.coSimulation.modelIdentifier
+    assert [d.variable.name for d in md.derivatives] == ["der(%s)" % s for s in PLANT_STATES]
+    assert [d.variable.derivative.name for d in md.derivatives] == list(PLANT_STATES)
+    assert [e.variable.name for e in md.eventIndicators] == [
+        "fall_margin", "psi_beta_margin", "psi_alpha_margin"]
+    for name in build.FMU_NAMES:
+        assert validate_fmu(str(fmus3[name])) == []
+
+
+def test_fmi3_cvode_and_euler_against_the_reference(fmus3):
+    ref = _reference_fall(0.01, 3.0)
+    t_fall = ref.t_events[0][0]
+    r = fmpy.simulate_fmu(str(fmus3["MotorcyclePlant"]), fmi_type="ModelExchange",
+                          start_values={"alpha0": 0.01}, stop_time=3.0, output_interval=0.05,
+                          relative_tolerance=1e-10, output=["alpha", "psi_alpha"])
+    assert abs(r["time"][-1] - t_fall) < 1e-6
+    inside = r["time"] < t_fall - 1e-9
+    assert np.max(np.abs(r["alpha"][inside] - ref.sol(r["time"][inside])[2])) < 1e-6
+    errors = []
+    for h in (2e-3, 1e-3):
+        r = fmpy.simulate_fmu(str(fmus3["MotorcyclePlant"]), fmi_type="ModelExchange",
+                              solver="Euler", step_size=h, output_interval=h,
+                              start_values={"alpha0": 0.01}, stop_time=1.0, output=["alpha"])
+        errors.append(np.max(np.abs(r["alpha"] - ref.sol(r["time"])[2])))
+    assert errors[1] < 1e-2 and 1.8 < errors[0] / errors[1] < 2.2, errors
+
+
+def test_fmi3_state_machine_refuses_and_logs(fmus3, tmp_path_factory):
+    log = []
+    fmu, md = _fmi3_model(fmus3, "MotorcyclePlant", tmp_path_factory, log)
+    x = (ctypes.c_double * 6)()
+    f = fmu._functions
+    assert f["fmi3SetContinuousStates"](fmu.component, x, 6) == ERROR
+    assert log[-1] == (ERROR, "fmi3SetContinuousStates called in state Instantiated")
+    fmu.enterInitializationMode(startTime=0.0)
+    fmu.exitInitializationMode()  # -> EventMode
+    assert f["fmi3EnterEventMode"](fmu.component) == ERROR
+    assert log[-1] == (ERROR, "fmi3EnterEventMode called in state EventMode")
+    assert fmu.updateDiscreteStates()[1] is False  # terminateSimulation
+    fmu.enterContinuousTimeMode()
+    assert fmu.getNumberOfContinuousStates() == 6
+    assert fmu.getNumberOfEventIndicators() == 3
+    assert f["fmi3GetContinuousStateDerivatives"](fmu.component, x, 4) == ERROR
+    assert "nContinuousStates = 4, the FMU has 6" in log[-1][1]
+    # a refused argument is an error: the instance is in state Error
+    assert f["fmi3Terminate"](fmu.component) == ERROR
+    assert log[-1] == (ERROR, "fmi3Terminate called in state Error")
+    fmu.freeInstance()

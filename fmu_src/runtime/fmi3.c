@@ -42,6 +42,10 @@ typedef enum {
     Error = 1 << 9
 } State;
 
+/* Model Exchange (FMI 3.0, section 3.2): Instantiated -> InitializationMode
+ * -> EventMode <-> ContinuousTimeMode -> Terminated. */
+enum { ContinuousTimeMode = 1 << 10 };
+
 static const char *state_name(int s)
 {
     switch (s) {
@@ -55,16 +59,19 @@ static const char *state_name(int s)
     case IntermediateUpdateMode: return "IntermediateUpdateMode";
     case Terminated: return "Terminated";
     case Error: return "Error";
+    case ContinuousTimeMode: return "ContinuousTimeMode";
     }
     return "?";
 }
 
 #define M_ANY (Instantiated | ConfigurationMode | InitializationMode | EventMode | StepMode | \
-               StepDiscarded | ReconfigurationMode | IntermediateUpdateMode | Terminated | Error)
-#define M_GET (InitializationMode | EventMode | StepMode | StepDiscarded | Terminated | Error)
-#define M_SET (Instantiated | InitializationMode | EventMode | StepMode)
+               StepDiscarded | ReconfigurationMode | IntermediateUpdateMode | Terminated | Error | \
+               ContinuousTimeMode)
+#define M_GET (InitializationMode | EventMode | StepMode | StepDiscarded | Terminated | Error | \
+               ContinuousTimeMode)
+#define M_SET (Instantiated | InitializationMode | EventMode | StepMode | ContinuousTimeMode)
 #define M_STATE (Instantiated | InitializationMode | EventMode | StepMode | StepDiscarded | \
-                 Terminated | Error)
+                 Terminated | Error | ContinuousTimeMode)
 
 typedef struct {
     fmi3InstanceEnvironment env;
@@ -92,9 +99,13 @@ static Slave *enter(fmi3Instance instance, const char *function, int mask)
     Slave *s = enter(instance, #function, mask);         \
     if (!s) return fmi3Error
 
-/* The time variable's value reference: right after the slave's variables. */
+/* The time variable's value reference: right after the slave's variables
+ * (the runtime's Model Exchange variables come after a gap for it). */
 static unsigned time_vr(const Slave *s)
 {
+    Py_ssize_t vr;
+    for (vr = 0; vr < s->n_vars; vr++)
+        if (s->kind[vr] < 0) return (unsigned)vr;
     return (unsigned)s->n_vars;
 }
 
@@ -154,11 +165,29 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage)
 {
-    (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible;
-    (void)loggingOn;
-    if (logMessage)
-        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                   "fmi3InstantiateModelExchange: this FMU implements co-simulation only");
+    Host *host = (Host *)malloc(sizeof *host);
+    Slave *s;
+    if (!host) return NULL;
+    host->env = instanceEnvironment;
+    host->log = logMessage;
+    s = slave_new(instanceName, sink, host, loggingOn, Instantiated, Error);
+    if (!s) {
+        free(host);
+        return NULL;
+    }
+    if (!instanceName || !instanceName[0]) {
+        slave_emit(s, fmi3Error, "logStatusError",
+                   "fmi3InstantiateModelExchange: no instance name given");
+    } else if (slave_create(s, "fmi3InstantiateModelExchange", resourcePath, visible,
+                            instantiationToken) == 0) {
+        s->error_state = Instantiated; /* for slave_me_start's refusal only */
+        if (slave_me_start(s, "fmi3InstantiateModelExchange") <= fmi3Warning) {
+            s->error_state = Error;
+            return s;
+        }
+    }
+    slave_free(s);
+    free(host);
     return NULL;
 }
 
@@ -212,12 +241,12 @@ static fmi3Status plain(Slave *s, int method, const char *function, int next)
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 {
     ENTER(fmi3ExitInitializationMode, InitializationMode);
-    return plain(s, M_EXIT_INIT, "fmi3ExitInitializationMode", StepMode);
+    return plain(s, M_EXIT_INIT, "fmi3ExitInitializationMode", s->me ? EventMode : StepMode);
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance)
 {
-    ENTER(fmi3Terminate, EventMode | StepMode | StepDiscarded);
+    ENTER(fmi3Terminate, EventMode | StepMode | StepDiscarded | ContinuousTimeMode);
     return plain(s, M_TERMINATE, "fmi3Terminate", Terminated);
 }
 
@@ -240,7 +269,15 @@ static fmi3Status absent(fmi3Instance instance, const char *function, const char
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance)
 {
-    return absent(instance, "fmi3EnterEventMode", "this FMU has no event mode");
+    Slave *s = slave_check(instance);
+    if (s && s->me) {
+        int status;
+        ENTER(fmi3EnterEventMode, ContinuousTimeMode);
+        status = slave_me(s, "fmi3EnterEventMode", ME_ENTER_EVENT, NULL, 0, NULL, 0);
+        if (status <= fmi3Warning) s->state = EventMode;
+        return (fmi3Status)status;
+    }
+    return absent(instance, "fmi3EnterEventMode", "this FMU has no event mode in co-simulation");
 }
 
 /* ------------------------------------------------------------------ values */
@@ -477,6 +514,18 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
                                         const fmi3Float64 seed[], size_t nSeed,
                                         fmi3Float64 sensitivity[], size_t nSensitivity)
 {
+    Slave *s = slave_check(instance);
+    if (s && s->directional) {
+        ENTER(fmi3GetDirectionalDerivative, M_GET);
+        if (nSeed != nKnowns || nSensitivity != nUnknowns)
+            return (fmi3Status)slave_refuse(s, "fmi3GetDirectionalDerivative: nSeed = %lu for "
+                                            "%lu knowns, nSensitivity = %lu for %lu unknowns",
+                                            (unsigned long)nSeed, (unsigned long)nKnowns,
+                                            (unsigned long)nSensitivity,
+                                            (unsigned long)nUnknowns);
+        return (fmi3Status)slave_directional(s, "fmi3GetDirectionalDerivative", unknowns,
+                                             nUnknowns, knowns, nKnowns, seed, sensitivity);
+    }
     (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;
     (void)sensitivity; (void)nSensitivity;
     return absent(instance, "fmi3GetDirectionalDerivative",
@@ -569,6 +618,26 @@ fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance)
     return absent(instance, "fmi3EvaluateDiscreteStates", "this FMU has no event mode");
 }
 
+/* A Model Exchange function: the instance, if it is a Model Exchange one in
+ * a state that allows `function`; else NULL (logged). */
+static Slave *enter_me(fmi3Instance instance, const char *function, int mask)
+{
+    Slave *s = slave_check(instance);
+    if (!s) return NULL;
+    if (!s->me) {
+        slave_emitf(s, fmi3Error, "logStatusError", "%s called on a co-simulation instance",
+                    function);
+        return NULL;
+    }
+    return enter(instance, function, mask);
+}
+
+#define ENTER_ME(function, mask)                         \
+    Slave *s = enter_me(instance, #function, mask);      \
+    if (!s) return fmi3Error
+
+#define M_ME_GET (InitializationMode | EventMode | ContinuousTimeMode | Terminated | Error)
+
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
                                     fmi3Boolean *terminateSimulation,
                                     fmi3Boolean *nominalsOfContinuousStatesChanged,
@@ -576,57 +645,127 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Boolean *nextEventTimeDefined,
                                     fmi3Float64 *nextEventTime)
 {
-    (void)discreteStatesNeedUpdate; (void)terminateSimulation;
-    (void)nominalsOfContinuousStatesChanged; (void)valuesOfContinuousStatesChanged;
-    (void)nextEventTimeDefined; (void)nextEventTime;
-    return absent(instance, "fmi3UpdateDiscreteStates", "this FMU has no event mode");
+    double r[6];
+    int status;
+    ENTER_ME(fmi3UpdateDiscreteStates, EventMode);
+    if (!discreteStatesNeedUpdate || !terminateSimulation || !nominalsOfContinuousStatesChanged ||
+        !valuesOfContinuousStatesChanged || !nextEventTimeDefined || !nextEventTime)
+        return (fmi3Status)slave_refuse(s, "fmi3UpdateDiscreteStates: NULL output argument");
+    status = slave_me(s, "fmi3UpdateDiscreteStates", ME_EVENT_UPDATE, NULL, 0, r, 6);
+    if (status > fmi3Warning) return (fmi3Status)status;
+    *discreteStatesNeedUpdate = r[0] != 0.0;
+    *terminateSimulation = r[1] != 0.0;
+    *nominalsOfContinuousStatesChanged = r[2] != 0.0;
+    *valuesOfContinuousStatesChanged = r[3] != 0.0;
+    *nextEventTimeDefined = r[4] != 0.0;
+    *nextEventTime = r[5];
+    return (fmi3Status)status;
 }
 
-#define ME_ONLY(call, ...)                                                         \
-    {                                                                              \
-        __VA_ARGS__;                                                               \
-        return absent(instance, call, "a model-exchange function: this FMU "       \
-                      "implements co-simulation only");                            \
-    }
-
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
-    ME_ONLY("fmi3EnterContinuousTimeMode", (void)0)
+{
+    int status;
+    ENTER_ME(fmi3EnterContinuousTimeMode, EventMode);
+    status = slave_me(s, "fmi3EnterContinuousTimeMode", ME_ENTER_CT, NULL, 0, NULL, 0);
+    if (status <= fmi3Warning) s->state = ContinuousTimeMode;
+    return (fmi3Status)status;
+}
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
                                        fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi3Boolean *enterEventMode,
                                        fmi3Boolean *terminateSimulation)
-    ME_ONLY("fmi3CompletedIntegratorStep", (void)noSetFMUStatePriorToCurrentPoint;
-            (void)enterEventMode; (void)terminateSimulation)
+{
+    double r[2];
+    int status;
+    ENTER_ME(fmi3CompletedIntegratorStep, ContinuousTimeMode);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (!enterEventMode || !terminateSimulation)
+        return (fmi3Status)slave_refuse(s, "fmi3CompletedIntegratorStep: NULL argument");
+    status = slave_me(s, "fmi3CompletedIntegratorStep", ME_COMPLETED, NULL, 0, r, 2);
+    if (status > fmi3Warning) return (fmi3Status)status;
+    *enterEventMode = r[0] != 0.0;
+    *terminateSimulation = r[1] != 0.0;
+    return (fmi3Status)status;
+}
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)
-    ME_ONLY("fmi3SetTime", (void)time)
+{
+    int status;
+    ENTER_ME(fmi3SetTime, EventMode | ContinuousTimeMode);
+    status = slave_me(s, "fmi3SetTime", ME_SET_TIME, &time, 1, NULL, 0);
+    if (status <= fmi3Warning) s->time = time;
+    return (fmi3Status)status;
+}
 
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
                                    size_t nContinuousStates)
-    ME_ONLY("fmi3SetContinuousStates", (void)continuousStates; (void)nContinuousStates)
+{
+    ENTER_ME(fmi3SetContinuousStates, ContinuousTimeMode);
+    if (slave_check_size(s, "fmi3SetContinuousStates", "nContinuousStates", nContinuousStates,
+                         s->n_states, continuousStates) != fmi3OK)
+        return fmi3Error;
+    return (fmi3Status)slave_me(s, "fmi3SetContinuousStates", ME_SET_STATES, continuousStates,
+                                nContinuousStates, NULL, 0);
+}
+
+/* A Model Exchange getter of `n` values. */
+static fmi3Status me_get(fmi3Instance instance, const char *function, int op, double out[],
+                         size_t n, int indicators)
+{
+    Slave *s = enter_me(instance, function, M_ME_GET);
+    if (!s) return fmi3Error;
+    if (slave_check_size(s, function, indicators ? "nEventIndicators" : "nContinuousStates", n,
+                         indicators ? s->n_indicators : s->n_states, out) != fmi3OK)
+        return fmi3Error;
+    return (fmi3Status)slave_me(s, function, op, NULL, 0, out, n);
+}
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
                                              size_t nContinuousStates)
-    ME_ONLY("fmi3GetContinuousStateDerivatives", (void)derivatives; (void)nContinuousStates)
+{
+    return me_get(instance, "fmi3GetContinuousStateDerivatives", ME_DERIVATIVES, derivatives,
+                  nContinuousStates, 0);
+}
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
                                   size_t nEventIndicators)
-    ME_ONLY("fmi3GetEventIndicators", (void)eventIndicators; (void)nEventIndicators)
+{
+    return me_get(instance, "fmi3GetEventIndicators", ME_INDICATORS, eventIndicators,
+                  nEventIndicators, 1);
+}
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
                                    size_t nContinuousStates)
-    ME_ONLY("fmi3GetContinuousStates", (void)continuousStates; (void)nContinuousStates)
+{
+    return me_get(instance, "fmi3GetContinuousStates", ME_GET_STATES, continuousStates,
+                  nContinuousStates, 0);
+}
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
                                              size_t nContinuousStates)
-    ME_ONLY("fmi3GetNominalsOfContinuousStates", (void)nominals; (void)nContinuousStates)
+{
+    return me_get(instance, "fmi3GetNominalsOfContinuousStates", ME_NOMINALS, nominals,
+                  nContinuousStates, 0);
+}
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators)
-    ME_ONLY("fmi3GetNumberOfEventIndicators", (void)nEventIndicators)
+{
+    ENTER_ME(fmi3GetNumberOfEventIndicators, M_ANY);
+    if (!nEventIndicators)
+        return (fmi3Status)slave_refuse(s, "fmi3GetNumberOfEventIndicators: NULL argument");
+    *nEventIndicators = s->n_indicators;
+    return fmi3OK;
+}
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates)
-    ME_ONLY("fmi3GetNumberOfContinuousStates", (void)nContinuousStates)
+{
+    ENTER_ME(fmi3GetNumberOfContinuousStates, M_ANY);
+    if (!nContinuousStates)
+        return (fmi3Status)slave_refuse(s, "fmi3GetNumberOfContinuousStates: NULL argument");
+    *nContinuousStates = s->n_states;
+    return fmi3OK;
+}
 
 fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
                                       fmi3Float64 activationTime)

@@ -412,22 +412,32 @@ class _ModelExchange:
                                      % (type(slave).__name__, self.m))
         first = (max(slave.vars) + 2) if slave.vars else 1
         self.derivative_vrs = tuple(range(first, first + self.n))
+        self.indicator_vrs = tuple(range(first + self.n, first + self.n + self.m))
         self.names = {v.name: vr for vr, v in slave.vars.items()}
         for name, vr in zip(self.states, self.derivative_vrs):
             self.names["der(%s)" % name] = vr
-        self.directional = callable(getattr(slave, "jacobian", None))
+        labels = tuple(getattr(slave, "event_indicator_names", ()) or ())
+        if len(labels) != self.m:
+            labels = tuple("event_indicator_%d" % (i + 1) for i in range(self.m))
+        self.indicator_names = labels
+        for name, vr in zip(labels, self.indicator_vrs):
+            self.names[name] = vr
+        self.has_jacobian = callable(getattr(slave, "jacobian", None))
 
     def extend_tables(self, kinds, getters, setters):
-        size = self.derivative_vrs[-1] + 1 if self.n else len(kinds)
+        extra = self.derivative_vrs + self.indicator_vrs
+        size = extra[-1] + 1 if extra else len(kinds)
         grow = size - len(kinds)
         kinds = tuple(kinds) + (-1,) * grow
         kinds = list(kinds)
-        for vr in self.derivative_vrs:
+        for vr in extra:
             kinds[vr] = REAL
         if getters is not None:
             getters = list(getters) + [None] * grow
             for i, vr in enumerate(self.derivative_vrs):
                 getters[vr] = self._derivative_getter(i)
+            for i, vr in enumerate(self.indicator_vrs):
+                getters[vr] = self._indicator_getter(i)
             getters = tuple(getters)
         if setters is not None:
             setters = tuple(setters) + (None,) * grow
@@ -435,6 +445,9 @@ class _ModelExchange:
 
     def _derivative_getter(self, i):
         return lambda: self.derivatives()[i]
+
+    def _indicator_getter(self, i):
+        return lambda: self.indicators()[i]
 
     def _floats(self, values, n, what):
         out = [float(v) for v in values]
@@ -520,7 +533,7 @@ class _ModelExchange:
         return [float(sum(J[i][j] * seed[j] for j in range(nk))) for i in range(nu)]
 
     def info(self):
-        return [float(self.n), float(self.m), 1.0 if self.directional else 0.0]
+        return [float(self.n), float(self.m), 1.0 if self.has_jacobian else 0.0]
 
     def describe(self):
         """What the model description needs (JSON-compatible)."""
@@ -551,8 +564,16 @@ class _ModelExchange:
                 "dependencies": vrs(s.get("dependencies")),
                 "initial_dependencies": vrs(s.get("initial_dependencies")),
             })
+        texts = list(getattr(slave, "event_indicator_descriptions", ()) or ())
+        if len(texts) != self.m:
+            texts = [""] * self.m
+        indicators = [{"name": name, "vr": vr,
+                       "description": ("event indicator %d: %s" % (i + 1, text)).rstrip(": ")}
+                      for i, (name, vr, text) in enumerate(zip(self.indicator_names,
+                                                               self.indicator_vrs, texts))]
         return {"states": list(self.state_vrs), "derivatives": derivatives,
-                "event_indicators": self.m, "directional": self.directional}
+                "event_indicators": self.m, "indicators": indicators,
+                "directional": self.has_jacobian}
 
 
 def model_exchange_info(slave):
