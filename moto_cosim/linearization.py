@@ -116,8 +116,9 @@ def linearize(fmu: str | os.PathLike, at: Optional[Mapping[str, object]] = None,
                                         md.modelName, ", ".join(allowed)))
     unknown = [n for n in at if n not in variables]
     if unknown:
-        raise LinearizationError("linearize: %s not a variable of %s"
-                                 % (", ".join(map(repr, unknown)), md.modelName))
+        raise LinearizationError("linearize: %s %s not a variable of %s"
+                                 % (", ".join(map(repr, unknown)),
+                                    "is" if len(unknown) == 1 else "are", md.modelName))
     fixed_at = {n: v for n, v in at.items() if n not in state_names}
     state_at = {n: float(v) for n, v in at.items() if n in state_names}
 
