@@ -101,6 +101,9 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--stop", type=_positive_float, help="stop time, s")
     p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                    help="run the FMI 2.0 FMUs (default) or their FMI 3.0 versions")
+    p.add_argument("--interface", choices=("cs", "me"), default="cs",
+                   help="cs: co-simulation (default); me: the FMUs' Model Exchange "
+                   "interfaces integrated together (solve_ivp, rtol 1e-10)")
     p.add_argument(
         "--set",
         action="append",
@@ -129,6 +132,8 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--step", type=_positive_float, help="macro step h, s (default: the file's)")
     p.add_argument("--algorithm", choices=("sampled", "jacobi", "gauss-seidel", "adaptive"),
                    default=None, help="coupling scheme (default: the file's, else sampled)")
+    p.add_argument("--interface", choices=("cs", "me"), default="cs",
+                   help="cs: co-simulation (default); me: Model Exchange (solve_ivp)")
     p.add_argument("--set", action="append", default=[], metavar="COMPONENT.PARAM=VALUE",
                    help="set a parameter (repeatable)")
     p.add_argument("--out", default=None,
@@ -520,14 +525,15 @@ def cli_run(args: argparse.Namespace) -> int:
         for name in names:
             plan = runs.plan_run(name, step=args.step, stop=args.stop,
                                  algorithm=args.algorithm, overrides=overrides,
-                                 fmi=getattr(args, "fmi", 2))
+                                 fmi=getattr(args, "fmi", 2),
+                                 interface=getattr(args, "interface", "cs"))
             partner = None
             if plan.scenario.partner is not None:
                 partner = runs.plan_run(
                     plan.scenario.partner, step=plan.step, stop=plan.stop,
                     algorithm=args.algorithm,
                     overrides=runs.partner_overrides(plan.overrides, plan.scenario.partner),
-                    fmi=getattr(args, "fmi", 2))
+                    fmi=getattr(args, "fmi", 2), interface=getattr(args, "interface", "cs"))
             plans.append((plan, partner))
         for pair in plans:
             for p in pair:

@@ -226,7 +226,8 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
              parameters=None, adaptive=False, rtol=1e-6, atol=1e-8, min_step=None,
              max_step=None, initial_step=None, error_outputs=None, loop_tolerance=None,
              loop_max_iterations=100, on_error="raise", timeout=None, fmu_logging=True,
-             cache=None, memory_budget=None, max_rows=None, progress=False) -> Result:
+             cache=None, memory_budget=None, max_rows=None, progress=False,
+             interface="cs") -> Result:
     """Co-simulate a system of FMI 2.0 co-simulation FMUs.
 
     Parameters
@@ -296,6 +297,10 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
         Show a progress bar (tqdm: rows done, or simulated time for the
         adaptive step, and the ETA) on stderr (or this file) once the run
         has lasted :data:`PROGRESS_DELAY` s; the results are the same.
+    interface : {'cs', 'me'}
+        'me': integrate the FMUs' Model Exchange interfaces together with
+        ``solve_ivp`` (:func:`moto_cosim.me.simulate`; rtol 1e-10), rows at
+        ``t0 + k h``; the co-simulation options do not apply.
 
     Returns
     -------
@@ -322,6 +327,14 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
         For a Ctrl-C after the last communication point was checked (or
         during the clean-up): raised once every instance is freed.
     """
+    if interface not in ("cs", "me"):
+        raise ValueError("interface must be 'cs' or 'me', got %r" % (interface,))
+    if interface == "me":
+        from moto_cosim import me
+
+        return me.simulate(system, stop_time=stop_time, step=step, outputs=outputs,
+                           start_time=start_time, parameters=parameters, on_error=on_error,
+                           fmu_logging=fmu_logging)
     if not isinstance(system, System):
         system = read_system(system)
     exp = system.experiment

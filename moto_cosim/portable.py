@@ -358,7 +358,7 @@ def _recordable(system) -> List[str]:
             for v in rc.outputs]
 
 
-def run_simulation(plan: SimulationPlan, progress=False) -> SimulationRun:
+def run_simulation(plan: SimulationPlan, progress=False, interface="cs") -> SimulationRun:
     """Co-simulate a :class:`SimulationPlan` with the master.
 
     The run records every output of every component. It ends as the master
@@ -375,6 +375,7 @@ def run_simulation(plan: SimulationPlan, progress=False) -> SimulationRun:
                                  start_time=plan.start,
                                  algorithm="sampled" if adaptive else plan.algorithm,
                                  adaptive=adaptive, on_error="return", progress=progress,
+                                 interface=interface,
                                  **(dict(min_step=plan.step / ADAPTIVE_MIN_STEP_DIVISOR,
                                          initial_step=plan.step,
                                          max_rows=_max_rows(plan.n, plan.algorithm))
@@ -536,7 +537,7 @@ def cli_simulate(args) -> int:
         plan.system.name)
     _check_out(out, "--out" if args.out else "result folder")  # before the first step
     _check_not_foreign(out)
-    run = run_simulation(plan, progress=True)
+    run = run_simulation(plan, progress=True, interface=getattr(args, "interface", "cs"))
     try:
         paths = write_simulation(run, out)
     except OSError as exc:

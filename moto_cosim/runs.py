@@ -288,14 +288,17 @@ class RunPlan:
     files: dict
     gains: loops.Gains
     parameters: dict
+    #: 'cs' (co-simulation, the default) or 'me' (Model Exchange: moto_cosim.me)
+    interface: str = "cs"
 
 
 def plan_run(scenario, step: Optional[float] = None, stop: Optional[float] = None,
              algorithm: str = "sampled",
              overrides: Union[None, Mapping, Iterable[str]] = None,
              fmu_dir=None, references: Sequence[str] = REFERENCES,
-             fmi: int = 2) -> RunPlan:
-    """Validate a run (see :func:`run_scenario` for the parameters).
+             fmi: int = 2, interface: str = "cs") -> RunPlan:
+    """Validate a run (see :func:`run_scenario` for the parameters; ``interface``
+    'me' integrates the FMUs' Model Exchange interfaces, :mod:`moto_cosim.me`).
 
     Raises
     ------
@@ -328,12 +331,16 @@ def plan_run(scenario, step: Optional[float] = None, stop: Optional[float] = Non
         overrides = parse_overrides(overrides)
     if fmi not in (2, 3):
         raise ScenarioError("FMI version %r: use 2 or 3" % (fmi,))
+    if interface not in ("cs", "me"):
+        raise ScenarioError("interface %r: use cs or me" % (interface,))
+    if interface == "me" and fmi != 2:
+        raise ScenarioError("interface 'me' runs the FMI 2.0 FMUs (--fmi 2)")
     files = fmu_files(s, fmu_dir, fmi)
     overrides = validate_overrides(s, overrides, files)
     gains = _gains(s, files)
     parameters = effective_parameters(s, overrides, files)
     return RunPlan(s, stop, step, n, algorithm, overrides, tuple(references), files, gains,
-                   parameters)
+                   parameters, interface)
 
 
 #: Components whose overrides also apply to the other run of a ch5 pair.
@@ -470,7 +477,8 @@ def execute(plan: RunPlan, progress=False) -> ScenarioRun:
     wall = {}
     t = time.perf_counter()
     result = master.simulate(system, stop_time=stop, step=step, algorithm=algorithm,
-                             outputs=_plot_outputs(s), on_error="return", progress=progress)
+                             outputs=_plot_outputs(s), on_error="return", progress=progress,
+                             interface=plan.interface)
     wall["cosim"] = time.perf_counter() - t
     if len(result.data) == 0:
         # nothing was computed: an FMU refused its parameters at initialization
@@ -575,6 +583,8 @@ def summarize_run(run) -> dict:
             },
         },
     }
+    if run.plan is not None and run.plan.interface != "cs":
+        out["settings"]["interface"] = run.plan.interface
     out.update(metrics)
     if run.interrupted:
         out["outcome"] = "interrupted"
