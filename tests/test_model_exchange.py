@@ -559,3 +559,94 @@ def test_fmi3_state_machine_refuses_and_logs(fmus3, tmp_path_factory):
     assert f["fmi3Terminate"](fmu.component) == ERROR
     assert log[-1] == (ERROR, "fmi3Terminate called in state Error")
     fmu.freeInstance()
+
+
+# ------------------------------------------------- the C Model Exchange host
+ME_DRIVER = __import__("pathlib").Path(__file__).resolve().parent / "c_host" / "fmu_me_driver.c"
+
+
+@pytest.fixture(scope="module")
+def me_driver(tmp_path_factory):
+    """tests/c_host/fmu_me_driver.c compiled, or a skip naming what is missing."""
+    import shutil
+    import subprocess
+
+    cc = next((shutil.which(c) for c in ("cc", "gcc", "clang") if shutil.which(c)), None)
+    if cc is None:
+        pytest.skip("no C compiler (cc, gcc or clang) on PATH to build %s" % ME_DRIVER.name)
+    headers = __import__("pathlib").Path(fmpy.__file__).parent / "c-code"
+    exe = tmp_path_factory.mktemp("c_host_me") / "fmu_me_driver"
+    proc = subprocess.run([cc, "-std=c99", "-O2", "-g", "-Wall", "-Wextra", "-Werror", "-I",
+                           str(headers), str(ME_DRIVER), "-o", str(exe), "-ldl"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    return exe
+
+
+def _run_me_driver(exe, fmu, tmp_path, h, n, parameters, outputs, env=None, prefix=()):
+    import subprocess
+    import tempfile
+    from pathlib import Path
+
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzipped = extract(str(fmu), unzipdir=tempfile.mkdtemp(dir=tmp_path))
+    binary = Path(unzipped, "binaries", fmpy.platform, md.modelExchange.modelIdentifier + ".so")
+    args = [*prefix, str(exe), "--binary", str(binary),
+            "--resources", Path(unzipped, "resources").as_uri(), "--guid", md.guid,
+            "--step", repr(h), "--steps", str(n), "--states", str(len(md.derivatives)),
+            "--indicators", str(md.numberOfEventIndicators),
+            "--outputs", ",".join(str(vr[o]) for o in outputs)]
+    for key, value in parameters.items():
+        args += ["--real", "%d=%r" % (vr[key], float(value))]
+    proc = subprocess.run(args, capture_output=True, text=True, env=dict(env or {}),
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    table = np.loadtxt(proc.stdout.splitlines(), delimiter=",", skiprows=1, ndmin=2)
+    return proc, table
+
+
+def _python_euler(alpha0, h, n):
+    p = model.Params()
+    x = [0.0, 0.0, alpha0, 0.0, 0.0, 0.0]
+    rows = [x]
+    for k in range(n):
+        d = model.reduced_dynamics(k * h, x[:4], 0.0, p, 0.0, [0.0] * 4)
+        d += list(model.position_rates(x[0], p.v + 0.0))
+        x = [x[i] + h * d[i] for i in range(6)]
+        rows.append(x)
+        if abs(x[2]) >= model.FALL_ANGLE:
+            break
+    return np.array(rows)
+
+
+def test_c_me_driver_under_env_i_is_euler_on_the_model_bit_for_bit(me_driver, fmus, tmp_path):
+    proc, table = _run_me_driver(me_driver, fmus["MotorcyclePlant"], tmp_path, 1e-3, 200,
+                                 {"alpha0": 0.01}, ["beta", "alpha", "psi_alpha", "x"])
+    want = _python_euler(0.01, 1e-3, 200)
+    np.testing.assert_array_equal(table[:, 0], np.arange(201) * 1e-3)
+    np.testing.assert_array_equal(table[:, 2], want[:, 2])
+    np.testing.assert_array_equal(table[:, 3], want[:, 3])
+    np.testing.assert_array_equal(table[:, 4], want[:, 4])
+
+
+def test_c_me_driver_stops_at_the_fall(me_driver, fmus, tmp_path):
+    proc, table = _run_me_driver(me_driver, fmus["MotorcyclePlant"], tmp_path, 1e-3, 3000,
+                                 {"alpha0": 0.01}, ["alpha"])
+    want = _python_euler(0.01, 1e-3, 3000)
+    assert len(table) == len(want)  # the step that crossed fall_angle is the last
+    assert abs(table[-1, 1]) >= math.pi / 2 > abs(table[-2, 1])
+    assert "the motorcycle fell" in proc.stderr
+    assert "asked to terminate the simulation" in proc.stderr
+
+
+def test_c_me_driver_under_valgrind(me_driver, fmus, tmp_path):
+    from test_interop import VALGRIND_SUPPRESSIONS, _valgrind
+
+    prefix = [_valgrind(), "--error-exitcode=99", "--errors-for-leak-kinds=none",
+              "--suppressions=%s" % VALGRIND_SUPPRESSIONS]
+    proc, table = _run_me_driver(me_driver, fmus["MotorcyclePlant"], tmp_path, 1e-3, 10,
+                                 {"alpha0": 0.01}, ["alpha"], env={"PYTHONMALLOC": "malloc"},
+                                 prefix=prefix)
+    assert "ERROR SUMMARY: 0 errors" in proc.stderr, proc.stderr[-5000:]
+    np.testing.assert_array_equal(table[:, 1], _python_euler(0.01, 1e-3, 10)[:, 2])
