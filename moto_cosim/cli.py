@@ -157,6 +157,9 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                    help="the FMI 2.0 FMUs (default, fmus/2.0/...) or the FMI 3.0 ones "
                    "(fmus/3.0/...)")
+    p.add_argument("--interface", choices=("cs", "me"), default="cs",
+                   help="cs: the co-simulation layout (default, fmus/<2.0|3.0>/cs/...); "
+                   "me: the Model Exchange layout fmus/2.0/me/...")
 
     p = sub.add_parser("sweep", help="domain-of-attraction sweep on Dask")
     p.add_argument("--name", default="default", help="sweep name (output file stem)")
@@ -682,7 +685,13 @@ def cli_crosscheck(args: argparse.Namespace) -> int:
 
     _check_out(args.out if args.out is not None else crosscheck.DEFAULT_OUT)
     try:
-        folders = crosscheck.write_crosscheck(args.out, fmi=getattr(args, "fmi", 2))
+        if getattr(args, "interface", "cs") == "me":  # the layout fmus/2.0/me/...
+            if getattr(args, "fmi", 2) != 2:
+                raise UsageError("crosscheck --interface me writes the FMI 2.0 layout "
+                                 "(fmus/2.0/me/...): drop --fmi 3")
+            folders = crosscheck.write_crosscheck_me(args.out)
+        else:
+            folders = crosscheck.write_crosscheck(args.out, fmi=getattr(args, "fmi", 2))
     except CrosscheckError as exc:
         raise UsageError(str(exc)) from None
     except BuildError as exc:

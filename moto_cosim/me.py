@@ -331,8 +331,11 @@ def simulate(system, stop_time=None, step=None, outputs=None, start_time=None,
                 ev.direction = 0
                 events.append(ev)
 
-            def record(t, y):
-                load(t, y)
+            def record(t, y, set_states=True):
+                if set_states:
+                    load(t, y)
+                else:  # event mode: the FMUs hold the states of t already
+                    propagate()
                 row = []
                 for cname, var in cols.recorded:
                     row.append(_get(comps[cname].fmu, var))
@@ -386,7 +389,7 @@ def simulate(system, stop_time=None, step=None, outputs=None, start_time=None,
             message = "completed at t = %.12g s" % (rows_t[-1] if rows_t else t0)
         except _Terminated as term:
             if not rows_t or rows_t[-1] != term.t:
-                record(term.t, term.y)
+                record(term.t, term.y, set_states=False)
             status = "completed"
             for flag_status, flag in _FLAGS:
                 for c in comps.values():

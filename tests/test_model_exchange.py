@@ -650,3 +650,93 @@ def test_c_me_driver_under_valgrind(me_driver, fmus, tmp_path):
                                  prefix=prefix)
     assert "ERROR SUMMARY: 0 errors" in proc.stderr, proc.stderr[-5000:]
     np.testing.assert_array_equal(table[:, 1], _python_euler(0.01, 1e-3, 10)[:, 2])
+
+
+# ------------------------------------------------------------- cross-check
+def test_crosscheck_me_layout_validates_with_fmpy_cvode(fmus, tmp_path, capsys):
+    import os
+
+    import fmpy.util
+
+    from moto_cosim import cli, crosscheck
+
+    out = tmp_path / "xc"
+    assert cli.main(["crosscheck", "--interface", "me", "--out", str(out)]) == 0
+    printed = [__import__("pathlib").Path(line)
+               for line in capsys.readouterr().out.splitlines()]
+    assert sorted(p.name for p in printed) == sorted(crosscheck.REFERENCE_OUTPUTS)
+    for folder in printed:
+        name = folder.name
+        assert folder == crosscheck.model_folder_me(out, name)
+        assert "/fmus/2.0/me/" in str(folder)
+        opts = fmpy.util.read_ref_opt_file(str(folder / (name + "_ref.opt")))
+        inp = folder / (name + "_in.csv")
+        inp = fmpy.util.read_csv(str(inp)) if os.path.exists(inp) else None
+        ref = fmpy.util.read_csv(str(folder / (name + "_ref.csv")))
+        r = fmpy.simulate_fmu(str(folder / (name + ".fmu")), fmi_type="ModelExchange",
+                              stop_time=opts["StopTime"], output_interval=opts["StepSize"],
+                              relative_tolerance=1e-8, input=inp,
+                              output=[n for n in ref.dtype.names if n != "time"])
+        assert fmpy.util.validate_result(r, ref) == 0.0, name
+    assert crosscheck.ME_PLANT_STOP == 1.0
+
+
+# ------------------------------------------------------------ the ME master
+def test_master_me_run_matches_the_continuous_reference_on_the_grid(fmus):
+    from moto_cosim import runs
+
+    plan = runs.plan_run("ch3-observer-set2-i", stop=2.0, interface="me")
+    run = runs.execute(plan)
+    result = run.result
+    assert result.algorithm == "me" and result.status == "completed"
+    np.testing.assert_array_equal(result.data["time"], np.arange(2001) * 1e-3)  # t0 + k h
+    err = run.summary["max_abs_error_vs_continuous"]
+    assert max(err.values()) <= 1e-6, err
+    assert run.summary["settings"]["interface"] == "me"
+    # the co-simulation (RK4 substeps, inputs held) is further from it
+    assert max(run.summary["max_abs_error_vs_sampled"].values()) > 10 * max(err.values())
+
+
+def test_master_me_fall_ends_as_fell_at_the_event_time(fmus):
+    from moto_cosim import runs
+
+    plan = runs.plan_run("ch3-state-feedback-set2", stop=3.0, interface="me",
+                         overrides={"plant": {"alpha0": 0.1},
+                                    "controller": {"K1": 0.0, "K2": 0.0, "K3": 0.0,
+                                                   "K4": 0.0}})
+    run = runs.execute(plan)
+    s = run.summary
+    t_event = run.continuous.time[-1]  # the reference's own fall event (solve_ivp)
+    assert run.result.status == "fell" and s["outcome"] == "fell"
+    assert abs(s["fall_time"] - t_event) < 1e-6
+    assert run.result.data["time"][-1] == s["fall_time"]  # the last row: at the event
+    assert run.result.data["time"][-2] == 0.36  # the grid up to it
+    assert "terminateSimulation" in run.result.message
+    assert max(s["max_abs_error_vs_continuous"].values()) <= 1e-6
+
+
+def test_master_simulate_interface_is_checked(fmus):
+    from moto_cosim import master, runs
+    from moto_cosim.errors import ScenarioError
+
+    plan = runs.plan_run("ch3-state-feedback-set2", stop=0.01)
+    system = runs.to_system(plan.scenario, plan.overrides, stop=plan.stop, step=plan.step,
+                            algorithm="sampled", files=plan.files,
+                            parameters=plan.parameters)
+    with pytest.raises(ValueError, match="interface must be 'cs' or 'me'"):
+        master.simulate(system, interface="xx")
+    with pytest.raises(ScenarioError, match="interface"):
+        runs.plan_run("ch3-state-feedback-set2", interface="exchange")
+
+
+def test_cli_run_interface_me_writes_summary(fmus, tmp_path, capsys):
+    import json
+
+    from moto_cosim import cli
+
+    out = tmp_path / "r"
+    assert cli.main(["run", "ch3-state-feedback-set1", "--interface", "me", "--stop", "0.5",
+                     "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["settings"]["interface"] == "me"
+    assert max(s["max_abs_error_vs_continuous"].values()) <= 1e-6
