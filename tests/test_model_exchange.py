@@ -740,3 +740,17 @@ def test_cli_run_interface_me_writes_summary(fmus, tmp_path, capsys):
     s = json.loads((out / "summary.json").read_text())
     assert s["settings"]["interface"] == "me"
     assert max(s["max_abs_error_vs_continuous"].values()) <= 1e-6
+
+
+def test_cli_simulate_interface_me_runs_an_ssp(fmus, tmp_path, capsys):
+    import json
+
+    from moto_cosim import cli
+
+    ssp = tmp_path / "loop.ssp"
+    assert cli.main(["export", "ch3-state-feedback-set2", "--out", str(ssp)]) == 0
+    out = tmp_path / "sim"
+    assert cli.main(["simulate", str(ssp), "--interface", "me", "--stop", "0.2",
+                     "--out", str(out), "--json"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "completed" and s["rows"] == 201
