@@ -274,6 +274,7 @@ class MotorcyclePlant(base.MotoSlave):
     #: fall_angle - |alpha|, psi_beta_max - |psi_beta|, psi_alpha_max - |psi_alpha|
     event_indicators = 3
     event_indicator_names = ("fall_margin", "psi_beta_margin", "psi_alpha_margin")
+    event_indicator_units = ("rad", "1/m", "rad/s")
     event_indicator_descriptions = ("fall_angle - |alpha| (the fall)",
                                     "psi_beta_max - |psi_beta| (divergence)",
                                     "psi_alpha_max - |psi_alpha| (divergence)")

@@ -21,8 +21,8 @@ read. Events:
   event time.
 
 Rows are recorded at ``t0 + k h`` (the solver's dense output: the states at
-the grid point, then the outputs computed from them), plus one row at a
-terminating event. The result is a :class:`moto_cosim.master.Result`
+the grid point, then the outputs computed from them, then
+``fmi2CompletedIntegratorStep``), plus one row at a terminating event. The result is a :class:`moto_cosim.master.Result`
 (``algorithm`` ``'me'``), so everything that reads a co-simulation reads it.
 """
 
@@ -341,6 +341,14 @@ def simulate(system, stop_time=None, step=None, outputs=None, start_time=None,
                     row.append(_get(comps[cname].fmu, var))
                 rows_t.append(t)
                 rows.append(row)
+                if set_states:
+                    # fmi2CompletedIntegratorStep at every output point (solve_ivp
+                    # gives no hook per internal step): a non-finite state ends the run
+                    stop_now = False
+                    for c in comps.values():
+                        stop_now = c.fmu.completedIntegratorStep()[1] or stop_now
+                    if stop_now:
+                        raise _Terminated(t, y)
 
             record(t0, y)
             k_next = 1  # next grid row
@@ -388,7 +396,7 @@ def simulate(system, stop_time=None, step=None, outputs=None, start_time=None,
                     t = float(np.nextafter(t, np.inf))
             message = "completed at t = %.12g s" % (rows_t[-1] if rows_t else t0)
         except _Terminated as term:
-            if not rows_t or rows_t[-1] != term.t:
+            if not rows_t or rows_t[-1] != term.t:  # the event's own row
                 record(term.t, term.y, set_states=False)
             status = "completed"
             for flag_status, flag in _FLAGS:

@@ -359,7 +359,7 @@ def model_exchange_description(xml: bytes | str, info: dict) -> bytes:
             "name": d["name"], "valueReference": str(d["vr"]),
             "description": d["description"], "causality": "local",
             "variability": "continuous", "initial": "calculated"})
-        ET.SubElement(sv, "Real")
+        ET.SubElement(sv, "Real", {"unit": d["unit"]} if d.get("unit") in units else {})
         index[d["vr"]] = len(variables)
 
     def unknown(vr, deps):

@@ -189,8 +189,15 @@ def test_model_structure_is_exact(unzipped, name):
     deps = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.outputs}
     assert deps == EXPECTED_DEPENDENCIES[name]
     initial = {u.variable.name: u.dependencies for u in md.initialUnknowns}
-    assert sorted(initial) == sorted(deps)
+    # besides the outputs, FMI 2.0 Model Exchange lists the state derivatives
+    # (issue 25; their dependencies: tests/test_model_exchange.py)
+    derivatives = {"der(%s)" % d.variable.derivative.name for d in md.derivatives}
+    assert {u.variable.name for u in md.derivatives} == derivatives
+    assert sorted(n for n in initial if n not in derivatives) == sorted(deps)
     for out, known in initial.items():
+        if out in derivatives:
+            assert all(d.causality in ("input", "parameter") for d in known)
+            continue
         assert sorted(d.name for d in known if d.causality == "input") == deps[out]
         assert all(d.causality in ("input", "parameter") for d in known)
 

@@ -344,7 +344,9 @@ def describe(kind, value, tb):
 # the class attribute ``model_exchange = True``. It then lists
 #
 #   continuous_states   names of its continuous Real state variables (may be empty)
-#   event_indicators    the number of its event indicators (default 0)
+#   event_indicators    the number of its event indicators (default 0), optionally
+#                       named (event_indicator_names), described and with units
+#                       (event_indicator_descriptions, event_indicator_units)
 #
 # and defines ``get_derivatives()`` (a list: d/dt of the states, at the current
 # time, states and inputs), if it has states. Optional methods (the defaults
@@ -567,10 +569,13 @@ class _ModelExchange:
         texts = list(getattr(slave, "event_indicator_descriptions", ()) or ())
         if len(texts) != self.m:
             texts = [""] * self.m
-        indicators = [{"name": name, "vr": vr,
+        units = list(getattr(slave, "event_indicator_units", ()) or ())
+        if len(units) != self.m:
+            units = [None] * self.m
+        indicators = [{"name": name, "vr": vr, "unit": unit,
                        "description": ("event indicator %d: %s" % (i + 1, text)).rstrip(": ")}
-                      for i, (name, vr, text) in enumerate(zip(self.indicator_names,
-                                                               self.indicator_vrs, texts))]
+                      for i, (name, vr, text, unit) in enumerate(zip(
+                          self.indicator_names, self.indicator_vrs, texts, units))]
         return {"states": list(self.state_vrs), "derivatives": derivatives,
                 "event_indicators": self.m, "indicators": indicators,
                 "directional": self.has_jacobian}
