@@ -754,3 +754,104 @@ def test_cli_simulate_interface_me_runs_an_ssp(fmus, tmp_path, capsys):
                      "--out", str(out), "--json"]) == 0
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "completed" and s["rows"] == 201
+
+
+#: FMI 3.0 Model Exchange (section 3.2): the ME states in which each function may be called.
+ME3_ALLOWED = {
+    "fmi3SetTime": {"EventMode", "ContinuousTimeMode"},
+    "fmi3SetContinuousStates": {"ContinuousTimeMode"},
+    "fmi3GetContinuousStateDerivatives": {"InitializationMode", "EventMode",
+                                          "ContinuousTimeMode", "Terminated", "Error"},
+    "fmi3GetEventIndicators": {"InitializationMode", "EventMode", "ContinuousTimeMode",
+                               "Terminated", "Error"},
+    "fmi3GetContinuousStates": {"InitializationMode", "EventMode", "ContinuousTimeMode",
+                                "Terminated", "Error"},
+    "fmi3GetNominalsOfContinuousStates": {"InitializationMode", "EventMode",
+                                          "ContinuousTimeMode", "Terminated", "Error"},
+    "fmi3UpdateDiscreteStates": {"EventMode"},
+    "fmi3EnterEventMode": {"ContinuousTimeMode"},
+    "fmi3EnterContinuousTimeMode": {"EventMode"},
+    "fmi3CompletedIntegratorStep": {"ContinuousTimeMode"},
+    "fmi3Terminate": {"EventMode", "ContinuousTimeMode"},
+    "fmi3DoStep": set(),
+}
+
+
+@pytest.fixture(scope="module")
+def plant3(fmus3, tmp_path_factory):
+    md = read_model_description(str(fmus3["MotorcyclePlant"]))
+    folder = extract(str(fmus3["MotorcyclePlant"]), str(tmp_path_factory.mktemp("me3_sm")))
+    return md, folder
+
+
+def _reach3(plant3, state):
+    from fmpy.fmi3 import FMU3Model
+
+    md, folder = plant3
+    log = []
+    fmu = FMU3Model(guid=md.guid, unzipDirectory=folder,
+                    modelIdentifier=md.modelExchange.modelIdentifier, instanceName="sm3")
+    fmu.instantiate(loggingOn=True,
+                    logMessage=lambda env, status, cat, msg: log.append(msg.decode()))
+    if state == "Instantiated":
+        return fmu, log
+    fmu.enterInitializationMode(startTime=0.0)
+    if state == "InitializationMode":
+        return fmu, log
+    fmu.exitInitializationMode()
+    if state == "EventMode":
+        return fmu, log
+    if state == "Terminated":
+        fmu.terminate()
+        return fmu, log
+    fmu.enterContinuousTimeMode()
+    if state == "Error":
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        fmu.setFloat64([vr["u"]], [float("nan")])
+        x = (ctypes.c_double * 6)()
+        assert fmu._functions["fmi3GetContinuousStateDerivatives"](fmu.component, x, 6) == ERROR
+    return fmu, log
+
+
+def _call_me3(fmu, function):
+    f, c = fmu._functions, fmu.component
+    x = (ctypes.c_double * 6)()
+    b = [ctypes.c_bool() for _ in range(6)]
+    d = ctypes.c_double()
+    if function == "fmi3SetTime":
+        return f[function](c, 0.0)
+    if function in ("fmi3SetContinuousStates", "fmi3GetContinuousStateDerivatives",
+                    "fmi3GetContinuousStates", "fmi3GetNominalsOfContinuousStates"):
+        return f[function](c, x, 6)
+    if function == "fmi3GetEventIndicators":
+        return f[function](c, x, 3)
+    if function == "fmi3UpdateDiscreteStates":
+        return f[function](c, *(ctypes.byref(q) for q in b[:5]), ctypes.byref(d))
+    if function in ("fmi3EnterEventMode", "fmi3EnterContinuousTimeMode", "fmi3Terminate"):
+        return f[function](c)
+    if function == "fmi3CompletedIntegratorStep":
+        return f[function](c, True, ctypes.byref(b[0]), ctypes.byref(b[1]))
+    if function == "fmi3DoStep":
+        do_step = fmu.dll.fmi3DoStep
+        do_step.restype = ctypes.c_int
+        do_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool] + \
+            [ctypes.c_void_p] * 4
+        return do_step(c, 0.0, 0.01, True, *(ctypes.addressof(q) for q in b[:3]),
+                       ctypes.addressof(d))
+    raise AssertionError(function)
+
+
+@pytest.mark.parametrize("state", ME_STATES)
+@pytest.mark.parametrize("function", sorted(ME3_ALLOWED))
+def test_fmi3_model_exchange_state_machine(plant3, function, state):
+    fmu, log = _reach3(plant3, state)
+    before = len(log)
+    status = _call_me3(fmu, function)
+    refused = [m for m in log[before:] if "called in state" in m]
+    if state in ME3_ALLOWED[function]:
+        assert not refused, refused
+    else:
+        assert status == ERROR
+        assert refused == ["%s called in state %s" % (function, state)]
+        assert _call_me3(fmu, function) == ERROR
+    fmu.freeInstance()
