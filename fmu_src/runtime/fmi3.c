@@ -269,8 +269,8 @@ static fmi3Status absent(fmi3Instance instance, const char *function, const char
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance)
 {
-    Slave *s = slave_check(instance);
-    if (s && s->me) {
+    Slave *probe = slave_check(instance);
+    if (probe && probe->me) {
         int status;
         ENTER(fmi3EnterEventMode, ContinuousTimeMode);
         status = slave_me(s, "fmi3EnterEventMode", ME_ENTER_EVENT, NULL, 0, NULL, 0);
@@ -514,8 +514,8 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
                                         const fmi3Float64 seed[], size_t nSeed,
                                         fmi3Float64 sensitivity[], size_t nSensitivity)
 {
-    Slave *s = slave_check(instance);
-    if (s && s->directional) {
+    Slave *probe = slave_check(instance);
+    if (probe && probe->directional) {
         ENTER(fmi3GetDirectionalDerivative, M_GET);
         if (nSeed != nKnowns || nSensitivity != nUnknowns)
             return (fmi3Status)slave_refuse(s, "fmi3GetDirectionalDerivative: nSeed = %lu for "
