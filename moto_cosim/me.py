@@ -3,7 +3,7 @@
 :func:`simulate` (``moto_cosim.master.simulate(..., interface="me")``,
 ``moto-cosim run NAME --interface me``, ``moto-cosim simulate PATH
 --interface me``) instantiates the Model Exchange interface of every FMU of
-a system (FMI 2.0), stacks all their continuous states into one vector and
+a system (FMI 2.0 or 3.0, also mixed), stacks all their continuous states into one vector and
 integrates it with scipy's ``solve_ivp`` (LSODA, rtol 1e-10, atol 1e-12 by
 default): at every right-hand side evaluation the time and the states are
 set, the connections are propagated in the order of their direct
@@ -56,35 +56,56 @@ class _Terminated(Exception):
 
 
 class _Component:
-    """One Model Exchange instance (FMI 2.0) with its value buffers."""
+    """One Model Exchange instance (FMI 2.0 or 3.0) with its value buffers."""
 
     def __init__(self, rc, folder, log, logging_on):
-        from fmpy.fmi2 import FMU2Model
-
+        md = rc.md
         self.rc = rc
         self.name = rc.name
-        md = rc.md
-        self.fmu = FMU2Model(guid=md.guid, unzipDirectory=folder,
-                             modelIdentifier=md.modelExchange.modelIdentifier,
-                             instanceName=rc.name)
         self.log = log
+        self.v3 = md.fmiVersion.startswith("3")
+        if self.v3:
+            from fmpy.fmi3 import FMU3Model
 
-        def logger(component, instance, status, category, message):
-            text = message.decode(errors="replace") if message else ""
-            log.append("[%d] %s" % (status, text))
+            self.fmu = FMU3Model(guid=md.guid, unzipDirectory=folder,
+                                 modelIdentifier=md.modelExchange.modelIdentifier,
+                                 instanceName=rc.name)
 
-        from fmpy.fmi2 import fmi2CallbackLoggerTYPE, fmi2CallbackFunctions
-        from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
-        from fmpy import calloc, free
-        from fmpy.logging import addLoggerProxy
+            def logger3(env, status, category, message):
+                log.append("[%d] %s" % (status, message.decode(errors="replace")
+                                        if message else ""))
 
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(logger)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(ctypes.byref(cb))
-        self._callbacks = cb
-        self.fmu.instantiate(loggingOn=logging_on, callbacks=cb)
+            self.fmu.instantiate(loggingOn=logging_on, logMessage=logger3)
+            f = self.fmu._functions
+            self._set_x, self._get_x = f["fmi3SetContinuousStates"], f["fmi3GetContinuousStates"]
+            self._get_dx = f["fmi3GetContinuousStateDerivatives"]
+            self._get_z = f["fmi3GetEventIndicators"]
+        else:
+            from fmpy import calloc, free
+            from fmpy.fmi2 import (FMU2Model, fmi2CallbackAllocateMemoryTYPE,
+                                   fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                                   fmi2CallbackLoggerTYPE)
+            from fmpy.logging import addLoggerProxy
+
+            self.fmu = FMU2Model(guid=md.guid, unzipDirectory=folder,
+                                 modelIdentifier=md.modelExchange.modelIdentifier,
+                                 instanceName=rc.name)
+
+            def logger(component, instance, status, category, message):
+                log.append("[%d] %s" % (status, message.decode(errors="replace")
+                                        if message else ""))
+
+            cb = fmi2CallbackFunctions()
+            cb.logger = fmi2CallbackLoggerTYPE(logger)
+            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            addLoggerProxy(ctypes.byref(cb))
+            self._callbacks = cb
+            self.fmu.instantiate(loggingOn=logging_on, callbacks=cb)
+            self._set_x, self._get_x = (self.fmu.fmi2SetContinuousStates,
+                                        self.fmu.fmi2GetContinuousStates)
+            self._get_dx = self.fmu.fmi2GetDerivatives
+            self._get_z = self.fmu.fmi2GetEventIndicators
         self.nx = len(md.derivatives)
         self.nz = md.numberOfEventIndicators or 0
         self.x = (ctypes.c_double * max(self.nx, 1))()
@@ -92,31 +113,69 @@ class _Component:
         self.z = (ctypes.c_double * max(self.nz, 1))()
         self.offset = 0
 
-    def get_real(self, vrs):
-        return self.fmu.getReal(vrs)
+    # -- life
+    def initialize_begin(self, t0, stop):
+        if self.v3:
+            for var, value in self.rc.parameters:
+                self.set(var, value)
+            self.fmu.enterInitializationMode(startTime=t0, stopTime=stop)
+        else:
+            self.fmu.setupExperiment(tolerance=None, startTime=t0, stopTime=stop)
+            for var, value in self.rc.parameters:
+                self.set(var, value)
+            self.fmu.enterInitializationMode()
 
+    def event_update(self):
+        """(again, terminate, nominals changed, values changed, next defined, next time)."""
+        if self.v3:
+            return self.fmu.updateDiscreteStates()
+        return self.fmu.newDiscreteStates()
+
+    # -- values
+    def set(self, var, value):
+        fmu, t, vr = self.fmu, var.type, [var.valueReference]
+        if t == "Real":
+            (fmu.setFloat64 if self.v3 else fmu.setReal)(vr, [float(value)])
+        elif t in ("Integer", "Enumeration"):
+            (fmu.setInt32 if self.v3 else fmu.setInteger)(vr, [int(value)])
+        elif t == "Boolean":
+            fmu.setBoolean(vr, [bool(value)])
+        else:
+            fmu.setString(vr, [str(value)])
+
+    def get(self, var):
+        fmu, t, vr = self.fmu, var.type, [var.valueReference]
+        if t == "Real":
+            return (fmu.getFloat64 if self.v3 else fmu.getReal)(vr)[0]
+        if t in ("Integer", "Enumeration"):
+            return (fmu.getInt32 if self.v3 else fmu.getInteger)(vr)[0]
+        if t == "Boolean":
+            return fmu.getBoolean(vr)[0]
+        return fmu.getString(vr)[0]
+
+    # -- states
     def set_states(self, y):
         if self.nx:
             for i in range(self.nx):
                 self.x[i] = y[self.offset + i]
-            self.fmu.fmi2SetContinuousStates(self.fmu.component, self.x, self.nx)
+            self._set_x(self.fmu.component, self.x, self.nx)
 
     def states(self):
         if not self.nx:
             return []
-        self.fmu.fmi2GetContinuousStates(self.fmu.component, self.x, self.nx)
+        self._get_x(self.fmu.component, self.x, self.nx)
         return list(self.x[:self.nx])
 
     def derivatives(self):
         if not self.nx:
             return []
-        self.fmu.fmi2GetDerivatives(self.fmu.component, self.dx, self.nx)
+        self._get_dx(self.fmu.component, self.dx, self.nx)
         return self.dx[:self.nx]
 
     def indicators(self):
         if not self.nz:
             return []
-        self.fmu.fmi2GetEventIndicators(self.fmu.component, self.z, self.nz)
+        self._get_z(self.fmu.component, self.z, self.nz)
         return self.z[:self.nz]
 
 
@@ -145,29 +204,6 @@ def _order(resolved):
     return sorted(conns, key=lambda c: (depth(c), c.start.name))
 
 
-def _set(fmu, var, value):
-    t = var.type
-    if t == "Real":
-        fmu.setReal([var.valueReference], [float(value)])
-    elif t in ("Integer", "Enumeration"):
-        fmu.setInteger([var.valueReference], [int(value)])
-    elif t == "Boolean":
-        fmu.setBoolean([var.valueReference], [bool(value)])
-    else:
-        fmu.setString([var.valueReference], [str(value)])
-
-
-def _get(fmu, var):
-    t = var.type
-    if t == "Real":
-        return fmu.getReal([var.valueReference])[0]
-    if t in ("Integer", "Enumeration"):
-        return fmu.getInteger([var.valueReference])[0]
-    if t == "Boolean":
-        return fmu.getBoolean([var.valueReference])[0]
-    return fmu.getString([var.valueReference])[0]
-
-
 def simulate(system, stop_time=None, step=None, outputs=None, start_time=None,
              parameters=None, on_error="raise", fmu_logging=True, rtol=DEFAULT_RTOL,
              atol=DEFAULT_ATOL, method=DEFAULT_METHOD, max_step=None, **ignored) -> Result:
@@ -177,7 +213,7 @@ def simulate(system, stop_time=None, step=None, outputs=None, start_time=None,
     ----------
     system : System or str or Path
         The system (or an SSP file); every component's FMU must declare
-        ``<ModelExchange>`` (FMI 2.0).
+        ``<ModelExchange>`` (FMI 2.0 or 3.0).
     stop_time, step, start_time : float or None
         Stop time, output grid step h and t0, s (defaults: the system's
         experiment); rows at ``t0 + k h``.
@@ -223,11 +259,10 @@ def simulate(system, stop_time=None, step=None, outputs=None, start_time=None,
                          "h = %r s" % (stop - t0, h))
     max_step = h if max_step is None else float(max_step)
     resolved = system.resolve(parameters)
-    no_me = [n for n, rc in resolved.components.items()
-             if rc.md.modelExchange is None or not rc.md.fmiVersion.startswith("2")]
+    no_me = [n for n, rc in resolved.components.items() if rc.md.modelExchange is None]
     if no_me:
         raise SystemDefinitionError(
-            "interface 'me' needs FMI 2.0 Model Exchange FMUs; component%s %s ha%s no "
+            "interface 'me' needs Model Exchange FMUs; component%s %s ha%s no "
             "<ModelExchange>" % ("s" if len(no_me) > 1 else "", ", ".join(map(repr, no_me)),
                                  "ve" if len(no_me) > 1 else "s"))
     cols = SimpleNamespace(resolved=resolved)
@@ -253,16 +288,13 @@ def simulate(system, stop_time=None, step=None, outputs=None, start_time=None,
                 offset += c.nx
             n = offset
             for c in comps.values():
-                c.fmu.setupExperiment(tolerance=None, startTime=t0, stopTime=stop)
-                for var, value in c.rc.parameters:
-                    _set(c.fmu, var, value)
-                c.fmu.enterInitializationMode()
+                c.initialize_begin(t0, stop)
 
             def propagate():
                 for conn in order:
                     src = comps[conn.start.name]
                     dst = comps[conn.end.name]
-                    _set(dst.fmu, conn.end_variable, _get(src.fmu, conn.start_variable))
+                    dst.set(conn.end_variable, src.get(conn.start_variable))
 
             propagate()
             for c in comps.values():
@@ -277,7 +309,7 @@ def simulate(system, stop_time=None, step=None, outputs=None, start_time=None,
                     again = False
                     propagate()
                     for c in comps.values():
-                        info = c.fmu.newDiscreteStates()
+                        info = c.event_update()
                         again = again or info[0]
                         terminate = terminate or info[1]
                         if info[4]:
@@ -338,7 +370,7 @@ def simulate(system, stop_time=None, step=None, outputs=None, start_time=None,
                     propagate()
                 row = []
                 for cname, var in cols.recorded:
-                    row.append(_get(comps[cname].fmu, var))
+                    row.append(comps[cname].get(var))
                 rows_t.append(t)
                 rows.append(row)
                 if set_states:
@@ -402,7 +434,7 @@ def simulate(system, stop_time=None, step=None, outputs=None, start_time=None,
             for flag_status, flag in _FLAGS:
                 for c in comps.values():
                     var = c.rc.variables.get(flag)
-                    if var is not None and var.type == "Boolean" and _get(c.fmu, var):
+                    if var is not None and var.type == "Boolean" and c.get(var):
                         status = flag_status
             message = ("%s at t = %.12g s (an FMU asked to terminate the simulation: "
                        "terminateSimulation)" % ({"fell": "the plant fell",

@@ -333,8 +333,6 @@ def plan_run(scenario, step: Optional[float] = None, stop: Optional[float] = Non
         raise ScenarioError("FMI version %r: use 2 or 3" % (fmi,))
     if interface not in ("cs", "me"):
         raise ScenarioError("interface %r: use cs or me" % (interface,))
-    if interface == "me" and fmi != 2:
-        raise ScenarioError("interface 'me' runs the FMI 2.0 FMUs (--fmi 2)")
     files = fmu_files(s, fmu_dir, fmi)
     overrides = validate_overrides(s, overrides, files)
     gains = _gains(s, files)

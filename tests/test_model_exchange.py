@@ -855,3 +855,17 @@ def test_fmi3_model_exchange_state_machine(plant3, function, state):
         assert refused == ["%s called in state %s" % (function, state)]
         assert _call_me3(fmu, function) == ERROR
     fmu.freeInstance()
+
+
+def test_master_me_runs_fmi3_fmus_as_fmi2_bit_for_bit(fmus, fmus3):
+    from moto_cosim import runs
+
+    rows = {}
+    for fmi in (2, 3):
+        run = runs.execute(runs.plan_run("ch3-observer-set2-i", stop=0.5, interface="me",
+                                         fmi=fmi, references=()))
+        assert run.result.status == "completed"
+        rows[fmi] = run.result.data
+    assert rows[2].dtype.names == rows[3].dtype.names
+    for name in rows[2].dtype.names:
+        np.testing.assert_array_equal(rows[2][name], rows[3][name])
