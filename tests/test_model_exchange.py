@@ -869,3 +869,26 @@ def test_master_me_runs_fmi3_fmus_as_fmi2_bit_for_bit(fmus, fmus3):
     assert rows[2].dtype.names == rows[3].dtype.names
     for name in rows[2].dtype.names:
         np.testing.assert_array_equal(rows[2][name], rows[3][name])
+
+
+def test_master_me_time_events_of_the_disturbance_noise(fmus):
+    """No states at all: the rows are the signals at t_k, the noise switching at its samples."""
+    from moto_cosim import master
+    from moto_cosim.system import System
+
+    system = System("noise")
+    system.add_component("d", fmus["Disturbance"],
+                         {"profile": "gaussian", "amplitude": 0.5, "channel": "w1",
+                          "noise_period": 0.01, "seed": 7})
+    system.add_component("k", fmus["StateFeedbackController"])
+    system.connect("d.w1", "k.beta")
+    r = master.simulate(system, stop_time=0.05, step=0.001, interface="me",
+                        outputs=["d.w1", "k.u"])
+    assert r.status == "completed" and len(r.data) == 51
+    K1 = float(next(v.start for v in read_model_description(str(
+        fmus["StateFeedbackController"])).modelVariables if v.name == "K1"))
+    for t, w, u in zip(r.data["time"], r.data["d.w1"], r.data["k.u"]):
+        want = signals.evaluate("gaussian", t, amplitude=0.5, channel="w1",
+                                noise_period=0.01, seed=7)[1]
+        assert w == want, t
+        assert u == -K1 * want
