@@ -892,3 +892,37 @@ def test_master_me_time_events_of_the_disturbance_noise(fmus):
                                 noise_period=0.01, seed=7)[1]
         assert w == want, t
         assert u == -K1 * want
+
+
+ME3_DRIVER = ME_DRIVER.with_name("fmu3_me_driver.c")
+
+
+def test_c_fmi3_me_driver_under_env_i_is_euler_on_the_model(fmus3, tmp_path):
+    import shutil
+    import subprocess
+
+    cc = next((shutil.which(c) for c in ("cc", "gcc", "clang") if shutil.which(c)), None)
+    if cc is None:
+        pytest.skip("no C compiler (cc, gcc or clang) on PATH to build %s" % ME3_DRIVER.name)
+    headers = __import__("pathlib").Path(fmpy.__file__).parent / "c-code"
+    exe = tmp_path / "fmu3_me_driver"
+    proc = subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-I",
+                           str(headers), str(ME3_DRIVER), "-o", str(exe), "-ldl"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    md = read_model_description(str(fmus3["MotorcyclePlant"]))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    folder = str(extract(str(fmus3["MotorcyclePlant"]), unzipdir=str(tmp_path / "u")))
+    args = [str(exe), "--binary", "%s/binaries/x86_64-linux/MotorcyclePlant.so" % folder,
+            "--resources", folder + "/resources/", "--token", md.instantiationToken,
+            "--step", "0.001", "--steps", "3000", "--states", "6", "--indicators", "3",
+            "--real", "%d=0.01" % vr["alpha0"],
+            "--outputs", ",".join(str(vr[o]) for o in ("alpha", "psi_alpha"))]
+    proc = subprocess.run(args, capture_output=True, text=True, env={}, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    table = np.loadtxt(proc.stdout.splitlines(), delimiter=",", skiprows=1, ndmin=2)
+    want = _python_euler(0.01, 1e-3, 3000)
+    assert len(table) == len(want)  # it stops at the step that crossed fall_angle
+    np.testing.assert_array_equal(table[:, 1], want[:, 2])
+    np.testing.assert_array_equal(table[:, 2], want[:, 3])
+    assert "the motorcycle fell" in proc.stderr
