@@ -897,7 +897,8 @@ def test_master_me_time_events_of_the_disturbance_noise(fmus):
 ME3_DRIVER = ME_DRIVER.with_name("fmu3_me_driver.c")
 
 
-def test_c_fmi3_me_driver_under_env_i_is_euler_on_the_model(fmus3, tmp_path):
+@pytest.fixture(scope="module")
+def me3_driver(tmp_path_factory):
     import shutil
     import subprocess
 
@@ -905,24 +906,46 @@ def test_c_fmi3_me_driver_under_env_i_is_euler_on_the_model(fmus3, tmp_path):
     if cc is None:
         pytest.skip("no C compiler (cc, gcc or clang) on PATH to build %s" % ME3_DRIVER.name)
     headers = __import__("pathlib").Path(fmpy.__file__).parent / "c-code"
-    exe = tmp_path / "fmu3_me_driver"
-    proc = subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-I",
+    exe = tmp_path_factory.mktemp("c_host_me3") / "fmu3_me_driver"
+    proc = subprocess.run([cc, "-std=c99", "-O2", "-g", "-Wall", "-Wextra", "-Werror", "-I",
                            str(headers), str(ME3_DRIVER), "-o", str(exe), "-ldl"],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
+    return exe
+
+
+def _run_me3(exe, fmus3, tmp_path, steps, env, prefix=()):
+    import subprocess
+
     md = read_model_description(str(fmus3["MotorcyclePlant"]))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     folder = str(extract(str(fmus3["MotorcyclePlant"]), unzipdir=str(tmp_path / "u")))
-    args = [str(exe), "--binary", "%s/binaries/x86_64-linux/MotorcyclePlant.so" % folder,
+    args = [*prefix, str(exe), "--binary",
+            "%s/binaries/x86_64-linux/MotorcyclePlant.so" % folder,
             "--resources", folder + "/resources/", "--token", md.instantiationToken,
-            "--step", "0.001", "--steps", "3000", "--states", "6", "--indicators", "3",
+            "--step", "0.001", "--steps", str(steps), "--states", "6", "--indicators", "3",
             "--real", "%d=0.01" % vr["alpha0"],
             "--outputs", ",".join(str(vr[o]) for o in ("alpha", "psi_alpha"))]
-    proc = subprocess.run(args, capture_output=True, text=True, env={}, timeout=300)
+    proc = subprocess.run(args, capture_output=True, text=True, env=env, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    table = np.loadtxt(proc.stdout.splitlines(), delimiter=",", skiprows=1, ndmin=2)
+    return proc, np.loadtxt(proc.stdout.splitlines(), delimiter=",", skiprows=1, ndmin=2)
+
+
+def test_c_fmi3_me_driver_under_env_i_is_euler_on_the_model(me3_driver, fmus3, tmp_path):
+    proc, table = _run_me3(me3_driver, fmus3, tmp_path, 3000, {})
     want = _python_euler(0.01, 1e-3, 3000)
     assert len(table) == len(want)  # it stops at the step that crossed fall_angle
     np.testing.assert_array_equal(table[:, 1], want[:, 2])
     np.testing.assert_array_equal(table[:, 2], want[:, 3])
     assert "the motorcycle fell" in proc.stderr
+
+
+def test_c_fmi3_me_driver_under_valgrind(me3_driver, fmus3, tmp_path):
+    from test_interop import VALGRIND_SUPPRESSIONS, _valgrind
+
+    prefix = [_valgrind(), "--error-exitcode=99", "--errors-for-leak-kinds=none",
+              "--suppressions=%s" % VALGRIND_SUPPRESSIONS]
+    proc, table = _run_me3(me3_driver, fmus3, tmp_path, 10, {"PYTHONMALLOC": "malloc"},
+                           prefix)
+    assert "ERROR SUMMARY: 0 errors" in proc.stderr, proc.stderr[-5000:]
+    np.testing.assert_array_equal(table[:, 1], _python_euler(0.01, 1e-3, 10)[:, 2])
