@@ -495,7 +495,7 @@ def fmus3():
 
 
 def _fmi3_model(fmus3, name, tmp_path_factory, log):
-    from fmpy.fmi3 import FMU3Model, fmi3LogMessageCallback  # noqa: F401
+    from fmpy.fmi3 import FMU3Model
 
     md = read_model_description(str(fmus3[name]))
     folder = extract(str(fmus3[name]), str(tmp_path_factory.mktemp("me3_" + name)))
