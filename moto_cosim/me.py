@@ -316,8 +316,10 @@ def simulate(system, stop_time=None, step=None, outputs=None, start_time=None,
                             nxt = min(nxt, info[5])
                     guard += 1
                     if guard > 100:
-                        raise MasterError("event iteration at t = %r s does not converge"
-                                          % t)
+                        raise MasterError("(master)", "NewDiscreteStates", 3, time=t,
+                                          status_text="newDiscreteStatesNeeded",
+                                          detail="the event iteration does not end in "
+                                                 "100 rounds")
                     if terminate:
                         break
                 return terminate, nxt
@@ -376,11 +378,26 @@ def simulate(system, stop_time=None, step=None, outputs=None, start_time=None,
                 if set_states:
                     # fmi2CompletedIntegratorStep at every output point (solve_ivp
                     # gives no hook per internal step): a non-finite state ends the run
-                    stop_now = False
+                    stop_now = enter = False
                     for c in comps.values():
-                        stop_now = c.fmu.completedIntegratorStep()[1] or stop_now
+                        e, s_ = c.fmu.completedIntegratorStep()
+                        stop_now, enter = stop_now or s_, enter or e
                     if stop_now:
                         raise _Terminated(t, y)
+                    if enter:  # a step event: event mode here, then on
+                        for c in comps.values():
+                            c.fmu.enterEventMode()
+                        if event_iteration(t)[0]:
+                            raise _Terminated(t, y)
+                        for c in comps.values():
+                            c.fmu.enterContinuousTimeMode()
+                        if np.any(np.array([v for c in comps.values() for v in c.states()])
+                                  != np.asarray(y, dtype=float)):
+                            raise MasterError("(master)", "CompletedIntegratorStep", 3,
+                                              time=t, status_text="a step event",
+                                              detail="an FMU changed its states at a step "
+                                                     "event, which this master does not "
+                                                     "support")
 
             record(t0, y)
             k_next = 1  # next grid row
@@ -400,8 +417,8 @@ def simulate(system, stop_time=None, step=None, outputs=None, start_time=None,
                                     max_step=max_step, events=events or None,
                                     dense_output=True)
                     if sol.status < 0:
-                        raise MasterError("solve_ivp failed at t = %r s: %s"
-                                          % (float(sol.t[-1]), sol.message))
+                        raise MasterError("(master)", "solve_ivp", 3, time=float(sol.t[-1]),
+                                          status_text="a failure", detail=sol.message)
                     t_hit, y_hit = float(sol.t[-1]), sol.y[:, -1]
                     state_event = sol.status == 1
                     for tk in t_eval:
