@@ -439,6 +439,7 @@ def add_model_exchange(fmu: str | os.PathLike) -> bool:
                 if item.filename == "modelDescription.xml":
                     data = model_exchange_description(data, info)
                 out.writestr(item, data)
+        os.chmod(tmp, file_mode())
         os.replace(tmp, fmu)
     except BaseException:
         os.unlink(tmp)

@@ -881,17 +881,17 @@ def test_master_me_time_events_of_the_disturbance_noise(fmus):
                          {"profile": "gaussian", "amplitude": 0.5, "channel": "w1",
                           "noise_period": 0.01, "seed": 7})
     system.add_component("k", fmus["StateFeedbackController"])
-    system.connect("d.w1", "k.beta")
+    system.connect("d.w1", "k.psi_alpha")  # rad/s to rad/s (the units are checked)
     r = master.simulate(system, stop_time=0.05, step=0.001, interface="me",
                         outputs=["d.w1", "k.u"])
     assert r.status == "completed" and len(r.data) == 51
-    K1 = float(next(v.start for v in read_model_description(str(
-        fmus["StateFeedbackController"])).modelVariables if v.name == "K1"))
+    K4 = float(next(v.start for v in read_model_description(str(
+        fmus["StateFeedbackController"])).modelVariables if v.name == "K4"))
     for t, w, u in zip(r.data["time"], r.data["d.w1"], r.data["k.u"]):
         want = signals.evaluate("gaussian", t, amplitude=0.5, channel="w1",
                                 noise_period=0.01, seed=7)[1]
         assert w == want, t
-        assert u == -K1 * want
+        assert u == -K4 * want
 
 
 ME3_DRIVER = ME_DRIVER.with_name("fmu3_me_driver.c")
