@@ -146,7 +146,9 @@ class _Active:
             pass
         try:
             if self.saved is not None:
-                for k in [k for k in sys.modules if b._mine(k)]:
+                # list() first: another thread's import may add to sys.modules
+                # while b._mine runs (RuntimeError: dictionary changed size)
+                for k in [k for k in list(sys.modules) if b._mine(k)]:
                     b.modules[k] = sys.modules.pop(k)
                 sys.modules.update(self.saved)
         finally:
@@ -162,7 +164,7 @@ def _slave_class(module):
     cls = getattr(module, module.__name__, None)
     if _is_slave_class(cls):
         return cls
-    own = [v for v in vars(module).values()
+    own = [v for v in list(vars(module).values())
            if _is_slave_class(v) and v.__module__ == module.__name__]
     if len(own) == 1:
         return own[0]
