@@ -350,6 +350,9 @@ def main(argv: Optional[List[str]] = None) -> int:
         try:  # the first statement: a Ctrl-C from here on is handled
             in_main = threading.current_thread() is threading.main_thread()
             del _TERMINATED[:]
+            from moto_cosim import imports as _imports
+
+            _imports.install()  # before the command imports numpy, fmpy, scipy ...
             if in_main:
                 previous_int = signal.getsignal(signal.SIGINT)
                 previous = signal.signal(signal.SIGTERM, _on_sigterm)

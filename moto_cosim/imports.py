@@ -35,7 +35,7 @@ __all__ = ["GUARDED", "install"]
 #: Top-level packages whose first import is guarded.
 GUARDED = frozenset({
     "pyssp_standard", "pint", "dask", "distributed", "yaml", "fmpy", "lxml", "scipy",
-    "matplotlib", "control", "cvxpy", "tqdm", "pandas", "PIL",
+    "matplotlib", "control", "cvxpy", "tqdm", "pandas", "PIL", "numpy",
 })
 
 _local = threading.local()
