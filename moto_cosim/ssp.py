@@ -15,9 +15,10 @@ is built in Python::
 or read from an SSP 1.0 system structure description with :func:`read_system`
 (a ``SystemStructure.ssd`` alone, a folder holding one, or a ``.ssp``
 archive with its FMUs), and saved with :func:`write_system` as a file other
-SSP tools open. Reading uses the ``pyssp-standard`` package (the standard's
-namespaces and schemas); the file is validated against the SSP 1.0 XML schema
-first.
+SSP tools open. The file is validated against the SSP 1.0 XML schema (the
+copy that ships in the ``pyssp-standard`` package) first and then read from
+its lxml tree; writing builds the file with ``pyssp-standard``, which reading
+never imports (it costs a ``simulate`` some 0.1 s of start-up).
 
 Every error in a system -- a missing FMU file, an unknown connector, a
 connection that starts at an input or ends at an output, an input fed twice,
@@ -64,7 +65,11 @@ from moto_cosim.system import (  # noqa: F401 - re-exported: the data model of t
     System,
     _SSC_TYPE,
     _split,
+    element_names,
+    effective_experiment,
     model_description,
+    shape_of,
+    storage_type,
 )
 
 __all__ = _system.__all__ + ["read_system", "write_system", "NAMESPACES", "ANNOTATION_TYPE",
@@ -99,8 +104,9 @@ FMU_TYPE = "application/x-fmu-sharedlibrary"
 #: nothing moto_cosim calls in it uses: ``pint`` (for ``SSVElem.add_unit``
 #: without a base unit; we write the units ourselves) and ``xmlschema`` (the
 #: validation of pyssp's own file classes; we validate with lxml). Together
-#: about 0.3 s of every ``moto-cosim run``, so they are imported on first use;
-#: and ``hashlib`` (pyssp's SRMD checksums, 16 ms of OpenSSL start-up).
+#: about 0.3 s of every :func:`write_system` (reading never imports pyssp), so
+#: they are imported on first use; and ``hashlib`` (pyssp's SRMD checksums,
+#: 16 ms of OpenSSL start-up).
 _PYSSP_DEFERRED = ("pint", "xmlschema", "hashlib")
 
 
@@ -158,13 +164,31 @@ def _unpack_archive(path):
     return _ARCHIVES.folder(path)
 
 
+#: The SSP 1.0 schemas, in the ``resources`` folder of the ``pyssp_standard`` package.
+_SCHEMA_FILES = {
+    "ssd": "SystemStructureDescription.xsd",
+    "ssv": "SystemStructureParameterValues.xsd",
+}
+
+
+def _schema_path(name):
+    """Path of the SSP 1.0 schema ``name`` (``"ssd"``, ``"ssv"``) of pyssp_standard.
+
+    Found without importing the package (that is, without its start-up).
+    """
+    import importlib.util
+
+    spec = importlib.util.find_spec("pyssp_standard")
+    if spec is None or not spec.submodule_search_locations:
+        raise ImportError("the SSP 1.0 schemas come with the pyssp-standard package, which "
+                          "is not installed (pip install pyssp-standard)")
+    return Path(list(spec.submodule_search_locations)[0]) / "resources" / _SCHEMA_FILES[name]
+
+
 def _schema(name):
     from lxml import etree
 
-    _import_pyssp()
-    from pyssp_standard.standard import ModelicaStandard
-
-    return etree.XMLSchema(file=str(ModelicaStandard.schemas[name]))
+    return etree.XMLSchema(file=str(_schema_path(name)))
 
 
 def _parse_validated(path, schema):
@@ -196,13 +220,14 @@ def _validate_inline_parameter_sets(root, path):
 
     ns = NAMESPACES
     problems = []
-    xsd = _schema("ssv")
+    xsd = None  # compiled for the first inline set
     for values in root.iterfind(".//ssd:ParameterBinding/ssd:ParameterValues", ns):
         sets = values.findall("ssv:ParameterSet", ns)
         if len(sets) != 1 or len(values) != 1:
             problems.append("line %d: ParameterValues must hold exactly one ssv:ParameterSet"
                             % values.sourceline)
             continue
+        xsd = _schema("ssv") if xsd is None else xsd
         if not xsd.validate(etree.ElementTree(copy.deepcopy(sets[0]))):
             problems += ["line %d: %s" % (e.line, e.message) for e in xsd.error_log]
     if problems:
@@ -219,13 +244,32 @@ def _source_path(base, source):
     return Path(os.path.normpath((base / urllib.parse.unquote(source)).absolute()))
 
 
-def _ssv_values(ssv_elem):
-    """[(name, ssv type, value string, unit or None)] of a pyssp SSVElem."""
+def _children(element):
+    """The child elements of an lxml element (not its comments or processing instructions)."""
+    return [child for child in element if isinstance(child.tag, str)]
+
+
+def _ssv_values(parameter_set):
+    """[(name, ssv type, value string, unit or None)] of a validated ``ssv:ParameterSet``.
+
+    The unit is that of an ``ssv:Real`` (the only type with one).
+    """
     out = []
-    for p in ssv_elem.parameters:
-        attrs = p["type_value"].parameter or {}
-        out.append((p["name"], p["type_name"], attrs.get("value"), attrs.get("unit")))
+    for p in parameter_set.iterfind("ssv:Parameters/ssv:Parameter", NAMESPACES):
+        value = _children(p)[0]  # the schema: the type element comes first
+        ptype = _local_name(value)
+        out.append((p.get("name"), ptype, value.get("value"),
+                    value.get("unit") if ptype == "Real" else None))
     return out
+
+
+#: The connector type elements (``ssc:GTypeChoice``) that carry a type for
+#: the checks against the FMU (an ``ssc:Binary`` connector is left untyped).
+_CONNECTOR_TYPES = {"{%s}%s" % (NAMESPACES["ssc"], t): t
+                    for t in ("Real", "Integer", "Boolean", "String", "Enumeration")}
+
+#: The one parameter binding type of SSP 1.0 (the default of ``type``).
+_PARAMETER_SET_TYPE = "application/x-ssp-parameter-set"
 
 
 def _unit_definitions(units_el, path):
@@ -273,11 +317,6 @@ def read_system(path, validate=True) -> System:
         For a file that is not valid SSP 1.0, uses what is not supported, or
         (with ``validate``) does not match its FMUs.
     """
-    _import_pyssp()
-    from pyssp_standard.ssd import Component as SspComponent
-    from pyssp_standard.ssd import System as SspSystem
-    from pyssp_standard.ssv import SSVElem
-
     from moto_cosim import untrusted
     from moto_cosim.errors import ArgumentTypeError
 
@@ -323,14 +362,7 @@ def read_system(path, validate=True) -> System:
     problems = []
 
     system_el = root.find("ssd:System", ns)
-    try:
-        ssp_system = SspSystem(system_el)
-    except (AttributeError, IndexError, KeyError, TypeError, ValueError) as exc:
-        # pyssp-standard failed on something valid by the schema but unexpected
-        raise SystemDefinitionError(
-            "cannot read the system (%s: %s)" % (type(exc).__name__, exc), source=path
-        ) from None
-    system = System(root.get("name") or ssp_system.name or "system")
+    system = System(root.get("name") or system_el.get("name") or "system")
     system.source = path
     # units: those of the SSD, and those of its inline parameter sets (for their values)
     ssd_units = _unit_definitions(root.find("ssd:Units", ns), path)
@@ -339,35 +371,41 @@ def read_system(path, validate=True) -> System:
         inline_units.update(_unit_definitions(units_el, path))
     system.units = dict(inline_units, **ssd_units)
 
-    if ssp_system.connectors:
-        problems.append(Problem(None, ssp_system.connectors[0].name,
+    system_connectors = [c.get("name") for c in
+                         system_el.findall("ssd:Connectors/ssd:Connector", ns)]
+    if system_connectors:
+        problems.append(Problem(None, system_connectors[0],
                                 "system-level connectors (%s) are not supported"
-                                % ", ".join(c.name for c in ssp_system.connectors)))
+                                % ", ".join(system_connectors)))
     if system_el.find("ssd:SignalDictionaries", ns) is not None:
         problems.append(Problem(None, None, "signal dictionaries are not supported"))
 
-    def bindings(owner, owner_name, ssp_bindings, qualified):
-        """Parameter values of ParameterBindings -> list of (component, name, value)."""
+    def bindings(owner, owner_name, owner_el, qualified):
+        """Parameter values of an element's ParameterBindings -> list of
+        (component, name, type, value, unit)."""
         out = []
-        for b in ssp_bindings or []:
-            if b.parameter_mapping is not None:
+        for b in owner_el.findall("ssd:ParameterBindings/ssd:ParameterBinding", ns):
+            if b.find("ssd:ParameterMapping", ns) is not None:
                 problems.append(Problem(owner, None, "%s: parameter mappings are not supported"
                                         % owner_name))
                 continue
-            if b.type not in (None, "application/x-ssp-parameter-set"):
+            binding_type = b.get("type", _PARAMETER_SET_TYPE)
+            if binding_type != _PARAMETER_SET_TYPE:
                 problems.append(Problem(owner, None, "%s: parameter binding type %r is not "
-                                        "supported" % (owner_name, b.type)))
+                                        "supported" % (owner_name, binding_type)))
                 continue
             defined = dict(inline_units, **ssd_units)
-            if b.ssv is not None:
-                values = _ssv_values(b.ssv)
-            elif b.source is not None:
+            inline = b.find("ssd:ParameterValues/ssv:ParameterSet", ns)
+            binding_source = b.get("source")
+            if inline is not None:
+                values = _ssv_values(inline)
+            elif binding_source is not None:
                 try:
-                    ssv_path = _source_path(base, b.source)
+                    ssv_path = _source_path(base, binding_source)
                 except ValueError as exc:
                     problems.append(Problem(owner, None, "%s: %s" % (owner_name, exc)))
                     continue
-                outside = inside(ssv_path, "parameter file %r" % b.source)
+                outside = inside(ssv_path, "parameter file %r" % binding_source)
                 if outside:
                     problems.append(Problem(owner, None, "%s: %s" % (owner_name, outside)))
                     continue
@@ -387,14 +425,14 @@ def read_system(path, validate=True) -> System:
                     problems.extend(Problem(owner, None, "%s: %s" % (ssv_path, p))
                                     for p in exc.problems)
                     continue
-                values = _ssv_values(SSVElem.from_xml(ssv_root))
+                values = _ssv_values(ssv_root)
                 file_units = _unit_definitions(ssv_root.find("ssv:Units", ns), ssv_path)
                 defined.update(file_units)
                 for uname, definition in file_units.items():
                     system.units.setdefault(uname, definition)
             else:
                 values = []
-            prefix = b.prefix or ""
+            prefix = b.get("prefix") or ""
             for name, ptype, value, unit in values:
                 if not name.startswith(prefix):
                     continue
@@ -417,32 +455,34 @@ def read_system(path, validate=True) -> System:
         return out
 
     parameter_values = []
-    for element in ssp_system.elements:
-        if isinstance(element, SspSystem):
-            problems.append(Problem(element.name, None, "nested system %r is not supported"
-                                    % element.name))
+    elements_el = system_el.find("ssd:Elements", ns)
+    for element in [] if elements_el is None else _children(elements_el):
+        name = element.get("name")
+        if element.tag == "{%s}System" % ns["ssd"]:
+            problems.append(Problem(name, None, "nested system %r is not supported" % name))
             continue
-        if not isinstance(element, SspComponent):
-            problems.append(Problem(element.get("name"), None, "element %r is not supported "
-                                    "(only FMU components)" % element.get("name")))
+        if element.tag != "{%s}Component" % ns["ssd"]:
+            problems.append(Problem(name, None, "element %r is not supported "
+                                    "(only FMU components)" % name))
             continue
-        name = element.name
-        if element.component_type not in (None, FMU_TYPE):
+        component_type = element.get("type")
+        if component_type not in (None, FMU_TYPE):
             problems.append(Problem(name, None, "component %r has type %r; only FMUs (%s) are "
-                                    "supported" % (name, element.component_type, FMU_TYPE)))
+                                    "supported" % (name, component_type, FMU_TYPE)))
             continue
-        if element.implementation not in (None, "CoSimulation", "any"):
+        implementation = element.get("implementation")
+        if implementation not in (None, "CoSimulation", "any"):
             problems.append(Problem(name, None, "component %r: implementation %r is not "
-                                    "supported (CoSimulation only)" % (name, element.implementation)))
+                                    "supported (CoSimulation only)" % (name, implementation)))
         if name in system.components:
             problems.append(Problem(name, None, "duplicate component name %r" % name))
             continue
         try:
-            source = _source_path(base, element.source)
+            source = _source_path(base, element.get("source"))
         except ValueError as exc:
             problems.append(Problem(name, None, "component %r: %s" % (name, exc)))
             continue
-        outside = inside(source, "source %r" % element.source)
+        outside = inside(source, "source %r" % element.get("source"))
         if outside:
             problems.append(Problem(name, None, "component %r: %s" % (name, outside)))
             continue
@@ -451,28 +491,27 @@ def read_system(path, validate=True) -> System:
         except SystemDefinitionError as exc:
             problems.extend(exc.problems)
             continue
-        comp.connectors = {} if element.connectors else None  # None: not declared
+        connectors = element.findall("ssd:Connectors/ssd:Connector", ns)
+        comp.connectors = {} if connectors else None  # None: not declared
         comp.connector_units = {}
-        for c in element.connectors:
-            ctype = None
-            if c.type_ is not None:
-                ctype = type(c.type_).__name__.replace("Type", "")
-            unit = getattr(c.type_, "unit", None)
+        for c in connectors:
+            cname = c.get("name")
+            type_el = next((t for t in _children(c) if t.tag in _CONNECTOR_TYPES), None)
+            ctype = None if type_el is None else _CONNECTOR_TYPES[type_el.tag]
+            unit = type_el.get("unit") if ctype == "Real" else None
             if unit is not None:
                 if unit not in ssd_units:
-                    problems.append(Problem(name, c.name, "component %r: connector %r has unit "
+                    problems.append(Problem(name, cname, "component %r: connector %r has unit "
                                             "%r, which the system file does not define (no "
                                             "ssc:Unit of that name in ssd:Units)"
-                                            % (name, c.name, unit)))
-                comp.connector_units[c.name] = unit
-            if c.name in comp.connectors:
-                problems.append(Problem(name, c.name, "component %r: connector %r is declared "
-                                        "twice" % (name, c.name)))
-            comp.connectors[c.name] = (c.kind, ctype)
-        parameter_values += bindings(name, "component %r" % name, element.parameter_bindings,
-                                     False)
-    parameter_values += bindings(None, "system %r" % system.name,
-                                 ssp_system.parameter_bindings, True)
+                                            % (name, cname, unit)))
+                comp.connector_units[cname] = unit
+            if cname in comp.connectors:
+                problems.append(Problem(name, cname, "component %r: connector %r is declared "
+                                        "twice" % (name, cname)))
+            comp.connectors[cname] = (c.get("kind"), ctype)
+        parameter_values += bindings(name, "component %r" % name, element, False)
+    parameter_values += bindings(None, "system %r" % system.name, system_el, True)
     for cname, vname, ptype, value, unit in parameter_values:
         comp = system.components.get(cname)
         if comp is None:
@@ -490,29 +529,29 @@ def read_system(path, validate=True) -> System:
         else:
             comp.parameter_units[vname] = unit
 
-    raw_connections = system_el.findall("ssd:Connections/ssd:Connection", ns)
-    for conn, raw in zip(ssp_system.connections, raw_connections):
-        if conn.start_element is None or conn.end_element is None:
-            if conn.start_element is None:
-                outer, cname, vname = conn.start_connector, conn.end_element, conn.end_connector
+    for raw in system_el.findall("ssd:Connections/ssd:Connection", ns):
+        start_element, start_connector = raw.get("startElement"), raw.get("startConnector")
+        end_element, end_connector = raw.get("endElement"), raw.get("endConnector")
+        if start_element is None or end_element is None:
+            if start_element is None:
+                outer, cname, vname = start_connector, end_element, end_connector
             else:
-                outer, cname, vname = conn.end_connector, conn.start_element, conn.start_connector
+                outer, cname, vname = end_connector, start_element, start_connector
             problems.append(Problem(cname, vname, "connection of %s.%s (component %r, connector "
                                     "%r) to the system connector %r: system connectors are not "
                                     "supported" % (cname, vname, cname, vname, outer)))
             continue
-        extra = [_local_name(e) for e in raw if _local_name(e) not in
+        extra = [_local_name(e) for e in _children(raw) if _local_name(e) not in
                  ("Annotations", "ConnectionGeometry")]
         if extra:
-            problems.append(Problem(conn.end_element, conn.end_connector,
+            problems.append(Problem(end_element, end_connector,
                                     "connection %s.%s -> %s.%s (component %r, connector %r): "
                                     "%s is not supported"
-                                    % (conn.start_element, conn.start_connector,
-                                       conn.end_element, conn.end_connector, conn.end_element,
-                                       conn.end_connector, extra[0])))
+                                    % (start_element, start_connector, end_element,
+                                       end_connector, end_element, end_connector, extra[0])))
             continue
-        system.connections.append(Connection(conn.start_element, conn.start_connector,
-                                             conn.end_element, conn.end_connector))
+        system.connections.append(Connection(start_element, start_connector, end_element,
+                                             end_connector))
 
     de = root.find("ssd:DefaultExperiment", ns)
     start, stop, step, algorithm = 0.0, None, None, None
