@@ -24,7 +24,6 @@ that the next import starts afresh instead of finding a broken module.
 
 from __future__ import annotations
 
-import importlib.abc
 import importlib.machinery
 import signal
 import sys
@@ -140,7 +139,7 @@ class _Loader:
         guarded(self._loader.exec_module, module)
 
 
-class _Finder(importlib.abc.MetaPathFinder):
+class _Finder:  # a meta path finder (find_spec); importlib.abc costs 15 ms of start-up
     """Finds a guarded package with the other finders and wraps its loader."""
 
     def find_spec(self, name, path=None, target=None):

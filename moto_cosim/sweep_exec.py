@@ -142,8 +142,15 @@ def start_local_cluster(workers=None) -> object:
         raise SweepError("workers must be a whole number >= 1, got %r" % (workers,))
     root = str(Path(__file__).resolve().parent.parent)
     scratch = tempfile.mkdtemp(prefix="moto_cosim_dask_")
+    # The worker processes share our stderr: at a teardown (SIGTERM, Ctrl-C) they log the
+    # closed connections as ERRORs with tracebacks (CommClosedError). Their logging is set
+    # up from the environment when they import distributed; a failed task still reaches the
+    # client as an exception and is recorded in its row.
+    quiet = {"DASK_LOGGING__DISTRIBUTED": "critical"}
+    saved = {k: os.environ.get(k) for k in quiet}
     sys.path.insert(0, root)
     try:
+        os.environ.update(quiet)
         with dask.config.set({"temporary-directory": scratch}):  # the scheduler's too
             cluster = LocalCluster(
                 n_workers=int(workers),
@@ -159,6 +166,11 @@ def start_local_cluster(workers=None) -> object:
         raise
     finally:
         sys.path.remove(root)
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
     cluster._moto_cosim_scratch = scratch
     weakref.finalize(cluster, shutil.rmtree, scratch, True)
     return cluster

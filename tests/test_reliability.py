@@ -1060,7 +1060,7 @@ except BaseException as exc:
 #: chain dask.config -> yaml of a first Dask import, which before the guard of
 #: moto_cosim/imports.py broke the process ("partially initialized module 'yaml' has no
 #: attribute 'error'"; the issue's case, when pyssp_standard still imported pint -> dask)
-FIRST_IMPORTS = ("pyssp_standard.ssv", "pyssp_standard.ssd", "dask.config", "yaml.reader",
+FIRST_IMPORTS = ("lxml.etree", "lxml._elementpath", "dask.config", "yaml.reader",
                  "yaml.cyaml", "yaml._yaml")
 
 

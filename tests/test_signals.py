@@ -301,3 +301,22 @@ def test_a_signal_while_the_command_line_is_imported(signum, code, word):
 def test_the_console_script_enters_through_the_guarded_entry_point():
     text = (REPO / "pyproject.toml").read_text()
     assert 'moto-cosim = "moto_cosim._entry:main"' in text
+
+
+def test_the_local_clusters_workers_log_nothing_below_critical():
+    """The worker processes share the command's stderr; at a teardown they log the closed
+    connections (``CommClosedError``) as ERRORs with tracebacks -- seen in CI once, under
+    load, after a SIGTERM. Their ``distributed`` loggers are set to CRITICAL."""
+    import logging
+
+    from dask.distributed import Client
+
+    from moto_cosim import sweep_exec
+
+    cluster = sweep_exec.start_local_cluster(1)
+    try:
+        with Client(cluster) as client:
+            levels = client.run(lambda: logging.getLogger("distributed").getEffectiveLevel())
+    finally:
+        sweep_exec._close_cluster(cluster)
+    assert levels and set(levels.values()) == {logging.CRITICAL}, levels
