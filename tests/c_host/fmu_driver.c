@@ -36,139 +36,53 @@
  * PATH (or PYTHONHOME set).
  */
 #define DRIVER "fmu_driver"
-#include <stdarg.h>
-
-#include "fmi2FunctionTypes.h"
-#include "driver_common.h"
-
-static void logger(fmi2ComponentEnvironment env, fmi2String instance,
-                   fmi2Status status, fmi2String category, fmi2String message, ...)
-{
-    va_list args;
-    (void)env;
-    fprintf(stderr, "[%s] %s (status %d): ", category ? category : "",
-            instance ? instance : "", (int)status);
-    va_start(args, message);
-    vfprintf(stderr, message, args);
-    va_end(args);
-    fputc('\n', stderr);
-}
+#include "driver_fmi2.h"
 
 int main(int argc, char **argv)
 {
-    const char *binary = NULL, *resources = NULL, *guid = NULL, *name = "instance";
-    const char *input_file = NULL;
-    double t0 = 0.0, h = 0.0;
-    long steps = -1, k;
-    fmi2ValueReference par_vrs[MAX_VARS], in_vrs[MAX_VARS], out_vrs[MAX_VARS];
-    fmi2Real par_values[MAX_VARS], in_values[MAX_VARS], out_values[MAX_VARS];
-    size_t n_par = 0, n_in = 0, n_out = 0, i;
-    FILE *inputs = NULL;
-    void *lib;
+    struct options o;
+    struct fmi2_api fmi;
+    fmi2DoStepTYPE *do_step;
+    fmi2Real in_values[MAX_VARS], out_values[MAX_VARS];
     fmi2Component c;
-    fmi2CallbackFunctions callbacks;
-    int a;
-    fmi2Boolean logging = fmi2False;
+    double t0, h;
+    long k;
 
-    for (a = 1; a < argc; a++) {
-        const char *opt = argv[a];
-        if (a + 1 >= argc) usage("every option takes a value");
-        if (!strcmp(opt, "--binary")) binary = argv[++a];
-        else if (!strcmp(opt, "--resources")) resources = argv[++a];
-        else if (!strcmp(opt, "--guid")) guid = argv[++a];
-        else if (!strcmp(opt, "--name")) name = argv[++a];
-        else if (!strcmp(opt, "--logging")) logging = atoi(argv[++a]) ? fmi2True : fmi2False;
-        else if (!strcmp(opt, "--start")) t0 = strtod(argv[++a], NULL);
-        else if (!strcmp(opt, "--step")) h = strtod(argv[++a], NULL);
-        else if (!strcmp(opt, "--steps")) steps = strtol(argv[++a], NULL, 10);
-        else if (!strcmp(opt, "--outputs")) n_out = parse_vrs(argv[++a], out_vrs);
-        else if (!strcmp(opt, "--real")) {
-            char *end;
-            const char *text = argv[++a];
-            if (n_par == MAX_VARS) usage("too many --real options");
-            par_vrs[n_par] = (fmi2ValueReference)strtoul(text, &end, 10);
-            if (end == text || *end != '=') usage("--real takes VR=VALUE");
-            par_values[n_par] = strtod(end + 1, NULL);
-            n_par++;
-        } else if (!strcmp(opt, "--inputs")) {
-            if (a + 2 >= argc) usage("--inputs takes FILE and VR,VR,...");
-            input_file = argv[++a];
-            n_in = parse_vrs(argv[++a], in_vrs);
-        } else usage("unknown option");
-    }
-    if (!binary || !resources || !guid) usage("--binary, --resources and --guid are required");
-    if (!(h > 0.0) || steps < 0) usage("--step must be > 0 and --steps >= 0");
-    if (n_out == 0) usage("--outputs is required");
-
-    if (input_file) {
-        static char header[MAX_LINE];
-        inputs = fopen(input_file, "r");
-        if (!inputs || !fgets(header, sizeof header, inputs)) usage("cannot read the input file");
-    }
-
-    lib = dlopen(binary, RTLD_NOW | RTLD_LOCAL);
-    if (!lib) {
-        const char *why = dlerror();
-        fprintf(stderr, "fmu_driver: error: dlopen failed: %s\n", why);
-        if (strstr(why, "undefined symbol: _Py") || strstr(why, "undefined symbol: Py"))
-            fprintf(stderr, "fmu_driver: hint: an FMU with pythonfmu's stock wrapper needs "
-                            "the Python C-API: run with LD_PRELOAD=<prefix>/lib/libpython3.X.so\n");
-        return 1;
-    }
+    parse_options(argc, argv, "--guid", OPT_LOGGING | OPT_INPUTS, &o);
+    t0 = o.t0;
+    h = o.h;
     {
-        fmi2InstantiateTYPE *instantiate = (fmi2InstantiateTYPE *)symbol(lib, "fmi2Instantiate");
-        fmi2SetupExperimentTYPE *setup = (fmi2SetupExperimentTYPE *)symbol(lib, "fmi2SetupExperiment");
-        fmi2EnterInitializationModeTYPE *enter =
-            (fmi2EnterInitializationModeTYPE *)symbol(lib, "fmi2EnterInitializationMode");
-        fmi2ExitInitializationModeTYPE *exit_init =
-            (fmi2ExitInitializationModeTYPE *)symbol(lib, "fmi2ExitInitializationMode");
-        fmi2SetRealTYPE *set_real = (fmi2SetRealTYPE *)symbol(lib, "fmi2SetReal");
-        fmi2GetRealTYPE *get_real = (fmi2GetRealTYPE *)symbol(lib, "fmi2GetReal");
-        fmi2DoStepTYPE *do_step = (fmi2DoStepTYPE *)symbol(lib, "fmi2DoStep");
-        fmi2TerminateTYPE *terminate = (fmi2TerminateTYPE *)symbol(lib, "fmi2Terminate");
-        fmi2FreeInstanceTYPE *free_instance = (fmi2FreeInstanceTYPE *)symbol(lib, "fmi2FreeInstance");
-
-        callbacks.logger = logger;
-        callbacks.allocateMemory = calloc;
-        callbacks.freeMemory = free;
-        callbacks.stepFinished = NULL;
-        callbacks.componentEnvironment = NULL;
-
-        c = instantiate(name, fmi2CoSimulation, guid, resources, &callbacks, fmi2False, logging);
-        if (!c) {
-            fprintf(stderr, "fmu_driver: error: fmi2Instantiate returned NULL (the FMU's "
-                            "log above says why)\n");
-            return 1;
-        }
-        CHECK(setup(c, fmi2False, 0.0, t0, fmi2True, t0 + steps * h), "fmi2SetupExperiment");
-        if (n_par) CHECK(set_real(c, par_vrs, n_par, par_values), "fmi2SetReal (parameters)");
-        CHECK(enter(c), "fmi2EnterInitializationMode");
-        if (inputs) {
-            if (!read_row(inputs, n_in, in_values)) usage("input file: no rows");
-            CHECK(set_real(c, in_vrs, n_in, in_values), "fmi2SetReal (inputs)");
-        }
-        CHECK(exit_init(c), "fmi2ExitInitializationMode");
-
-        printf("time");
-        for (i = 0; i < n_out; i++) printf(",%u", (unsigned)out_vrs[i]);
-        printf("\n");
-        for (k = 0;; k++) {
-            double t = t0 + k * h;
-            CHECK(get_real(c, out_vrs, n_out, out_values), "fmi2GetReal");
-            printf("%.17g", t);
-            for (i = 0; i < n_out; i++) printf(",%.17g", out_values[i]);
-            printf("\n");
-            if (k == steps) break;
-            if (inputs) {
-                if (k > 0 && !read_row(inputs, n_in, in_values)) usage("input file: too few rows");
-                CHECK(set_real(c, in_vrs, n_in, in_values), "fmi2SetReal (inputs)");
-            }
-            CHECK(do_step(c, t, h, fmi2True), "fmi2DoStep");
-        }
-        CHECK(terminate(c), "fmi2Terminate");
-        free_instance(c);
+        void *lib = open_binary(o.binary, 1);
+        load_fmi2(lib, &fmi);
+        do_step = (fmi2DoStepTYPE *)symbol(lib, "fmi2DoStep");
     }
-    if (inputs) fclose(inputs);
+    c = fmi.instantiate(o.name, fmi2CoSimulation, o.id, o.resources, &driver_callbacks,
+                        fmi2False, o.logging ? fmi2True : fmi2False);
+    require_instance(c, "fmi2Instantiate");
+    CHECK(fmi.setup(c, fmi2False, 0.0, t0, fmi2True, t0 + o.steps * h), "fmi2SetupExperiment");
+    if (o.n_par) CHECK(fmi.set_real(c, o.par_vrs, o.n_par, o.par_values), "fmi2SetReal (parameters)");
+    CHECK(fmi.enter(c), "fmi2EnterInitializationMode");
+    if (o.inputs) {
+        if (!read_row(o.inputs, o.n_in, in_values)) usage("input file: no rows");
+        CHECK(fmi.set_real(c, o.in_vrs, o.n_in, in_values), "fmi2SetReal (inputs)");
+    }
+    CHECK(fmi.exit_init(c), "fmi2ExitInitializationMode");
+
+    print_header(o.out_vrs, o.n_out);
+    for (k = 0;; k++) {
+        double t = t0 + k * h;
+        CHECK(fmi.get_real(c, o.out_vrs, o.n_out, out_values), "fmi2GetReal");
+        print_row(t, out_values, o.n_out);
+        if (k == o.steps) break;
+        if (o.inputs) {
+            if (k > 0 && !read_row(o.inputs, o.n_in, in_values)) usage("input file: too few rows");
+            CHECK(fmi.set_real(c, o.in_vrs, o.n_in, in_values), "fmi2SetReal (inputs)");
+        }
+        CHECK(do_step(c, t, h, fmi2True), "fmi2DoStep");
+    }
+    CHECK(fmi.terminate(c), "fmi2Terminate");
+    fmi.free_instance(c);
+    if (o.inputs) fclose(o.inputs);
     /* The FMU's embedded Python interpreter is not unloaded: no dlclose. */
     return 0;
 }

@@ -26,83 +26,41 @@
  *                   [--real VR=VALUE]... --outputs VR,VR,...
  */
 #define DRIVER "fmu_me_driver"
-#include <stdarg.h>
+#include "driver_fmi2.h"
 
-#include "fmi2FunctionTypes.h"
-#include "driver_common.h"
-
-static void logger(fmi2ComponentEnvironment env, fmi2String instance,
-                   fmi2Status status, fmi2String category, fmi2String message, ...)
+/* Event iteration: fmi2NewDiscreteStates until no new discrete states are
+ * needed or the FMU asks to terminate. */
+static void iterate_events(fmi2NewDiscreteStatesTYPE *new_discrete, fmi2Component c,
+                           fmi2EventInfo *info)
 {
-    va_list args;
-    (void)env;
-    fprintf(stderr, "[%s] %s (status %d): ", category ? category : "",
-            instance ? instance : "", (int)status);
-    va_start(args, message);
-    vfprintf(stderr, message, args);
-    va_end(args);
-    fputc('\n', stderr);
+    info->newDiscreteStatesNeeded = fmi2True;
+    info->terminateSimulation = fmi2False;
+    while (info->newDiscreteStatesNeeded && !info->terminateSimulation)
+        CHECK(new_discrete(c, info), "fmi2NewDiscreteStates");
 }
 
 int main(int argc, char **argv)
 {
-    const char *binary = NULL, *resources = NULL, *guid = NULL, *name = "instance";
-    double t0 = 0.0, h = 0.0, t;
-    long steps = -1, k, nx = -1, nz = -1;
-    fmi2ValueReference par_vrs[MAX_VARS], out_vrs[MAX_VARS];
-    fmi2Real par_values[MAX_VARS], out_values[MAX_VARS];
+    struct options o;
+    struct fmi2_api fmi;
+    double t0, h, t;
+    long k;
+    size_t nx, nz, i;
+    fmi2Real out_values[MAX_VARS];
     fmi2Real x[MAX_VARS], dx[MAX_VARS], z[MAX_VARS], z_prev[MAX_VARS];
-    size_t n_par = 0, n_out = 0, i;
     void *lib;
     fmi2Component c;
-    fmi2CallbackFunctions callbacks;
     fmi2EventInfo info;
-    int a, terminated = 0;
+    int terminated = 0;
 
-    (void)read_row; /* driver_common.h: inputs are not read by this driver */
-    for (a = 1; a < argc; a++) {
-        const char *opt = argv[a];
-        if (a + 1 >= argc) usage("every option takes a value");
-        if (!strcmp(opt, "--binary")) binary = argv[++a];
-        else if (!strcmp(opt, "--resources")) resources = argv[++a];
-        else if (!strcmp(opt, "--guid")) guid = argv[++a];
-        else if (!strcmp(opt, "--name")) name = argv[++a];
-        else if (!strcmp(opt, "--start")) t0 = strtod(argv[++a], NULL);
-        else if (!strcmp(opt, "--step")) h = strtod(argv[++a], NULL);
-        else if (!strcmp(opt, "--steps")) steps = strtol(argv[++a], NULL, 10);
-        else if (!strcmp(opt, "--states")) nx = strtol(argv[++a], NULL, 10);
-        else if (!strcmp(opt, "--indicators")) nz = strtol(argv[++a], NULL, 10);
-        else if (!strcmp(opt, "--outputs")) n_out = parse_vrs(argv[++a], out_vrs);
-        else if (!strcmp(opt, "--real")) {
-            char *end;
-            const char *text = argv[++a];
-            if (n_par == MAX_VARS) usage("too many --real options");
-            par_vrs[n_par] = (fmi2ValueReference)strtoul(text, &end, 10);
-            if (end == text || *end != '=') usage("--real takes VR=VALUE");
-            par_values[n_par] = strtod(end + 1, NULL);
-            n_par++;
-        } else usage("unknown option");
-    }
-    if (!binary || !resources || !guid) usage("--binary, --resources and --guid are required");
-    if (!(h > 0.0) || steps < 0) usage("--step must be > 0 and --steps >= 0");
-    if (nx < 0 || nx > MAX_VARS || nz < 0 || nz > MAX_VARS)
-        usage("--states and --indicators must be in 0..64");
-    if (n_out == 0) usage("--outputs is required");
-
-    lib = dlopen(binary, RTLD_NOW | RTLD_LOCAL);
-    if (!lib) {
-        fprintf(stderr, DRIVER ": error: dlopen failed: %s\n", dlerror());
-        return 1;
-    }
+    parse_options(argc, argv, "--guid", OPT_STATES, &o);
+    t0 = o.t0;
+    h = o.h;
+    nx = (size_t)o.nx;
+    nz = (size_t)o.nz;
+    lib = open_binary(o.binary, 0);
+    load_fmi2(lib, &fmi);
     {
-        fmi2InstantiateTYPE *instantiate = (fmi2InstantiateTYPE *)symbol(lib, "fmi2Instantiate");
-        fmi2SetupExperimentTYPE *setup = (fmi2SetupExperimentTYPE *)symbol(lib, "fmi2SetupExperiment");
-        fmi2EnterInitializationModeTYPE *enter =
-            (fmi2EnterInitializationModeTYPE *)symbol(lib, "fmi2EnterInitializationMode");
-        fmi2ExitInitializationModeTYPE *exit_init =
-            (fmi2ExitInitializationModeTYPE *)symbol(lib, "fmi2ExitInitializationMode");
-        fmi2SetRealTYPE *set_real = (fmi2SetRealTYPE *)symbol(lib, "fmi2SetReal");
-        fmi2GetRealTYPE *get_real = (fmi2GetRealTYPE *)symbol(lib, "fmi2GetReal");
         fmi2NewDiscreteStatesTYPE *new_discrete =
             (fmi2NewDiscreteStatesTYPE *)symbol(lib, "fmi2NewDiscreteStates");
         fmi2EnterContinuousTimeModeTYPE *enter_ct =
@@ -119,82 +77,58 @@ int main(int argc, char **argv)
             (fmi2GetEventIndicatorsTYPE *)symbol(lib, "fmi2GetEventIndicators");
         fmi2CompletedIntegratorStepTYPE *completed =
             (fmi2CompletedIntegratorStepTYPE *)symbol(lib, "fmi2CompletedIntegratorStep");
-        fmi2TerminateTYPE *terminate = (fmi2TerminateTYPE *)symbol(lib, "fmi2Terminate");
-        fmi2FreeInstanceTYPE *free_instance = (fmi2FreeInstanceTYPE *)symbol(lib, "fmi2FreeInstance");
 
-        callbacks.logger = logger;
-        callbacks.allocateMemory = calloc;
-        callbacks.freeMemory = free;
-        callbacks.stepFinished = NULL;
-        callbacks.componentEnvironment = NULL;
-
-        c = instantiate(name, fmi2ModelExchange, guid, resources, &callbacks, fmi2False,
-                        fmi2False);
-        if (!c) {
-            fprintf(stderr, DRIVER ": error: fmi2Instantiate returned NULL (the FMU's log "
-                            "above says why)\n");
-            return 1;
-        }
-        CHECK(setup(c, fmi2False, 0.0, t0, fmi2False, 0.0), "fmi2SetupExperiment");
-        if (n_par) CHECK(set_real(c, par_vrs, n_par, par_values), "fmi2SetReal");
-        CHECK(enter(c), "fmi2EnterInitializationMode");
-        CHECK(exit_init(c), "fmi2ExitInitializationMode");
-        info.newDiscreteStatesNeeded = fmi2True;
-        info.terminateSimulation = fmi2False;
-        while (info.newDiscreteStatesNeeded && !info.terminateSimulation)
-            CHECK(new_discrete(c, &info), "fmi2NewDiscreteStates");
+        c = fmi.instantiate(o.name, fmi2ModelExchange, o.id, o.resources, &driver_callbacks,
+                            fmi2False, fmi2False);
+        require_instance(c, "fmi2Instantiate");
+        CHECK(fmi.setup(c, fmi2False, 0.0, t0, fmi2False, 0.0), "fmi2SetupExperiment");
+        if (o.n_par) CHECK(fmi.set_real(c, o.par_vrs, o.n_par, o.par_values), "fmi2SetReal");
+        CHECK(fmi.enter(c), "fmi2EnterInitializationMode");
+        CHECK(fmi.exit_init(c), "fmi2ExitInitializationMode");
+        iterate_events(new_discrete, c, &info);
         terminated = info.terminateSimulation != fmi2False;
         CHECK(enter_ct(c), "fmi2EnterContinuousTimeMode");
-        CHECK(get_x(c, x, (size_t)nx), "fmi2GetContinuousStates");
-        CHECK(get_z(c, z_prev, (size_t)nz), "fmi2GetEventIndicators");
+        CHECK(get_x(c, x, nx), "fmi2GetContinuousStates");
+        CHECK(get_z(c, z_prev, nz), "fmi2GetEventIndicators");
 
-        printf("time");
-        for (i = 0; i < n_out; i++) printf(",%u", (unsigned)out_vrs[i]);
-        printf("\n");
-        CHECK(get_real(c, out_vrs, n_out, out_values), "fmi2GetReal");
-        printf("%.17g", t0);
-        for (i = 0; i < n_out; i++) printf(",%.17g", out_values[i]);
-        printf("\n");
+        print_header(o.out_vrs, o.n_out);
+        CHECK(fmi.get_real(c, o.out_vrs, o.n_out, out_values), "fmi2GetReal");
+        print_row(t0, out_values, o.n_out);
 
-        for (k = 0; k < steps && !terminated; k++) {
+        for (k = 0; k < o.steps && !terminated; k++) {
             fmi2Boolean step_event = fmi2False, stop = fmi2False;
             int crossed = 0;
             t = t0 + (double)k * h;
             CHECK(set_time(c, t), "fmi2SetTime");
-            CHECK(set_x(c, x, (size_t)nx), "fmi2SetContinuousStates");
-            CHECK(get_dx(c, dx, (size_t)nx), "fmi2GetDerivatives");
-            for (i = 0; i < (size_t)nx; i++) x[i] = x[i] + h * dx[i];
+            CHECK(set_x(c, x, nx), "fmi2SetContinuousStates");
+            CHECK(get_dx(c, dx, nx), "fmi2GetDerivatives");
+            for (i = 0; i < nx; i++) x[i] = x[i] + h * dx[i];
             t = t0 + (double)(k + 1) * h; /* never accumulated */
             CHECK(set_time(c, t), "fmi2SetTime");
-            CHECK(set_x(c, x, (size_t)nx), "fmi2SetContinuousStates");
+            CHECK(set_x(c, x, nx), "fmi2SetContinuousStates");
             CHECK(completed(c, fmi2True, &step_event, &stop), "fmi2CompletedIntegratorStep");
-            CHECK(get_z(c, z, (size_t)nz), "fmi2GetEventIndicators");
-            for (i = 0; i < (size_t)nz; i++) {
+            CHECK(get_z(c, z, nz), "fmi2GetEventIndicators");
+            for (i = 0; i < nz; i++) {
                 if ((z_prev[i] > 0.0) != (z[i] > 0.0)) crossed = 1;
                 z_prev[i] = z[i];
             }
             if (stop) terminated = 1;
             if (!terminated && (crossed || step_event)) {
                 CHECK(enter_event(c), "fmi2EnterEventMode");
-                info.newDiscreteStatesNeeded = fmi2True;
-                info.terminateSimulation = fmi2False;
-                while (info.newDiscreteStatesNeeded && !info.terminateSimulation)
-                    CHECK(new_discrete(c, &info), "fmi2NewDiscreteStates");
+                iterate_events(new_discrete, c, &info);
                 if (info.terminateSimulation) terminated = 1;
                 else {
                     CHECK(enter_ct(c), "fmi2EnterContinuousTimeMode");
                     if (info.valuesOfContinuousStatesChanged)
-                        CHECK(get_x(c, x, (size_t)nx), "fmi2GetContinuousStates");
+                        CHECK(get_x(c, x, nx), "fmi2GetContinuousStates");
                 }
             }
-            CHECK(get_real(c, out_vrs, n_out, out_values), "fmi2GetReal");
-            printf("%.17g", t);
-            for (i = 0; i < n_out; i++) printf(",%.17g", out_values[i]);
-            printf("\n");
+            CHECK(fmi.get_real(c, o.out_vrs, o.n_out, out_values), "fmi2GetReal");
+            print_row(t, out_values, o.n_out);
         }
         if (terminated) fprintf(stderr, DRIVER ": the FMU asked to terminate the simulation\n");
-        CHECK(terminate(c), "fmi2Terminate");
-        free_instance(c);
+        CHECK(fmi.terminate(c), "fmi2Terminate");
+        fmi.free_instance(c);
     }
     dlclose(lib);
     return 0;
