@@ -173,11 +173,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                    "fmi2Instantiate: fmuType must be fmi2ModelExchange or fmi2CoSimulation");
     } else if (slave_create(s, "fmi2Instantiate", fmuResourceLocation, visible, fmuGUID) == 0) {
         if (fmuType == fmi2CoSimulation) return s;
-        s->error_state = Instantiated; /* for slave_me_start's refusal only */
-        if (slave_me_start(s, "fmi2Instantiate") <= fmi2Warning) {
-            s->error_state = Error;
-            return s;
-        }
+        if (slave_me_start_new(s, "fmi2Instantiate", Instantiated) <= fmi2Warning) return s;
     }
     slave_free(s);
     free(cb);
@@ -483,37 +479,27 @@ fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx)
 {
     ENTER_ME(fmi2GetDerivatives);
-    if (slave_check_size(s, "fmi2GetDerivatives", "nx", nx, s->n_states, derivatives) != fmi2OK)
-        return fmi2Error;
-    return (fmi2Status)slave_me(s, "fmi2GetDerivatives", ME_DERIVATIVES, NULL, 0, derivatives, nx);
+    return (fmi2Status)slave_me_get(s, "fmi2GetDerivatives", "nx", ME_DERIVATIVES, derivatives, nx);
 }
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)
 {
     ENTER_ME(fmi2GetEventIndicators);
-    if (slave_check_size(s, "fmi2GetEventIndicators", "ni", ni, s->n_indicators,
-                         eventIndicators) != fmi2OK)
-        return fmi2Error;
-    return (fmi2Status)slave_me(s, "fmi2GetEventIndicators", ME_INDICATORS, NULL, 0,
-                                eventIndicators, ni);
+    return (fmi2Status)slave_me_get(s, "fmi2GetEventIndicators", "ni",
+                                    ME_INDICATORS, eventIndicators, ni);
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
 {
     ENTER_ME(fmi2GetContinuousStates);
-    if (slave_check_size(s, "fmi2GetContinuousStates", "nx", nx, s->n_states, x) != fmi2OK)
-        return fmi2Error;
-    return (fmi2Status)slave_me(s, "fmi2GetContinuousStates", ME_GET_STATES, NULL, 0, x, nx);
+    return (fmi2Status)slave_me_get(s, "fmi2GetContinuousStates", "nx", ME_GET_STATES, x, nx);
 }
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx)
 {
     ENTER_ME(fmi2GetNominalsOfContinuousStates);
-    if (slave_check_size(s, "fmi2GetNominalsOfContinuousStates", "nx", nx, s->n_states,
-                         x_nominal) != fmi2OK)
-        return fmi2Error;
-    return (fmi2Status)slave_me(s, "fmi2GetNominalsOfContinuousStates", ME_NOMINALS, NULL, 0,
-                                x_nominal, nx);
+    return (fmi2Status)slave_me_get(s, "fmi2GetNominalsOfContinuousStates", "nx",
+                                    ME_NOMINALS, x_nominal, nx);
 }
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *fmi2eventInfo)

@@ -126,6 +126,30 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn,
     return (fmi3Status)slave_set_logging(s, loggingOn, nCategories, categories);
 }
 
+/* A new instance (not yet a slave) logging through the host's callback;
+ * NULL when out of memory. */
+static Slave *new_instance(fmi3String instanceName, fmi3Boolean loggingOn,
+                           fmi3InstanceEnvironment instanceEnvironment,
+                           fmi3LogMessageCallback logMessage)
+{
+    Host *host = (Host *)malloc(sizeof *host);
+    Slave *s;
+    if (!host) return NULL;
+    host->env = instanceEnvironment;
+    host->log = logMessage;
+    s = slave_new(instanceName, sink, host, loggingOn, Instantiated, Error);
+    if (!s) free(host);
+    return s;
+}
+
+/* Free an instance and its host's callbacks. */
+static void release(Slave *s)
+{
+    void *host = s->host;
+    slave_free(s);
+    free(host);
+}
+
 fmi3Instance fmi3InstantiateCoSimulation(
     fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
     fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
@@ -133,18 +157,11 @@ fmi3Instance fmi3InstantiateCoSimulation(
     size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
     fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate)
 {
-    Host *host = (Host *)malloc(sizeof *host);
     Slave *s;
     (void)earlyReturnAllowed; (void)requiredIntermediateVariables;
     (void)nRequiredIntermediateVariables; (void)intermediateUpdate;
-    if (!host) return NULL;
-    host->env = instanceEnvironment;
-    host->log = logMessage;
-    s = slave_new(instanceName, sink, host, loggingOn, Instantiated, Error);
-    if (!s) {
-        free(host);
-        return NULL;
-    }
+    s = new_instance(instanceName, loggingOn, instanceEnvironment, logMessage);
+    if (!s) return NULL;
     if (!instanceName || !instanceName[0]) {
         slave_emit(s, fmi3Error, "logStatusError",
                    "fmi3InstantiateCoSimulation: no instance name given");
@@ -156,8 +173,7 @@ fmi3Instance fmi3InstantiateCoSimulation(
                             instantiationToken) == 0) {
         return s;
     }
-    slave_free(s);
-    free(host);
+    release(s);
     return NULL;
 }
 
@@ -168,29 +184,17 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage)
 {
-    Host *host = (Host *)malloc(sizeof *host);
-    Slave *s;
-    if (!host) return NULL;
-    host->env = instanceEnvironment;
-    host->log = logMessage;
-    s = slave_new(instanceName, sink, host, loggingOn, Instantiated, Error);
-    if (!s) {
-        free(host);
-        return NULL;
-    }
+    Slave *s = new_instance(instanceName, loggingOn, instanceEnvironment, logMessage);
+    if (!s) return NULL;
     if (!instanceName || !instanceName[0]) {
         slave_emit(s, fmi3Error, "logStatusError",
                    "fmi3InstantiateModelExchange: no instance name given");
     } else if (slave_create(s, "fmi3InstantiateModelExchange", resourcePath, visible,
                             instantiationToken) == 0) {
-        s->error_state = Instantiated; /* for slave_me_start's refusal only */
-        if (slave_me_start(s, "fmi3InstantiateModelExchange") <= fmi3Warning) {
-            s->error_state = Error;
+        if (slave_me_start_new(s, "fmi3InstantiateModelExchange", Instantiated) <= fmi3Warning)
             return s;
-        }
     }
-    slave_free(s);
-    free(host);
+    release(s);
     return NULL;
 }
 
@@ -211,14 +215,11 @@ fmi3Instance fmi3InstantiateScheduledExecution(
 void fmi3FreeInstance(fmi3Instance instance)
 {
     Slave *s = slave_check(instance);
-    void *host;
     if (!s) {
         if (instance) slave_unknown(instance, "fmi3FreeInstance");
         return;
     }
-    host = s->host;
-    slave_free(s);
-    free(host);
+    release(s);
 }
 
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined,
@@ -722,10 +723,9 @@ static fmi3Status me_get(fmi3Instance instance, const char *function, int op, do
 {
     Slave *s = enter_me(instance, function, M_ME_GET);
     if (!s) return fmi3Error;
-    if (slave_check_size(s, function, indicators ? "nEventIndicators" : "nContinuousStates", n,
-                         indicators ? s->n_indicators : s->n_states, out) != fmi3OK)
-        return fmi3Error;
-    return (fmi3Status)slave_me(s, function, op, NULL, 0, out, n);
+    return (fmi3Status)slave_me_get(s, function,
+                                    indicators ? "nEventIndicators" : "nContinuousStates", op,
+                                    out, n);
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],

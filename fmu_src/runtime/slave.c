@@ -1017,6 +1017,15 @@ int slave_me_start(Slave *s, const char *function)
     return slave_me(s, function, ME_START, NULL, 0, NULL, 0);
 }
 
+int slave_me_start_new(Slave *s, const char *function, int refused_state)
+{
+    int error_state = s->error_state, status;
+    s->error_state = refused_state; /* for slave_me_start's refusal only */
+    status = slave_me_start(s, function);
+    if (status <= ST_WARNING) s->error_state = error_state;
+    return status;
+}
+
 int slave_check_size(Slave *s, const char *function, const char *what, size_t given,
                      size_t expected, const void *array)
 {
@@ -1025,6 +1034,14 @@ int slave_check_size(Slave *s, const char *function, const char *what, size_t gi
                             (unsigned long)given, (unsigned long)expected);
     if (given && !array) return slave_refuse(s, "%s: NULL array", function);
     return ST_OK;
+}
+
+int slave_me_get(Slave *s, const char *function, const char *what, int op, double out[],
+                 size_t n)
+{
+    size_t expected = op == ME_INDICATORS ? s->n_indicators : s->n_states;
+    if (slave_check_size(s, function, what, n, expected, out) != ST_OK) return ST_ERROR;
+    return slave_me(s, function, op, NULL, 0, out, n);
 }
 
 int slave_directional(Slave *s, const char *function, const unsigned unknown[], size_t nu,

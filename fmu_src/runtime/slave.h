@@ -150,6 +150,10 @@ enum {
 /* Make s a Model Exchange instance: check that the class provides it, read
  * its numbers of states and event indicators, call its start hook. */
 int slave_me_start(Slave *s, const char *function);
+/* slave_me_start for an instance being instantiated: while it runs, a
+ * refusal enters `refused_state` (not the error state); the instance keeps
+ * that state when the start failed (the caller frees it then). */
+int slave_me_start_new(Slave *s, const char *function, int refused_state);
 /* One Model Exchange call: `nin` values in, exactly `nout` values out. */
 int slave_me(Slave *s, const char *function, int op, const double in[], size_t nin,
              double out[], size_t nout);
@@ -159,5 +163,10 @@ int slave_directional(Slave *s, const char *function, const unsigned unknown[], 
 /* Refuse an array of the wrong length: "<function>: nx = 3, the FMU has 6 ..." */
 int slave_check_size(Slave *s, const char *function, const char *what, size_t given,
                      size_t expected, const void *array);
+/* A Model Exchange getter (ME_GET_STATES, ME_DERIVATIVES, ME_NOMINALS: one
+ * value per state; ME_INDICATORS: one per event indicator): the length `n`
+ * (the argument `what`) checked, then the `n` values. */
+int slave_me_get(Slave *s, const char *function, const char *what, int op, double out[],
+                 size_t n);
 
 #endif
