@@ -181,43 +181,12 @@ def _jacobian2(md, folder, variables, fixed_at, state_at, t, states, derivs, ins
         fmu.newDiscreteStates()
         fmu.enterContinuousTimeMode()
         fmu.setTime(t)
-        if state_at:
-            x = list(_get_states2(fmu, len(states)))
-            for k, s in enumerate(states):
-                if s.name in state_at:
-                    x[k] = state_at[s.name]
-            _set_states2(fmu, x)
-
-        def directional(unknowns, knowns, seed):
-            return fmu.getDirectionalDerivative(unknowns, knowns, seed)
-
-        return _matrices(directional, states, derivs, ins, outs)
+        return _matrices_at(fmu, 2, state_at, states, derivs, ins, outs)
     finally:
-        try:
-            fmu.terminate()
-        except Exception:  # noqa: BLE001 - an instance in state Error
-            pass
-        fmu.freeInstance()
-
-
-def _get_states2(fmu, n):
-    import ctypes
-
-    x = (ctypes.c_double * n)()
-    fmu.fmi2GetContinuousStates(fmu.component, x, n)
-    return list(x)
-
-
-def _set_states2(fmu, x):
-    import ctypes
-
-    arr = (ctypes.c_double * len(x))(*x)
-    fmu.fmi2SetContinuousStates(fmu.component, arr, len(x))
+        _release(fmu)
 
 
 def _jacobian3(md, folder, variables, fixed_at, state_at, t, states, derivs, ins, outs):
-    import ctypes
-
     from fmpy.fmi3 import FMU3Model
 
     fmu = FMU3Model(guid=md.guid, unzipDirectory=folder,
@@ -232,23 +201,37 @@ def _jacobian3(md, folder, variables, fixed_at, state_at, t, states, derivs, ins
         fmu.updateDiscreteStates()
         fmu.enterContinuousTimeMode()
         fmu.setTime(t)
-        n = len(states)
-        if state_at:
-            x = (ctypes.c_double * n)()
-            fmu.fmi3GetContinuousStates(fmu.component, x, n)
-            x = list(x)
-            for k, s in enumerate(states):
-                if s.name in state_at:
-                    x[k] = state_at[s.name]
-            fmu.fmi3SetContinuousStates(fmu.component, (ctypes.c_double * n)(*x), n)
-
-        def directional(unknowns, knowns, seed):
-            return fmu.getDirectionalDerivative(unknowns, knowns, seed)
-
-        return _matrices(directional, states, derivs, ins, outs)
+        return _matrices_at(fmu, 3, state_at, states, derivs, ins, outs)
     finally:
-        try:
-            fmu.terminate()
-        except Exception:  # noqa: BLE001
-            pass
-        fmu.freeInstance()
+        _release(fmu)
+
+
+def _matrices_at(fmu, fmi, state_at, states, derivs, ins, outs):
+    """The matrices of an FMI ``fmi`` (2 or 3) instance in continuous-time mode,
+    after the states named in ``state_at`` are set to their values there."""
+    import ctypes
+
+    if state_at:
+        n = len(states)
+        x = (ctypes.c_double * n)()
+        getattr(fmu, "fmi%dGetContinuousStates" % fmi)(fmu.component, x, n)
+        x = list(x)
+        for k, s in enumerate(states):
+            if s.name in state_at:
+                x[k] = state_at[s.name]
+        getattr(fmu, "fmi%dSetContinuousStates" % fmi)(fmu.component,
+                                                        (ctypes.c_double * n)(*x), n)
+
+    def directional(unknowns, knowns, seed):
+        return fmu.getDirectionalDerivative(unknowns, knowns, seed)
+
+    return _matrices(directional, states, derivs, ins, outs)
+
+
+def _release(fmu):
+    """Terminate (if it still can be) and free an instance."""
+    try:
+        fmu.terminate()
+    except Exception:  # noqa: BLE001 - an instance in state Error
+        pass
+    fmu.freeInstance()

@@ -235,15 +235,30 @@ def install_runtime(fmu: str | os.PathLike, binary: str | os.PathLike,
     fmu = Path(fmu)
     member = "binaries/linux64/%s.so" % (model_identifier or fmu.stem)
     payload = Path(binary).read_bytes()
+
+    def rewrite(src, out):
+        for item in src.infolist():
+            if item.filename != member:
+                out.writestr(item, src.read(item.filename))
+        write_binary(out, member, payload)
+
+    _rewrite_archive(fmu, rewrite)
+
+
+def _rewrite_archive(fmu: Path, rewrite) -> None:
+    """Rewrite the archive ``fmu`` in place: ``rewrite(src, out)`` writes the new
+    members into ``out`` (a deflating :class:`zipfile.ZipFile`) from ``src`` (the old).
+
+    ``out`` is a temporary file next to ``fmu``, given the umask's mode
+    (:func:`file_mode`) and renamed over it, so ``fmu`` is never left half
+    written; on any error it is removed and ``fmu`` is unchanged.
+    """
     fd, tmp = tempfile.mkstemp(prefix=fmu.name + ".", suffix=".tmp", dir=fmu.parent)
     os.close(fd)
     try:
         with zipfile.ZipFile(fmu) as src, \
                 zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as out:
-            for item in src.infolist():
-                if item.filename != member:
-                    out.writestr(item, src.read(item.filename))
-            write_binary(out, member, payload)
+            rewrite(src, out)
         os.chmod(tmp, file_mode())
         os.replace(tmp, fmu)
     except BaseException:
@@ -429,19 +444,13 @@ def add_model_exchange(fmu: str | os.PathLike) -> bool:
     info = model_exchange_info(fmu)
     if info is None:
         return False
-    fd, tmp = tempfile.mkstemp(prefix=fmu.name + ".", suffix=".tmp", dir=fmu.parent)
-    os.close(fd)
-    try:
-        with zipfile.ZipFile(fmu) as src, \
-                zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as out:
-            for item in src.infolist():
-                data = src.read(item.filename)
-                if item.filename == "modelDescription.xml":
-                    data = model_exchange_description(data, info)
-                out.writestr(item, data)
-        os.chmod(tmp, file_mode())
-        os.replace(tmp, fmu)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+
+    def rewrite(src, out):
+        for item in src.infolist():
+            data = src.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = model_exchange_description(data, info)
+            out.writestr(item, data)
+
+    _rewrite_archive(fmu, rewrite)
     return True

@@ -288,29 +288,47 @@ def test_an_empty_guid_is_refused(plant, tmp_path):
 
 
 # ---------------------------------------------------------------- C host
-@pytest.fixture(scope="module")
-def misuse_driver(tmp_path_factory):
+def _compile(source, tmp_path_factory):
+    """A misuse driver (tests/c_host/<source>) compiled, or a skip naming what is missing."""
     import fmpy
 
     cc = next((shutil.which(c) for c in ("cc", "gcc", "clang") if shutil.which(c)), None)
     if cc is None:
-        _skip("no C compiler (cc, gcc or clang) to build tests/c_host/misuse_driver.c")
+        _skip("no C compiler (cc, gcc or clang) to build tests/c_host/%s" % source.name)
     headers = Path(fmpy.__file__).parent / "c-code"
-    exe = tmp_path_factory.mktemp("misuse") / "misuse_driver"
+    exe = tmp_path_factory.mktemp(source.stem.replace("_driver", "")) / source.stem
     proc = subprocess.run([cc, "-std=c99", "-O1", "-g", "-Wall", "-Wextra", "-Werror",
-                           "-I", str(headers), str(MISUSE_DRIVER), "-o", str(exe), "-ldl"],
+                           "-I", str(headers), str(source), "-o", str(exe), "-ldl"],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     return exe
 
 
-@pytest.fixture(scope="module")
-def unzipped_plant(fmus, tmp_path_factory):
+def _unzip(fmu, tmp_path_factory, name):
+    """The FMU extracted into a new temporary folder: (folder, model description)."""
     import fmpy
 
-    md = fmpy.read_model_description(str(fmus["MotorcyclePlant"]))
-    folder = Path(fmpy.extract(str(fmus["MotorcyclePlant"]),
-                               unzipdir=str(tmp_path_factory.mktemp("plant"))))
+    md = fmpy.read_model_description(str(fmu))
+    folder = Path(fmpy.extract(str(fmu), unzipdir=str(tmp_path_factory.mktemp(name))))
+    return folder, md
+
+
+def _run(args, prefix, env):
+    """Run a misuse driver: ({call: status}, stderr), asserting that it got through."""
+    proc = subprocess.run([*prefix, *map(str, args)], capture_output=True, text=True,
+                          timeout=300, env=dict(env or {}))
+    assert proc.returncode == 0, "rc %d: %s" % (proc.returncode, proc.stderr[-3000:])
+    return dict(line.rsplit(" ", 1) for line in proc.stdout.splitlines()), proc.stderr
+
+
+@pytest.fixture(scope="module")
+def misuse_driver(tmp_path_factory):
+    return _compile(MISUSE_DRIVER, tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def unzipped_plant(fmus, tmp_path_factory):
+    folder, md = _unzip(fmus["MotorcyclePlant"], tmp_path_factory, "plant")
     vr = {v.name: v.valueReference for v in md.modelVariables}
     return (folder / "binaries" / "linux64" / "MotorcyclePlant.so", folder / "resources",
             md.guid, vr)
@@ -318,11 +336,7 @@ def unzipped_plant(fmus, tmp_path_factory):
 
 def _drive(driver, plant, case, prefix=(), env=None):
     binary, resources, guid, vr = plant
-    proc = subprocess.run([*prefix, str(driver), str(binary), resources.as_uri(), guid, case,
-                           str(vr["u"])], capture_output=True, text=True, timeout=300,
-                          env=dict(env or {}))
-    assert proc.returncode == 0, "rc %d: %s" % (proc.returncode, proc.stderr[-3000:])
-    return dict(line.rsplit(" ", 1) for line in proc.stdout.splitlines()), proc.stderr
+    return _run([driver, binary, resources.as_uri(), guid, case, vr["u"]], prefix, env)
 
 
 def _valgrind():
@@ -407,37 +421,19 @@ MISUSE3_DRIVER = C_HOST / "misuse3_driver.c"
 
 @pytest.fixture(scope="module")
 def misuse3_driver(tmp_path_factory):
-    import fmpy
-
-    cc = next((shutil.which(c) for c in ("cc", "gcc", "clang") if shutil.which(c)), None)
-    if cc is None:
-        _skip("no C compiler (cc, gcc or clang) to build tests/c_host/misuse3_driver.c")
-    headers = Path(fmpy.__file__).parent / "c-code"
-    exe = tmp_path_factory.mktemp("misuse3") / "misuse3_driver"
-    proc = subprocess.run([cc, "-std=c99", "-O1", "-g", "-Wall", "-Wextra", "-Werror",
-                           "-I", str(headers), str(MISUSE3_DRIVER), "-o", str(exe), "-ldl"],
-                          capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr
-    return exe
+    return _compile(MISUSE3_DRIVER, tmp_path_factory)
 
 
 @pytest.fixture(scope="module")
 def unzipped_plant3(fmus3, tmp_path_factory):
-    import fmpy
-
-    md = fmpy.read_model_description(str(fmus3["MotorcyclePlant"]))
-    folder = Path(fmpy.extract(str(fmus3["MotorcyclePlant"]),
-                               unzipdir=str(tmp_path_factory.mktemp("plant3"))))
+    folder, md = _unzip(fmus3["MotorcyclePlant"], tmp_path_factory, "plant3")
     return (folder / "binaries" / "x86_64-linux" / "MotorcyclePlant.so",
             str(folder / "resources") + os.sep, md.guid)
 
 
 def _drive3(driver, plant, case, prefix=(), env=None):
     binary, resources, token = plant
-    proc = subprocess.run([*prefix, str(driver), str(binary), resources, token, case],
-                          capture_output=True, text=True, timeout=300, env=dict(env or {}))
-    assert proc.returncode == 0, "rc %d: %s" % (proc.returncode, proc.stderr[-3000:])
-    return dict(line.rsplit(" ", 1) for line in proc.stdout.splitlines()), proc.stderr
+    return _run([driver, binary, resources, token, case], prefix, env)
 
 
 @pytest.mark.parametrize("case", ["free-twice", "unknown-instance"])

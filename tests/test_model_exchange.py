@@ -14,7 +14,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Model, fmi2EventInfo
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
-from test_runtime import _LOGGER, _LOGS, _KEEP  # the raw-instance harness's logger
+from test_runtime import _LOGS, _callbacks  # the raw-instance harness's logger
 
 from moto_cosim import build, model, native, signals
 
@@ -29,9 +29,6 @@ class MEInstance:
     _ids = iter(range(10**6, 10**9))
 
     def __init__(self, folder, md, kind=0, name="me"):
-        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions)
-        from fmpy.logging import addLoggerProxy
 
         self.md = md
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
@@ -40,13 +37,7 @@ class MEInstance:
                              instanceName=name)
         self.f = self.fmu._functions
         self.env = next(self._ids)
-        cb = fmi2CallbackFunctions()
-        cb.logger = _LOGGER
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(lambda n, s: None)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(lambda p: None)
-        cb.componentEnvironment = self.env
-        addLoggerProxy(ctypes.byref(cb))
-        _KEEP.append(cb)
+        cb = _callbacks(self.env)
         self.log = _LOGS.setdefault(self.env, [])
         uri = (folder / "resources").as_uri() if hasattr(folder, "as_uri") else \
             "file://" + folder + "/resources"
@@ -565,22 +556,28 @@ def test_fmi3_state_machine_refuses_and_logs(fmus3, tmp_path_factory):
 ME_DRIVER = __import__("pathlib").Path(__file__).resolve().parent / "c_host" / "fmu_me_driver.c"
 
 
-@pytest.fixture(scope="module")
-def me_driver(tmp_path_factory):
-    """tests/c_host/fmu_me_driver.c compiled, or a skip naming what is missing."""
+def _compile_me_driver(source, tmp_path_factory, folder):
+    """tests/c_host/<source> compiled into a new temporary folder, or a skip naming what is
+    missing."""
     import shutil
     import subprocess
 
     cc = next((shutil.which(c) for c in ("cc", "gcc", "clang") if shutil.which(c)), None)
     if cc is None:
-        pytest.skip("no C compiler (cc, gcc or clang) on PATH to build %s" % ME_DRIVER.name)
+        pytest.skip("no C compiler (cc, gcc or clang) on PATH to build %s" % source.name)
     headers = __import__("pathlib").Path(fmpy.__file__).parent / "c-code"
-    exe = tmp_path_factory.mktemp("c_host_me") / "fmu_me_driver"
+    exe = tmp_path_factory.mktemp(folder) / source.stem
     proc = subprocess.run([cc, "-std=c99", "-O2", "-g", "-Wall", "-Wextra", "-Werror", "-I",
-                           str(headers), str(ME_DRIVER), "-o", str(exe), "-ldl"],
+                           str(headers), str(source), "-o", str(exe), "-ldl"],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     return exe
+
+
+@pytest.fixture(scope="module")
+def me_driver(tmp_path_factory):
+    """tests/c_host/fmu_me_driver.c compiled, or a skip naming what is missing."""
+    return _compile_me_driver(ME_DRIVER, tmp_path_factory, "c_host_me")
 
 
 def _run_me_driver(exe, fmu, tmp_path, h, n, parameters, outputs, env=None, prefix=()):
@@ -899,19 +896,8 @@ ME3_DRIVER = ME_DRIVER.with_name("fmu3_me_driver.c")
 
 @pytest.fixture(scope="module")
 def me3_driver(tmp_path_factory):
-    import shutil
-    import subprocess
-
-    cc = next((shutil.which(c) for c in ("cc", "gcc", "clang") if shutil.which(c)), None)
-    if cc is None:
-        pytest.skip("no C compiler (cc, gcc or clang) on PATH to build %s" % ME3_DRIVER.name)
-    headers = __import__("pathlib").Path(fmpy.__file__).parent / "c-code"
-    exe = tmp_path_factory.mktemp("c_host_me3") / "fmu3_me_driver"
-    proc = subprocess.run([cc, "-std=c99", "-O2", "-g", "-Wall", "-Wextra", "-Werror", "-I",
-                           str(headers), str(ME3_DRIVER), "-o", str(exe), "-ldl"],
-                          capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr
-    return exe
+    """tests/c_host/fmu3_me_driver.c compiled, or a skip naming what is missing."""
+    return _compile_me_driver(ME3_DRIVER, tmp_path_factory, "c_host_me3")
 
 
 def _run_me3(exe, fmus3, tmp_path, steps, env, prefix=()):

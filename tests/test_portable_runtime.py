@@ -343,15 +343,22 @@ def _hidden(mounts, binds=()):
     return [exe, "-m", "/bin/sh", "-c", " && ".join(script), "sh"]
 
 
-@pytest.mark.parametrize("case", list(CASES))
-def test_without_the_recorded_python_the_system_libpython_gives_the_same_numbers(
-        c_driver, away, normal, tmp_path, case):
+def _recorded_and_system_python():
+    """native.python_installation(), or a skip when there is no second Python to fall back
+    to: the recorded one has no shared libpython, or Debian's libpython is missing."""
     recorded = native.python_installation()
     if not recorded["libpython"]:
         _skip("the Python that built the FMUs has no shared libpython")
     if not DEBIAN_LIBPYTHON.is_file():
         _skip("no Debian libpython (%s): apt-get install libpython3.11 (.ci/run does)"
               % DEBIAN_LIBPYTHON)
+    return recorded
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_without_the_recorded_python_the_system_libpython_gives_the_same_numbers(
+        c_driver, away, normal, tmp_path, case):
+    recorded = _recorded_and_system_python()
     home = recorded["home"]
     assert os.path.realpath(home) != "/usr", "the recorded Python is the system's"
     proc = _run(_command([str(c_driver)], away, tmp_path, case), prefix=_hidden([home]))
@@ -487,12 +494,7 @@ def _command3(driver, fmu3, tmp_path, n=40, h=0.01):
 
 
 def test_fmi3_without_the_recorded_python_gives_the_same_numbers(c_driver3, fmus3, tmp_path):
-    recorded = native.python_installation()
-    if not recorded["libpython"]:
-        _skip("the Python that built the FMUs has no shared libpython")
-    if not DEBIAN_LIBPYTHON.is_file():
-        _skip("no Debian libpython (%s): apt-get install libpython3.11 (.ci/run does)"
-              % DEBIAN_LIBPYTHON)
+    recorded = _recorded_and_system_python()
     args = _command3(c_driver3, fmus3["MotorcyclePlant"], tmp_path)
     normal = _run(args)
     assert normal.returncode == 0, normal.stderr[-3000:]

@@ -67,6 +67,18 @@ class Library:
         return Instance(self, name, logging_on, guid)
 
 
+def _callbacks(env):
+    """fmi2CallbackFunctions logging into _LOGS[env] (kept alive in _KEEP)."""
+    cb = fmi2CallbackFunctions()
+    cb.logger = _LOGGER
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(lambda n, s: None)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(lambda p: None)
+    cb.componentEnvironment = env
+    addLoggerProxy(ctypes.byref(cb))
+    _KEEP.append(cb)
+    return cb
+
+
 class Instance:
     """One fmi2Component with its own log."""
 
@@ -75,13 +87,7 @@ class Instance:
     def __init__(self, lib, name, logging_on, guid):
         self.lib, self.f = lib, lib.f
         self.env = next(self._ids)
-        cb = fmi2CallbackFunctions()
-        cb.logger = _LOGGER
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(lambda n, s: None)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(lambda p: None)
-        cb.componentEnvironment = self.env
-        addLoggerProxy(ctypes.byref(cb))
-        _KEEP.append(cb)
+        cb = _callbacks(self.env)
         self.log = _LOGS.setdefault(self.env, [])
         uri = Path(lib.folder, "resources").as_uri()
         self.c = self.f["fmi2Instantiate"](
