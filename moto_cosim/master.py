@@ -116,15 +116,17 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import math
+import os
 import signal
 import threading
 import time as _time
+from collections.abc import Iterable, Mapping
 
 import numpy as np
 
 from moto_cosim.coupling import _move, _Run  # noqa: F401 - _Run: tests patch it
-from moto_cosim.errors import (AlgebraicLoopError, MasterError, MotoCosimError,
-                               SystemDefinitionError)
+from moto_cosim.errors import (AlgebraicLoopError, ArgumentError, ArgumentTypeError,
+                               MasterError, MotoCosimError, SystemDefinitionError)
 from moto_cosim.instances import (  # noqa: F401 - _EXTRACTED, _LOG_SINKS, _Instance: tests
     _EXTRACTED,
     _LOG_SINKS,
@@ -138,10 +140,7 @@ from moto_cosim.instances import (  # noqa: F401 - _EXTRACTED, _LOG_SINKS, _Inst
 from moto_cosim.outcomes import MASTER_STATUSES
 from moto_cosim.result import Column, Result, write_csv
 from moto_cosim.ssp import read_system
-from moto_cosim.system import System
-from moto_cosim.errors import ArgumentError, ArgumentTypeError  # noqa: I001 - issue 21
-import os  # noqa: E402,I001
-from collections.abc import Iterable, Mapping  # noqa: E402,I001
+from moto_cosim.system import System, effective_experiment
 
 __all__ = [
     "simulate",
@@ -342,7 +341,7 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
         during the clean-up): raised once every instance is freed.
     """
     if interface not in ("cs", "me"):
-        raise ValueError("interface must be 'cs' or 'me', got %r" % (interface,))
+        raise ArgumentError("interface must be 'cs' or 'me', got %r" % (interface,))
     if interface == "me":
         from moto_cosim import me
 
@@ -361,8 +360,6 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
                                 or not isinstance(outputs, Iterable)):
         raise ArgumentTypeError("outputs must be a list of 'component.variable' names, got %r"
                                 % (outputs,))
-    from moto_cosim.system import effective_experiment
-
     exp = effective_experiment(system)
     algorithm = algorithm or exp.algorithm or "sampled"
     if algorithm not in ALGORITHMS:

@@ -637,15 +637,8 @@ def linear_jacobian(x, u, params, dv=0.0):
     """Jacobian of :func:`linear_dynamics` (as :func:`reduced_jacobian`)."""
     _, psi_b, _, _ = x
     v = params.v + dv
-    p = params.p
-    J_x = [
-        [0.0, v, 0.0, 0.0],
-        [0.0, 0.0, 0.0, 0.0],
-        [0.0, 0.0, 0.0, 1.0],
-        [0.0, v * v / p, params.g / p, 0.0],
-    ]
-    J_u = [0.0, 1.0, 0.0, params.c * v / p]
-    J_dv = [psi_b, 0.0, 0.0, (2.0 * v * psi_b + params.c * u) / p]
+    J_x, J_u = linearize(params, dv)  # the linear model's A and B, everywhere
+    J_dv = [psi_b, 0.0, 0.0, (2.0 * v * psi_b + params.c * u) / params.p]
     return J_x, J_u, J_dv
 
 
