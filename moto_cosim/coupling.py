@@ -168,7 +168,7 @@ class _Run:
             tr = _Transfer(lv, src, dst, vtype, n, svr, dvr, buf,
                            [c.connection for c in conns], count)
             if conversion is not None:  # units with a factor: converted on the way
-                tr.set = _converting(tr.set, _TYPES[vtype][0], count, *conversion)
+                tr.set = _converting(tr.set, buf, count, *conversion)
             self.transfers.append(tr)
         # record plan: per component and type, contiguous columns of one array per type
         plan = {}
@@ -400,10 +400,10 @@ class _Run:
         raise _Stop(error, "terminated")
 
 
-def _converting(setter, ctype, count, scale, shift):
-    """``setter`` of values converted first: ``y = scale * y + shift`` in the buffer."""
+def _converting(setter, buf, count, scale, shift):
+    """``setter`` of the transfer buffer ``buf``, its values converted first:
+    ``y = scale * y + shift`` in place."""
     def call(c, vrs, n, values):
-        buf = (ctype * count).from_address(values)
         for i in range(count):
             buf[i] = scale * buf[i] + shift
         return setter(c, vrs, n, values)
@@ -419,14 +419,6 @@ def _setter(inst, var):
         return "set" + (vtype if vtype in ("Boolean", "Binary") else SUFFIX[vtype])
     return {"Real": "setReal", "Integer": "setInteger", "Boolean": "setBoolean",
             "String": "setString"}[vtype]
-
-
-def _getter_name(getter, inst):
-    """FMI name of one of ``inst``'s raw getters (for error messages)."""
-    for vtype, fn in inst.get.items():
-        if fn is getter:
-            return _TYPES[vtype][2]
-    return "fmi2Get"
 
 
 def _close(a, b, tol):

@@ -505,7 +505,7 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
             run.counts = [max(run.nrows - 1, 0), 0, 0]
         counts = run.counts
         result = Result(
-            run.data() if hasattr(run, "time_rec") else _empty(run),
+            run.data() if hasattr(run, "time_rec") else run.empty(),
             run.column_info, status, message, algorithm, None if adaptive else h,
             accepted_steps=counts[0], rejected_steps=counts[1], forced_steps=counts[2],
             failure=failure,
@@ -534,10 +534,6 @@ def simulate(system, stop_time=None, step=None, algorithm=None, outputs=None, st
         if on_error == "raise":
             raise row_limit
     return result
-
-
-def _empty(run):
-    return run.empty()
 
 
 class _Interrupted(Exception):

@@ -36,7 +36,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from moto_cosim.errors import MasterError, SystemDefinitionError
+from moto_cosim.errors import MasterError, SystemDefinitionError, _status_name
+from moto_cosim.instances import _LOG_IDS, _LOG_SINKS, _logger
 from moto_cosim.result import Result
 
 __all__ = ["simulate", "DEFAULT_RTOL", "DEFAULT_ATOL", "DEFAULT_METHOD"]
@@ -71,9 +72,11 @@ class _Component:
                                  modelIdentifier=md.modelExchange.modelIdentifier,
                                  instanceName=rc.name)
 
-            def logger3(env, status, category, message):
-                log.append("[%d] %s" % (status, message.decode(errors="replace")
-                                        if message else ""))
+            def logger3(env, status, category, message):  # as the master's log lines
+                log.append("[%s] %s: %s" % (
+                    _status_name(status, "fmi3")[4:].upper(),
+                    category.decode(errors="replace") if category else "",
+                    message.decode(errors="replace") if message else ""))
 
             self.fmu.instantiate(loggingOn=logging_on, logMessage=logger3)
             f = self.fmu._functions
@@ -83,22 +86,22 @@ class _Component:
         else:
             from fmpy import calloc, free
             from fmpy.fmi2 import (FMU2Model, fmi2CallbackAllocateMemoryTYPE,
-                                   fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                                   fmi2CallbackLoggerTYPE)
+                                   fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions)
             from fmpy.logging import addLoggerProxy
 
             self.fmu = FMU2Model(guid=md.guid, unzipDirectory=folder,
                                  modelIdentifier=md.modelExchange.modelIdentifier,
                                  instanceName=rc.name)
 
-            def logger(component, instance, status, category, message):
-                log.append("[%d] %s" % (status, message.decode(errors="replace")
-                                        if message else ""))
-
+            # fmpy's logger proxy keeps one Python logger for the process: the master's
+            # (instances._logger) dispatches on the componentEnvironment, one per instance
+            self.env = next(_LOG_IDS)
+            _LOG_SINKS[self.env] = log
             cb = fmi2CallbackFunctions()
-            cb.logger = fmi2CallbackLoggerTYPE(logger)
+            cb.logger = _logger()
             cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
             cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            cb.componentEnvironment = self.env
             addLoggerProxy(ctypes.byref(cb))
             self._callbacks = cb
             self.fmu.instantiate(loggingOn=logging_on, callbacks=cb)
@@ -270,7 +273,7 @@ def simulate(system, stop_time=None, step=None, outputs=None, start_time=None,
     order = _order(resolved)
     from moto_cosim.master import check_memory
 
-    check_memory(n_steps + 2, 1 + len(cols.recorded))
+    check_memory(n_steps + 2, cols.n_columns)
 
     tmp = tempfile.mkdtemp(prefix="moto_cosim_me_")
     comps = {}
@@ -281,7 +284,12 @@ def simulate(system, stop_time=None, step=None, outputs=None, start_time=None,
         try:
             for i, (name, rc) in enumerate(resolved.components.items()):
                 folder = extract(str(rc.source), "%s/%d" % (tmp, i))
-                comps[name] = _Component(rc, folder, logs[name], bool(fmu_logging))
+                try:
+                    comps[name] = _Component(rc, folder, logs[name], bool(fmu_logging))
+                except Exception:  # fmpy raises a plain Exception for a NULL instance
+                    raise MasterError(name, "fmi3InstantiateModelExchange"
+                                      if rc.md.fmiVersion.startswith("3") else
+                                      "fmi2Instantiate", 3, logs[name], t0) from None
             offset = 0
             for c in comps.values():
                 c.offset = offset
@@ -290,11 +298,15 @@ def simulate(system, stop_time=None, step=None, outputs=None, start_time=None,
             for c in comps.values():
                 c.initialize_begin(t0, stop)
 
+            links = [(comps[conn.start.name], conn.start_variable, comps[conn.end.name],
+                      conn.end_variable, conn.conversion) for conn in order]
+
             def propagate():
-                for conn in order:
-                    src = comps[conn.start.name]
-                    dst = comps[conn.end.name]
-                    dst.set(conn.end_variable, src.get(conn.start_variable))
+                for src, svar, dst, dvar, conversion in links:
+                    value = src.get(svar)
+                    if conversion is not None:  # units with a factor, as the co-simulation
+                        value = conversion[0] * value + conversion[1]
+                    dst.set(dvar, value)
 
             propagate()
             for c in comps.values():
@@ -467,7 +479,7 @@ def simulate(system, stop_time=None, step=None, outputs=None, start_time=None,
                 failure = exc
             else:
                 culprit = next((c for c, lines in logs.items()
-                                if any(line.startswith(("[3]", "[4]")) for line in lines)),
+                                if any(line.startswith(("[ERROR]", "[FATAL]")) for line in lines)),
                                next(iter(logs), "?"))
                 failure = MasterError(culprit, getattr(exc, "function", "fmi2"),
                                       getattr(exc, "status", 3), logs.get(culprit, ()),
@@ -483,14 +495,10 @@ def simulate(system, stop_time=None, step=None, outputs=None, start_time=None,
                 c.fmu.freeInstance()
             except Exception:  # noqa: BLE001
                 pass
+            _LOG_SINKS.pop(getattr(c, "env", None), None)
         shutil.rmtree(tmp, ignore_errors=True)
 
-    dtype = [("time", np.float64)]
-    from moto_cosim.instances import _TYPES
-
-    for name, var in cols.recorded:
-        dtype.append(("%s.%s" % (name, var.name), _TYPES[var.type][1]))
-    data = np.empty(len(rows_t), dtype=dtype)
+    data = np.empty(len(rows_t), dtype=cols.fields)  # the master's columns and types
     data["time"] = rows_t
     for j, (name, var) in enumerate(cols.recorded):
         data["%s.%s" % (name, var.name)] = [r[j] for r in rows]

@@ -149,6 +149,9 @@ class SimulationPlan:
     loop_tolerance : float or None
         Solve algebraic loops by fixed-point iteration to this tolerance
         (``--loop-tolerance``); None refuses them.
+    interface : {'cs', 'me'}
+        Co-simulation, or the FMUs' Model Exchange interfaces integrated
+        together (``--interface me``, recorded in ``summary.json``).
     """
 
     path: Path
@@ -161,6 +164,7 @@ class SimulationPlan:
     overrides: dict
     plot: tuple = ()
     loop_tolerance: Optional[float] = None  # fixed-point tolerance of algebraic loops
+    interface: str = "cs"
 
 
 @dataclass
@@ -188,9 +192,9 @@ def _parse_set(items, system) -> Dict[str, object]:
     from moto_cosim.system import model_description, _FMI3_TYPES
 
     out = {}
-    for item in items:
+    if items:
         from moto_cosim.overrides import parse_value  # deferred: a run without --set is faster
-
+    for item in items:
         text = str(item)
         target, sep, value = text.partition("=")
         comp, dot, param = target.strip().partition(".")
@@ -226,9 +230,6 @@ def _parse_set(items, system) -> Dict[str, object]:
             except ValueError as exc:
                 raise UsageError("--set %r: %s" % (text, exc)) from None
             continue
-        if kind not in ("Real", "Integer", "Boolean", "String"):
-            raise UsageError("--set %r: parameter %r is of type %s, which --set cannot set"
-                             % (text, param, var.type))
         try:
             out["%s.%s" % (comp, param)] = parse_value(kind, value, text)
         except ScenarioError as exc:
@@ -405,7 +406,7 @@ def _recordable(system) -> List[str]:
             for e in element_names(v.name, rc.shape(v))]
 
 
-def run_simulation(plan: SimulationPlan, progress=False, interface="cs") -> SimulationRun:
+def run_simulation(plan: SimulationPlan, progress=False) -> SimulationRun:
     """Co-simulate a :class:`SimulationPlan` with the master.
 
     The run records every output of every component. It ends as the master
@@ -423,7 +424,7 @@ def run_simulation(plan: SimulationPlan, progress=False, interface="cs") -> Simu
                                  algorithm="sampled" if adaptive else plan.algorithm,
                                  adaptive=adaptive, on_error="return", progress=progress,
                                  loop_tolerance=plan.loop_tolerance,
-                                 interface=interface,
+                                 interface=plan.interface,
                                  **(dict(min_step=plan.step / ADAPTIVE_MIN_STEP_DIVISOR,
                                          initial_step=plan.step,
                                          max_rows=_max_rows(plan.n, plan.algorithm))
@@ -446,7 +447,7 @@ def run_simulation(plan: SimulationPlan, progress=False, interface="cs") -> Simu
 def _summary(run) -> dict:
     plan, result = run.plan, run.result
     rows = len(result.data)
-    return {
+    summary = {
         "system": plan.system.name,
         "source": str(plan.path),
         "status": result.status,
@@ -468,6 +469,9 @@ def _summary(run) -> dict:
         "units": {"start_time": "s", "stop_time": "s", "stop_time_reached": "s", "step": "s",
                   "wall_time": "s"},
     }
+    if plan.interface != "cs":  # a co-simulation's summary stays as it was
+        summary["interface"] = plan.interface
+    return summary
 
 
 def _connection_units(plan) -> dict:
@@ -603,12 +607,13 @@ def cli_simulate(args) -> int:
                            algorithm=args.algorithm, overrides=args.set, plot=args.plot or ())
     import dataclasses
 
-    plan = dataclasses.replace(plan, loop_tolerance=getattr(args, "loop_tolerance", None))
+    plan = dataclasses.replace(plan, loop_tolerance=getattr(args, "loop_tolerance", None),
+                               interface=getattr(args, "interface", "cs"))
     out = Path(args.out) if args.out else Path("results") / "simulations" / _folder_name(
         plan.system.name)
     _check_out(out, "--out" if args.out else "result folder")  # before the first step
     _check_not_foreign(out)
-    run = run_simulation(plan, progress=True, interface=getattr(args, "interface", "cs"))
+    run = run_simulation(plan, progress=True)
     try:
         paths = write_simulation(run, out)
     except OSError as exc:

@@ -497,7 +497,8 @@ def run_study(n: int = DEFAULT_POINTS, seed: int = DEFAULT_SEED, stop: float = D
             missed[case] = []
             for i, x0 in enumerate(points):
                 row = done.get((case, i))
-                if row is not None and _same_point(row, x0):  # finished before: read back
+                if (row is not None and _same_point(row, x0)  # finished before: read back
+                        and {"optimizer", "ruled_out_by", *controllers} <= row.keys()):
                     kept = [c for c in controllers if row[c] == "converged"]
                     if row["ruled_out_by"] and (kept or row["optimizer"] == "recovered"):
                         contradictions.append((case, i))

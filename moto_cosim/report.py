@@ -107,13 +107,13 @@ def load_summaries(results_dir) -> dict:
 def _read_json(path, remedy) -> dict:
     """The JSON object of a file the report reads, or ReportError naming the file."""
     from .errors import ReportError
-    from .untrusted import UntrustedFileError, check_regular_file
+    from .untrusted import MAX_XML_SIZE, UntrustedFileError, check_regular_file
 
     path = Path(path)
     if not os.path.lexists(path):
         raise ReportError("%s is missing: %s" % (path, remedy))
     try:
-        check_regular_file(path, 64 << 20, "")
+        check_regular_file(path, MAX_XML_SIZE, "")
         text = path.read_bytes().decode("utf-8")
         obj = json.loads(text)
     except UntrustedFileError as exc:

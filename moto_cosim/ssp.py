@@ -336,8 +336,9 @@ def read_system(path, validate=True) -> System:
     if path.is_dir():
         ssd_path = path / "SystemStructure.ssd"
     elif zipfile.is_zipfile(path):
-        archive = _unpack_archive(path.resolve()).resolve()
-        ssd_path = _unpack_archive(path.resolve()) / "SystemStructure.ssd"
+        folder = _unpack_archive(path.resolve())
+        archive = folder.resolve()
+        ssd_path = folder / "SystemStructure.ssd"
         if not ssd_path.is_file():
             raise SystemDefinitionError("the archive has no SystemStructure.ssd", source=path)
     else:

@@ -751,6 +751,7 @@ def test_cli_simulate_interface_me_runs_an_ssp(fmus, tmp_path, capsys):
                      "--out", str(out), "--json"]) == 0
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "completed" and s["rows"] == 201
+    assert s["interface"] == "me"  # the summary says how the run was made
 
 
 #: FMI 3.0 Model Exchange (section 3.2): the ME states in which each function may be called.

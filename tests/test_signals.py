@@ -320,3 +320,25 @@ def test_the_local_clusters_workers_log_nothing_below_critical():
     finally:
         sweep_exec._close_cluster(cluster)
     assert levels and set(levels.values()) == {logging.CRITICAL}, levels
+
+
+def test_a_resumed_row_without_its_results_is_computed_again(tmp_path, monkeypatch, capsys):
+    """A finished point whose row lost a column the study reads back (an edited partial
+    file) is computed again, not a KeyError traceback."""
+    out = tmp_path / "rec"
+    argv = ["recovery", "--points", "2", "--stop", "10.5", "--out", out, "--quiet"]
+    calls = []
+    _quick_optimiser(monkeypatch, calls, stop_at=3)
+    monkeypatch.setattr(sweep, "CONTROLLERS", ("state-feedback",))
+    assert _main(argv, capsys)[0] == 130
+    partial = out / recovery.PARTIAL_FILE
+    lines = partial.read_text().splitlines()
+    row = json.loads(lines[1])
+    del row["state-feedback"]
+    partial.write_text("\n".join([lines[0], json.dumps(row)] + lines[2:]) + "\n")
+    calls.clear()
+    _quick_optimiser(monkeypatch, calls)
+    code, err = _main(argv + ["--resume"], capsys)
+    assert code == 0, err
+    assert len(calls) == 3  # the edited point and the two limited ones
+    assert json.loads((out / "summary.json").read_text())["reused_points"] == 1
