@@ -283,3 +283,79 @@ def test_a_dask_run_equals_the_serial_one(tmp_path):
             + case["open_fraction"]) == pytest.approx(1.0)
     assert sorted(p.name for p in (tmp_path / "d").iterdir()) == [
         "SECTION.md", "limit-45.png", "points.csv", "summary.json"]
+
+
+# ------------------------------------------------------------ the neighbour pass
+
+
+def test_nearest_proved_orders_by_the_mirrored_plane_distance():
+    # (alpha, z) = (0.5, 1.0) for the first; the others written out by hand
+    p, c, v = PARAMS.p, PARAMS.c, PARAMS.v
+    x0 = (0.0, 0.0, 0.5, 1.0 / p)
+
+    def state(a, z, pb=0.3):  # psi_alpha from z = p psi_alpha - c v cos(a) psi_beta
+        return (1.0, pb, a, (z + c * v * math.cos(a) * pb) / p)
+
+    proved = [(1, state(0.9, 1.0), "decay-1.5s"),     # 4.0 (alpha) + 0
+              (2, state(-0.52, -1.5), "forwarding"),  # mirrored (0.52, 1.5): 0.2 + 0.5
+              (3, state(0.5, 3.5), "hinf"),           # 0 + 2.5
+              (4, state(0.45, 0.8), "recovery")]      # 0.5 + 0.2
+    a, z = recovery_point.plane_coordinates(proved[1][1], PARAMS)
+    assert a == pytest.approx(0.52, abs=1e-12) and z == pytest.approx(1.5, abs=1e-12)
+    near = recovery_point.nearest_proved(x0, proved, PARAMS, k=3)
+    assert [j for j, _, _ in near] == [4, 2, 3]
+
+
+def test_the_neighbour_pass_proves_point_93_of_the_no_limit_set(problem, gain):
+    """Point 93 was open: the decay guesses fail; point 191's proved path warm-starts it."""
+    from moto_cosim.studies.recovery import tasks as recovery_tasks
+
+    pts = recovery.study_points(300, 7, "none")
+    x0, x191 = pts[93], pts[191]
+    first = recovery_point.recover_point(problem, x0, 1e3, gain)
+    assert first["optimizer"] == "not-found" and first["attempts"] == 2
+    config = recovery_tasks.make_config(
+        ["none"], {"none": 1e3}, {"none": [x0]}, 20.0, 1e-2, 0.01, ("forwarding",),
+        recovery_opt.Settings(), recovery_track.TrackerSettings(), PARAMS)
+    row = {"point": 93, "limit": "none", "beta0 [rad]": x0[0], "psi_beta0 [1/m]": x0[1],
+           "alpha0 [rad]": x0[2], "psi_alpha0 [rad/s]": x0[3], "optimizer": "not-found",
+           "attempts": 2, "opt_iterations": 400, "opt_wall [s]": 1.0, "wall [s]": 2.0}
+    far = (0.0, 0.0, -0.05, 0.0)  # upright-ish, proved by anything: not among the nearest
+    near = recovery_point.nearest_proved(x0, [(0, far, "decay-1.5s"),
+                                              (191, tuple(x191), "decay-1.5s")], PARAMS, k=1)
+    assert [j for j, _, _ in near] == [191]
+    out = recovery_point.run_neighbour_task(config, ("none", 93, row, near))
+    assert out["optimizer"] == "recovered" and out["warm_start"] == "neighbour-191"
+    assert out["neighbour_pass"] is True and out["attempts"] == 3
+    assert out["resim_outcome"] == "converged" and out["resim_final_max_abs_x"] < 1e-2
+    assert out["resim_max_abs_alpha [rad]"] < FALL_THRESHOLD
+    # the same proof by hand: 191's path, the solve from x0, an independent integration
+    sol191 = recovery_opt.solve(problem, x191, 1e3, recovery_opt.default_guess(problem, x191, 1.5))
+    assert sol191.success
+    sign = 1.0 if (x0[2] >= 0) == (x191[2] >= 0) else -1.0
+    opt = recovery_opt.solve(problem, x0, 1e3, (sign * sol191.X, sign * sol191.U))
+    assert opt.success
+    tracker = recovery_track.design_tracker(opt.t, opt.X, opt.U, PARAMS)
+    final, peak = _closed_loop_independently(opt, tracker, gain, x0)
+    assert np.max(np.abs(final)) < 1e-2 and peak < FALL_THRESHOLD
+    assert np.max(np.abs(final)) == pytest.approx(out["resim_final_max_abs_x"], abs=1e-6)
+
+
+def test_the_neighbour_tasks_are_the_open_points_with_first_pass_neighbours():
+    pts = recovery.study_points(6, 7, "45")
+    B = recovery_limits.psi_beta_max("45")
+    rows = {("45", i): {"optimizer": "recovered", "warm_start": "forwarding"} for i in range(6)}
+    rows[("45", 2)] = {"optimizer": "not-found", "warm_start": ""}
+    rows[("45", 4)] = {"optimizer": "not-found", "warm_start": "", "neighbour_pass": True}
+    rows[("45", 5)] = {"optimizer": "recovered", "warm_start": "neighbour-0",
+                       "neighbour_pass": True}
+    assert not any(recovery.ruled_out(pts[i], B, PARAMS) for i in range(6))
+    tasks = recovery._neighbour_tasks(rows, ("45",), {"45": pts}, {"45": B}, PARAMS)
+    # 2 only: 4 had its neighbour pass (an interrupted run), the others are proved
+    assert [t[1] for t in tasks] == [2]
+    assert tasks[0][2] is rows[("45", 2)]
+    for lb, i, row, near in tasks:
+        # the neighbours: the points the first pass proved (not 2, 4 nor 5), nearest first
+        assert sorted(j for j, _, _ in near) == [0, 1, 3]
+        assert near == recovery_point.nearest_proved(
+            pts[i], [(j, tuple(pts[j]), "forwarding") for j in (0, 1, 3)], PARAMS)

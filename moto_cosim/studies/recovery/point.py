@@ -21,10 +21,16 @@ from moto_cosim.studies.recovery import track as recovery_track
 from moto_cosim.studies.recovery.physics import TOL
 from moto_cosim.studies.recovery.physics import ruled_out as roll_energy_bound
 
-__all__ = ["controller_outcomes", "recover_point", "run_task", "DEFAULT_STOP"]
+__all__ = ["controller_outcomes", "recover_point", "run_task", "plane_coordinates",
+           "nearest_proved", "rederive_solution", "run_neighbour_task", "DEFAULT_STOP",
+           "NEIGHBOURS"]
 
 #: Default end of the controllers' runs and of the proofs, s.
 DEFAULT_STOP = 20.0
+#: Proved points of the same case whose solutions warm-start an open point (the neighbour pass).
+NEIGHBOURS = 5
+#: The scales of the neighbour distance: rad of alpha, m rad/s of z.
+NEIGHBOUR_SCALES = (0.1, 1.0)
 
 # --------------------------------------------------------------------------
 # the controllers
@@ -68,7 +74,7 @@ def controller_outcomes(config: dict, controllers: Sequence[str],
 def recover_point(problem, x0: Sequence[float], psi_beta_max: float, K: Sequence[float],
                   warm_starts: Sequence[tuple] = (), stop: float = DEFAULT_STOP,
                   tol: float = TOL, max_attempts: Optional[int] = None,
-                  tracker=None) -> dict:
+                  tracker=None, guesses: Optional[Sequence[tuple]] = None) -> dict:
     """Search an input that recovers ``x0``, and prove it by re-simulation.
 
     The attempts, in order: every warm start given (a controller's
@@ -96,6 +102,9 @@ def recover_point(problem, x0: Sequence[float], psi_beta_max: float, K: Sequence
         (:mod:`moto_cosim.studies.recovery.track`) and, if it does not converge, with
         the fixed gain ``K`` (the tracker of the first round): either
         converging closed loop is a proof.
+    guesses : sequence of (name, callable) or None
+        Attempts instead of the default guesses (``callable()`` returns an
+        ``(X, U)`` guess; the neighbour pass, :func:`run_neighbour_task`).
 
     Returns
     -------
@@ -106,11 +115,15 @@ def recover_point(problem, x0: Sequence[float], psi_beta_max: float, K: Sequence
         ``opt_cost``, ``resim`` (the last :class:`recovery_opt.Resim` or
         None).
     """
+    explicit = guesses
     guesses = [(name, lambda t=t, s=s, u=u: recovery_opt.guess_from_trajectory(
         problem, t, s, u)) for name, t, s, u in warm_starts]
-    for settle in (1.5, 0.5):
-        guesses.append(("decay-%gs" % settle,
-                        lambda settle=settle: recovery_opt.default_guess(problem, x0, settle)))
+    if explicit is not None:
+        guesses += list(explicit)
+    else:
+        for settle in (1.5, 0.5):
+            guesses.append(("decay-%gs" % settle, lambda settle=settle:
+                            recovery_opt.default_guess(problem, x0, settle)))
     if max_attempts is not None:
         guesses = guesses[:max_attempts]
     iters, last, resim, tried = 0, None, None, 0
@@ -132,6 +145,147 @@ def recover_point(problem, x0: Sequence[float], psi_beta_max: float, K: Sequence
     return {"optimizer": "not-found", "warm_start": "", "tracker": "", "attempts": tried,
             "opt_status": last.status if last else "", "opt_iterations": iters,
             "opt_cost": last.cost if last else float("nan"), "resim": resim}
+
+
+# --------------------------------------------------------------------------
+# the neighbour pass: warm starts from the proofs of nearby points
+
+
+def plane_coordinates(x0: Sequence[float], params: model.Params) -> tuple:
+    """``(alpha, z)`` of ``x0`` mirrored to ``alpha >= 0`` (rad, m rad/s).
+
+    ``z = p psi_alpha - c v cos(alpha) psi_beta`` is the coordinate of the
+    barrier (:mod:`moto_cosim.studies.recovery.conditions`) that the steering rate
+    does not move; with beta, which does not act back, and psi_beta, which
+    the steering moves at will, (alpha, z) is what makes two initial states
+    alike for the optimiser.
+    """
+    _, pb, a, pa = (float(v) for v in x0)
+    if a < 0:
+        pb, a, pa = -pb, -a, -pa
+    return a, params.p * pa - params.c * params.v * math.cos(a) * pb
+
+
+def nearest_proved(x0: Sequence[float], proved: Sequence[tuple], params: model.Params,
+                   k: int = NEIGHBOURS) -> list:
+    """The ``k`` entries of ``proved`` nearest to ``x0`` in the plane of :func:`plane_coordinates`.
+
+    Parameters
+    ----------
+    x0 : sequence of 4 floats
+    proved : sequence of (index, x0, warm_start)
+        Points proved in the first pass and the attempt that proved each.
+    params : moto_cosim.model.Params
+    k : int
+
+    Returns
+    -------
+    list of (index, x0, warm_start)
+        Nearest first (distance ``|d alpha| / 0.1 rad + |d z| / 1 m rad/s``; ties by
+        index).
+    """
+    a, z = plane_coordinates(x0, params)
+    sa, sz = NEIGHBOUR_SCALES
+
+    def dist(entry):
+        aj, zj = plane_coordinates(entry[1], params)
+        return (abs(aj - a) / sa + abs(zj - z) / sz, entry[0])
+
+    return sorted(proved, key=dist)[:k]
+
+
+def rederive_solution(problem, config: dict, label: str, x0: Sequence[float],
+                      warm_start: str):
+    """The optimised path of a proved point again: its proving attempt repeated.
+
+    The attempt is ``warm_start`` of its row (a controller's name: that
+    controller's run from ``x0``; or ``decay-<t>s``); IPOPT is deterministic,
+    so this is the path its proof re-simulated. Returns the
+    :class:`moto_cosim.studies.recovery.opt.OptResult`, or None if the solve
+    does not succeed.
+    """
+    x0 = tuple(float(v) for v in x0)
+    if warm_start.startswith("decay-"):
+        guess = recovery_opt.default_guess(problem, x0, float(warm_start[6:-1]))
+    else:
+        traj = controller_outcomes(config["cases"][label]["sweep"], [warm_start],
+                                   x0)[warm_start]["trajectory"]
+        if traj is None:
+            return None
+        guess = recovery_opt.guess_from_trajectory(problem, traj["time"], traj["states"],
+                                                   traj["u"])
+    opt = recovery_opt.solve(problem, x0, config["cases"][label]["psi_beta_max"], guess)
+    return opt if opt.success else None
+
+
+def run_neighbour_task(config: dict, task) -> dict:
+    """The neighbour pass of one point the first pass left unproved: its updated row.
+
+    Each neighbour's optimised path (:func:`rederive_solution`; mirrored,
+    ``(x, u) -> (-x, -u)``, when its alpha0 has the other sign: (2.2) is odd)
+    warm-starts IPOPT from the point's own ``x0``; a success is proved
+    exactly as in the first pass (:func:`recover_point`: the TV-LQR, then the
+    fixed gain, re-simulated on the continuous plant).
+
+    Parameters
+    ----------
+    config : dict
+        :func:`moto_cosim.studies.recovery.tasks.make_config`.
+    task : tuple
+        ``(label, index, row, neighbours)``: the first pass's row and
+        :func:`nearest_proved`'s list.
+
+    Returns
+    -------
+    dict
+        The row, with ``neighbour_pass`` set; if proved, ``optimizer``
+        ``recovered``, ``warm_start`` ``neighbour-<index>``, and the
+        attempt's optimiser and re-simulation columns; the attempts and the
+        walls add to those of the first pass.
+    """
+    from moto_cosim.studies.recovery import tasks as recovery_exec
+
+    label, i, row, neighbours = task
+    row = dict(row)
+    x0 = tuple(float(row[k]) for k in ("beta0 [rad]", "psi_beta0 [1/m]", "alpha0 [rad]",
+                                       "psi_alpha0 [rad/s]"))
+    bound = config["cases"][label]["psi_beta_max"]
+    params = model.Params(**config["params"])
+    problem = recovery_exec.problem(config)
+    tr = dict(config["tracker"])
+    tr["q_weights"] = tuple(tr["q_weights"])
+    tracker = recovery_track.TrackerSettings(**tr)
+    t0 = time.perf_counter()
+    tried, iters, found = 0, 0, None
+    for j, xj, how in neighbours:
+        sol = rederive_solution(problem, config, label, xj, how)
+        if sol is None:
+            continue
+        sign = 1.0 if (x0[2] >= 0) == (float(xj[2]) >= 0) else -1.0
+        res = recover_point(problem, x0, bound, config["K"], [], config["stop"],
+                            config["tol"], tracker=tracker,
+                            guesses=[("neighbour-%d" % j, lambda s=sol, g=sign:
+                                      (g * s.X, g * s.U))])
+        tried += res["attempts"]
+        iters += res["opt_iterations"]
+        if res["optimizer"] == "recovered":
+            found = res
+            break
+    wall = time.perf_counter() - t0
+    row["neighbour_pass"] = True
+    row["attempts"] = int(row["attempts"]) + tried
+    row["opt_iterations"] = int(row["opt_iterations"]) + iters
+    row["opt_wall [s]"] = float(row["opt_wall [s]"]) + wall
+    row["wall [s]"] = float(row["wall [s]"]) + wall
+    if found is not None:
+        rs = found["resim"]
+        row.update({"optimizer": "recovered", "warm_start": found["warm_start"],
+                    "tracker": found["tracker"], "opt_status": found["opt_status"],
+                    "opt_cost": found["opt_cost"], "resim_outcome": rs.outcome,
+                    "resim_max_abs_psi_beta [1/m]": rs.max_abs_psi_beta,
+                    "resim_max_abs_alpha [rad]": rs.max_abs_alpha,
+                    "resim_final_max_abs_x": max(abs(v) for v in rs.final)})
+    return row
 
 
 # --------------------------------------------------------------------------

@@ -342,6 +342,25 @@ def run_study(n: int = DEFAULT_POINTS, seed: int = DEFAULT_SEED, stop: float = D
         partial.close()
         if bar is not None:
             bar.close()
+    # the neighbour pass: the points left open, warm-started from proved neighbours' paths
+    pass2 = _neighbour_tasks(rows, labels, points, bounds, params)
+    if pass2:
+        partial = open(partial_path, "a", encoding="utf-8")
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(pass2), desc="neighbour pass", unit="pt", file=sys.stderr)
+        try:
+            if serial:
+                recovery_exec.run_serial(recovery_point.run_neighbour_task, config, pass2, sink)
+            else:
+                recovery_exec.run_dask(recovery_point.run_neighbour_task, config, pass2, sink,
+                                       workers, scheduler)
+        finally:
+            partial.close()
+            if bar is not None:
+                bar.close()
     run_wall = time.perf_counter() - t_run
     ordered = [rows[(lb, i)] for lb in labels for i in range(n)]
     missed, contradictions = {lb: [] for lb in labels}, []
@@ -386,6 +405,33 @@ def run_study(n: int = DEFAULT_POINTS, seed: int = DEFAULT_SEED, stop: float = D
                                  controllers, params)
     partial_path.unlink(missing_ok=True)
     return summary
+
+
+def _neighbour_tasks(rows, labels, points, bounds, params) -> list:
+    """The tasks of the neighbour pass (:func:`recovery_point.run_neighbour_task`).
+
+    One per point of a case that the first pass did not prove and no necessary
+    condition rules out, and that no earlier (interrupted) run gave its
+    neighbour pass; its neighbours are the :data:`recovery_point.NEIGHBOURS`
+    nearest points the *first* pass proved in the same case (so the pass does
+    not depend on the order in which the points finish).
+    """
+    tasks = []
+    for lb in labels:
+        proved = [(i, tuple(points[lb][i]), rows[(lb, i)]["warm_start"])
+                  for i in range(len(points[lb]))
+                  if rows[(lb, i)]["optimizer"] == "recovered"
+                  and not rows[(lb, i)].get("neighbour_pass")]
+        if not proved:
+            continue
+        for i, x0 in enumerate(points[lb]):
+            row = rows[(lb, i)]
+            if row["optimizer"] == "recovered" or row.get("neighbour_pass"):
+                continue
+            if ruled_out(x0, bounds[lb], params):
+                continue
+            tasks.append((lb, i, row, recovery_point.nearest_proved(x0, proved, params)))
+    return tasks
 
 
 def _summary(rows, labels, bounds, n, seed, stop, controllers, missed, settings, tracker, run,
@@ -443,7 +489,11 @@ def _summary(rows, labels, bounds, n, seed, stop, controllers, missed, settings,
             "settings": settings.as_dict(),
             "attempts": "warm starts from every converging controller trajectory, then the "
                         "state decaying linearly to 0 by 1.5 s, then 0.5 s (one attempt for "
-                        "a point the roll-energy bound rules out)",
+                        "a point the roll-energy bound rules out); then, for a point "
+                        "neither proved nor ruled out, the neighbour pass: the optimised "
+                        "paths of the %d points proved in the first pass nearest to it in "
+                        "the (alpha, z) plane, mirrored to its side (warm_start "
+                        "neighbour-<point>)" % recovery_point.NEIGHBOURS,
         },
         "proof": {
             "method": "re-simulation on the continuous plant of u = U_k - K(t) (x - x_ref(t)) "
