@@ -359,3 +359,32 @@ def test_the_neighbour_tasks_are_the_open_points_with_first_pass_neighbours():
         assert sorted(j for j, _, _ in near) == [0, 1, 3]
         assert near == recovery_point.nearest_proved(
             pts[i], [(j, tuple(pts[j]), "forwarding") for j in (0, 1, 3)], PARAMS)
+
+
+def test_the_finer_grid_proves_point_54_of_the_no_limit_set(problem, gain):
+    """Point 54 was open: the decay guesses fail on the study's grid, not on the finer one."""
+    from moto_cosim.studies.recovery import tasks as recovery_tasks
+
+    x0 = recovery.study_points(300, 7, "none")[54]
+    first = recovery_point.recover_point(problem, x0, 1e3, gain)
+    assert first["optimizer"] == "not-found" and first["attempts"] == 2
+    config = recovery_tasks.make_config(
+        ["none"], {"none": 1e3}, {"none": [x0]}, 20.0, 1e-2, 0.01, ("forwarding",),
+        recovery_opt.Settings(), recovery_track.TrackerSettings(), PARAMS)
+    assert config["fine_grid"] == {"fine_step": 0.005, "fine_until": 1.0}
+    row = {"point": 54, "limit": "none", "beta0 [rad]": x0[0], "psi_beta0 [1/m]": x0[1],
+           "alpha0 [rad]": x0[2], "psi_alpha0 [rad/s]": x0[3], "optimizer": "not-found",
+           "attempts": 2, "opt_iterations": 400, "opt_wall [s]": 1.0, "wall [s]": 2.0}
+    out = recovery_point.run_neighbour_task(config, ("none", 54, row, []))
+    assert out["optimizer"] == "recovered" and out["warm_start"] == "fine-decay-1.5s"
+    assert out["attempts"] == 3 and out["resim_outcome"] == "converged"
+    assert out["resim_final_max_abs_x"] < 1e-2
+    # the solve on the finer grid by hand: 200 knots of 0.005 s, then 90 of 0.1 s
+    fine = recovery_tasks.problem(config, fine=True)
+    assert fine.n == 290 and fine.t[200] == pytest.approx(1.0, abs=1e-15)
+    opt = recovery_opt.solve(fine, x0, 1e3, recovery_opt.default_guess(fine, x0, 1.5))
+    assert opt.success
+    tracker = recovery_track.design_tracker(opt.t, opt.X, opt.U, PARAMS)
+    final, peak = _closed_loop_independently(opt, tracker, gain, x0)
+    assert np.max(np.abs(final)) < 1e-2 and peak < FALL_THRESHOLD
+    assert np.max(np.abs(final)) == pytest.approx(out["resim_final_max_abs_x"], abs=1e-6)

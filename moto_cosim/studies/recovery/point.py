@@ -23,7 +23,7 @@ from moto_cosim.studies.recovery.physics import ruled_out as roll_energy_bound
 
 __all__ = ["controller_outcomes", "recover_point", "run_task", "plane_coordinates",
            "nearest_proved", "rederive_solution", "run_neighbour_task", "DEFAULT_STOP",
-           "NEIGHBOURS"]
+           "NEIGHBOURS", "FINE_GRID"]
 
 #: Default end of the controllers' runs and of the proofs, s.
 DEFAULT_STOP = 20.0
@@ -31,6 +31,10 @@ DEFAULT_STOP = 20.0
 NEIGHBOURS = 5
 #: The scales of the neighbour distance: rad of alpha, m rad/s of z.
 NEIGHBOUR_SCALES = (0.1, 1.0)
+#: The finer knot grid of the neighbour pass's last attempts (changes to
+#: :class:`moto_cosim.studies.recovery.opt.Settings`): 0.005 s knots for the first second,
+#: where the paths of the no-limit case roll through upright within ~0.06 s.
+FINE_GRID = {"fine_step": 0.005, "fine_until": 1.0}
 
 # --------------------------------------------------------------------------
 # the controllers
@@ -225,7 +229,10 @@ def run_neighbour_task(config: dict, task) -> dict:
     ``(x, u) -> (-x, -u)``, when its alpha0 has the other sign: (2.2) is odd)
     warm-starts IPOPT from the point's own ``x0``; a success is proved
     exactly as in the first pass (:func:`recover_point`: the TV-LQR, then the
-    fixed gain, re-simulated on the continuous plant).
+    fixed gain, re-simulated on the continuous plant). If none is proved, the
+    two decaying guesses of the first pass are tried on the finer knot grid
+    :data:`FINE_GRID` (``warm_start`` ``fine-decay-<t>s``), proved the same way
+    (the tracker and the re-simulation take the knots of the solve).
 
     Parameters
     ----------
@@ -239,7 +246,8 @@ def run_neighbour_task(config: dict, task) -> dict:
     -------
     dict
         The row, with ``neighbour_pass`` set; if proved, ``optimizer``
-        ``recovered``, ``warm_start`` ``neighbour-<index>``, and the
+        ``recovered``, ``warm_start`` ``neighbour-<index>`` (or
+        ``fine-decay-<t>s``), and the
         attempt's optimiser and re-simulation columns; the attempts and the
         walls add to those of the first pass.
     """
@@ -271,6 +279,13 @@ def run_neighbour_task(config: dict, task) -> dict:
         if res["optimizer"] == "recovered":
             found = res
             break
+    if found is None:
+        res = recover_point(recovery_exec.problem(config, fine=True), x0, bound, config["K"],
+                            [], config["stop"], config["tol"], tracker=tracker)
+        tried += res["attempts"]
+        iters += res["opt_iterations"]
+        if res["optimizer"] == "recovered":
+            found = dict(res, warm_start="fine-" + res["warm_start"])
     wall = time.perf_counter() - t0
     row["neighbour_pass"] = True
     row["attempts"] = int(row["attempts"]) + tried

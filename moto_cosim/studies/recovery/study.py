@@ -179,7 +179,12 @@ def _identity(n, seed, stop, labels, controllers, settings, tracker) -> dict:
                                   "stop": float(stop), "limits": list(labels),
                                   "controllers": list(controllers),
                                   "settings": dataclasses.asdict(settings),
-                                  "tracker": dataclasses.asdict(tracker)}, sort_keys=True))
+                                  "tracker": dataclasses.asdict(tracker),
+                                  "neighbour_pass": {
+                                      "neighbours": recovery_point.NEIGHBOURS,
+                                      "scales": list(recovery_point.NEIGHBOUR_SCALES),
+                                      "fine_grid": recovery_point.FINE_GRID}},
+                                 sort_keys=True))
 
 
 def _read_partial(path, identity) -> dict:
@@ -493,7 +498,10 @@ def _summary(rows, labels, bounds, n, seed, stop, controllers, missed, settings,
                         "neither proved nor ruled out, the neighbour pass: the optimised "
                         "paths of the %d points proved in the first pass nearest to it in "
                         "the (alpha, z) plane, mirrored to its side (warm_start "
-                        "neighbour-<point>)" % recovery_point.NEIGHBOURS,
+                        "neighbour-<point>), then the two decaying guesses on a finer knot "
+                        "grid (fine_grid; warm_start fine-decay-<t>s)"
+                        % recovery_point.NEIGHBOURS,
+            "fine_grid": dict(recovery_point.FINE_GRID),
         },
         "proof": {
             "method": "re-simulation on the continuous plant of u = U_k - K(t) (x - x_ref(t)) "

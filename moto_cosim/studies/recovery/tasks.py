@@ -50,6 +50,7 @@ def make_config(labels: Sequence[str], bounds: dict, points: dict, stop: float, 
     """
     import dataclasses
 
+    from moto_cosim.studies.recovery.point import FINE_GRID
     from moto_cosim.studies.sweep.point import controller_setup, make_worker_config
     from moto_cosim.studies.sweep.spec import SweepSpec
 
@@ -69,23 +70,31 @@ def make_config(labels: Sequence[str], bounds: dict, points: dict, stop: float, 
     return {"cases": cases, "stop": float(stop), "tol": float(tol),
             "controllers": list(controllers), "settings": dataclasses.asdict(settings),
             "tracker": dataclasses.asdict(tracker), "K": K, "params": params.as_dict(),
+            "fine_grid": dict(FINE_GRID),
             "fmus": {}}
 
 
-def problem(config):
-    """The NLP of ``config`` (built once per process, kept for the next tasks)."""
+def problem(config, fine: bool = False):
+    """The NLP of ``config`` (built once per process, kept for the next tasks).
+
+    ``fine``: the NLP on the finer knot grid of the neighbour pass
+    (``config["fine_grid"]``, :data:`moto_cosim.studies.recovery.point.FINE_GRID`).
+    """
     from moto_cosim import model
     from moto_cosim.studies.recovery import opt as recovery_opt
 
-    key = repr((sorted(config["settings"].items()), sorted(config["params"].items())))
+    s = dict(config["settings"])
+    if fine:
+        s.update(config["fine_grid"])
+    key = repr((sorted(s.items()), sorted(config["params"].items())))
     with _LOCK:
         prob = _PROBLEMS.get(key)
         if prob is None:
-            s = dict(config["settings"])
             s["q_weights"] = tuple(s["q_weights"])
             prob = recovery_opt.build_problem(model.Params(**config["params"]),
                                               recovery_opt.Settings(**s))
-            _PROBLEMS.clear()
+            if len(_PROBLEMS) >= 2:  # the study's two grids; another config: start over
+                _PROBLEMS.clear()
             _PROBLEMS[key] = prob
     return prob
 
