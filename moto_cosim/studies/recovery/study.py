@@ -348,7 +348,7 @@ def run_study(n: int = DEFAULT_POINTS, seed: int = DEFAULT_SEED, stop: float = D
         if bar is not None:
             bar.close()
     # the neighbour pass: the points left open, warm-started from proved neighbours' paths
-    pass2 = _neighbour_tasks(rows, labels, points, bounds, params)
+    pass2 = _neighbour_tasks(rows, order, points, bounds, params)
     if pass2:
         partial = open(partial_path, "a", encoding="utf-8")
         bar = None
@@ -413,7 +413,8 @@ def run_study(n: int = DEFAULT_POINTS, seed: int = DEFAULT_SEED, stop: float = D
 
 
 def _neighbour_tasks(rows, labels, points, bounds, params) -> list:
-    """The tasks of the neighbour pass (:func:`recovery_point.run_neighbour_task`).
+    """The tasks of the neighbour pass (:func:`recovery_point.run_neighbour_task`), in the
+    order of ``labels`` (the widest case first, like the first pass).
 
     One per point of a case that the first pass did not prove and no necessary
     condition rules out, and that no earlier (interrupted) run gave its
