@@ -49,6 +49,7 @@ from moto_cosim.outcomes import FALL_THRESHOLD
 
 __all__ = [
     'Settings',
+    'FINE_GRID',
     'OptResult',
     'casadi_dynamics',
     'knot_times',
@@ -118,6 +119,12 @@ class Settings:
         """The settings as a JSON-able dict (units in the key names' docs above)."""
         return {k: (list(v) if isinstance(v, tuple) else v)
                 for k, v in self.__dict__.items()}
+
+
+#: The finer knot grid of the recovery study's neighbour pass (changes to :class:`Settings`):
+#: 0.005 s knots for the first second, where the paths of the no-limit case roll through
+#: upright within ~0.06 s.
+FINE_GRID = {"fine_step": 0.005, "fine_until": 1.0}
 
 
 @dataclass

@@ -31,10 +31,9 @@ DEFAULT_STOP = 20.0
 NEIGHBOURS = 5
 #: The scales of the neighbour distance: rad of alpha, m rad/s of z.
 NEIGHBOUR_SCALES = (0.1, 1.0)
-#: The finer knot grid of the neighbour pass's last attempts (changes to
-#: :class:`moto_cosim.studies.recovery.opt.Settings`): 0.005 s knots for the first second,
-#: where the paths of the no-limit case roll through upright within ~0.06 s.
-FINE_GRID = {"fine_step": 0.005, "fine_until": 1.0}
+#: The finer knot grid of the neighbour pass's last attempts
+#: (:data:`moto_cosim.studies.recovery.opt.FINE_GRID`).
+FINE_GRID = recovery_opt.FINE_GRID
 
 # --------------------------------------------------------------------------
 # the controllers

@@ -50,7 +50,7 @@ def make_config(labels: Sequence[str], bounds: dict, points: dict, stop: float, 
     """
     import dataclasses
 
-    from moto_cosim.studies.recovery.point import FINE_GRID
+    from moto_cosim.studies.recovery.opt import FINE_GRID
     from moto_cosim.studies.sweep.point import controller_setup, make_worker_config
     from moto_cosim.studies.sweep.spec import SweepSpec
 
@@ -78,7 +78,7 @@ def problem(config, fine: bool = False):
     """The NLP of ``config`` (built once per process, kept for the next tasks).
 
     ``fine``: the NLP on the finer knot grid of the neighbour pass
-    (``config["fine_grid"]``, :data:`moto_cosim.studies.recovery.point.FINE_GRID`).
+    (``config["fine_grid"]``, :data:`moto_cosim.studies.recovery.opt.FINE_GRID`).
     """
     from moto_cosim import model
     from moto_cosim.studies.recovery import opt as recovery_opt
