@@ -274,3 +274,44 @@ def test_a_ctrl_c_inside_the_zip_constructor_leaves_nothing_behind(package, monk
     else:
         assert [type(u.exc_value) for u in unraisable] == [AttributeError]
         assert "_writing" in str(unraisable[0].exc_value)
+
+
+@pytest.mark.parametrize("opener", ["check_zip", "plain ZipFile"])
+def test_a_ctrl_c_while_a_closed_zip_is_freed_is_not_lost(package, monkeypatch, opener):
+    """A KeyboardInterrupt raised as a closed archive object is freed.
+
+    ``zipfile.ZipFile.__del__`` is Python code: a SIGINT that lands in it is
+    printed as "Exception ignored in ZipFile.__del__" and swallowed, so the
+    Ctrl-C does not stop the caller (seen once in the soak test's 200 Ctrl-Cs,
+    CI of 2026-12-21). A trace function that raises KeyboardInterrupt on entry
+    to any Python ``__del__`` of zipfile stands in for the signal. The archive
+    checker's object runs no Python code when it is freed, so nothing is
+    swallowed; the plain class is the control.
+    """
+    import gc
+
+    def tracer(frame, event, arg):
+        if event == "call" and frame.f_code.co_name == "__del__" \
+                and frame.f_code.co_filename == zipfile.__file__:
+            raise KeyboardInterrupt
+        return None
+
+    unraisable = []
+    monkeypatch.setattr(sys, "unraisablehook", unraisable.append)
+    zf = untrusted.check_zip(package, "SSP archive") if opener == "check_zip" \
+        else zipfile.ZipFile(package)
+    assert zf.namelist()  # a real, open archive
+    zf.close()
+    before = _open_descriptors()
+    old = sys.gettrace()
+    sys.settrace(tracer)
+    try:
+        del zf
+        gc.collect()
+    finally:
+        sys.settrace(old)
+    assert _open_descriptors() == before
+    if opener == "check_zip":
+        assert unraisable == []
+    else:
+        assert [type(u.exc_value) for u in unraisable] == [KeyboardInterrupt]

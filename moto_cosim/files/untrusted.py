@@ -59,13 +59,21 @@ _RATIO_FLOOR = 1 << 20
 
 
 class _ZipFile(zipfile.ZipFile):
-    """A :class:`zipfile.ZipFile` that a Ctrl-C inside its constructor leaves closable.
+    """A :class:`zipfile.ZipFile` that a Ctrl-C can neither half-build nor get lost in.
 
-    ``ZipFile.__init__`` opens the file and only then sets ``_fileRefCnt``
-    and ``_writing``; a KeyboardInterrupt in between leaves an object whose
-    ``__del__`` raises AttributeError ("Exception ignored in ZipFile.__del__")
-    and leaks the descriptor. The class defaults below are what ``__init__``
-    sets first, so such an object closes its file like a complete one.
+    * ``ZipFile.__init__`` opens the file and only then sets ``_fileRefCnt``
+      and ``_writing``; a KeyboardInterrupt in between leaves a half-built
+      object. The class defaults below are what ``__init__`` sets first, so
+      :meth:`close` closes such an object's file like a complete one's
+      (:func:`check_zip` closes it).
+    * ``ZipFile.__del__`` is Python code, and a SIGINT that lands while it runs
+      is printed as "Exception ignored in ZipFile.__del__" and lost: the Ctrl-C
+      does not stop the caller. Every ``_ZipFile`` is closed explicitly
+      (:func:`check_zip` on any exception, its callers by ``with`` or
+      ``close()``), so the finalizer has nothing left to do and is a C-level
+      no-op that runs no bytecode: a pending SIGINT is raised where the
+      caller's code goes on. (A file object that no ``close()`` reached is
+      still closed by its own finalizer, in C.)
     """
 
     fp = None
@@ -73,6 +81,7 @@ class _ZipFile(zipfile.ZipFile):
     _fileRefCnt = 1
     _filePassed = 0
     _didModify = False
+    __del__ = object.__sizeof__  # returns an int and has no effect
 
 
 def _size_text(n: int) -> str:
@@ -152,11 +161,13 @@ def check_zip(path: str | os.PathLike, what: str = "archive") -> zipfile.ZipFile
         :data:`MAX_TOTAL_SIZE`.
     """
     check_regular_file(path, MAX_ARCHIVE_SIZE, what)
+    zf = _ZipFile.__new__(_ZipFile)  # nothing open yet: a Ctrl-C here leaves nothing behind
     try:
-        zf = _ZipFile(path)
-    except (zipfile.BadZipFile, OSError, ValueError) as exc:
-        raise UntrustedFileError("%s %s is not a zip archive: %s" % (what, path, exc)) from None
-    try:
+        try:
+            zf.__init__(path)
+        except (zipfile.BadZipFile, OSError, ValueError) as exc:
+            raise UntrustedFileError("%s %s is not a zip archive: %s"
+                                     % (what, path, exc)) from None
         infos = zf.infolist()
         if len(infos) > MAX_MEMBERS:
             raise UntrustedFileError("%s %s has %d members, more than the limit of %d"
