@@ -81,7 +81,7 @@ class _ZipFile(zipfile.ZipFile):
     _fileRefCnt = 1
     _filePassed = 0
     _didModify = False
-    __del__ = object.__sizeof__  # returns an int and has no effect
+    __del__ = object.__sizeof__  # type: ignore[assignment]  # C, returns an int, no effect
 
 
 def _size_text(n: int) -> str:
@@ -164,7 +164,7 @@ def check_zip(path: str | os.PathLike, what: str = "archive") -> zipfile.ZipFile
     zf = _ZipFile.__new__(_ZipFile)  # nothing open yet: a Ctrl-C here leaves nothing behind
     try:
         try:
-            zf.__init__(path)
+            zipfile.ZipFile.__init__(zf, path)
         except (zipfile.BadZipFile, OSError, ValueError) as exc:
             raise UntrustedFileError("%s %s is not a zip archive: %s"
                                      % (what, path, exc)) from None
