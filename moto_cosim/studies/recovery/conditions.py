@@ -32,10 +32,10 @@ import math
 from typing import Dict, Optional
 
 from moto_cosim import model
-from moto_cosim.studies.recovery.physics import mirrored_state
+from moto_cosim.studies.recovery.physics import mirrored, mirrored_state
 
-__all__ = ["derivation_text", "plane_rates", "slope_bounds", "barrier", "BarrierCurve",
-           "barrier_curve"]
+__all__ = ["derivation_text", "plane_coordinates", "plane_rates", "slope_bounds", "barrier",
+           "BarrierCurve", "barrier_curve"]
 
 #: Longest time along a barrier curve, s: a curve that has not reached its ends by then
 #: is not used (no verdict).
@@ -56,6 +56,18 @@ class _NoSlope(Exception):
 
 #: The margin below the point at which its curve is drawn (z units, m rad/s).
 Z_MARGIN = 1e-3
+
+
+def plane_coordinates(x0, params: model.Params) -> tuple:
+    """``(alpha, z)`` of ``x0`` mirrored to ``alpha >= 0`` (rad, m rad/s).
+
+    ``z = p psi_alpha - c v cos(alpha) psi_beta``, the coordinate of the plane
+    system that the steering rate does not move (beta does not act back, and
+    psi_beta moves at will): what makes two initial states alike for the
+    barrier and for the optimiser.
+    """
+    pb, a, pa = mirrored(x0)
+    return a, params.p * pa - params.c * params.v * math.cos(a) * pb
 
 
 def plane_rates(alpha: float, z: float, s, params: model.Params):
@@ -305,11 +317,9 @@ def barrier(x0, B: float, params: Optional[model.Params] = None, tol: float = 1e
         The convergence tolerance (a point with ``|alpha0|`` < tol is never ruled out).
     """
     params = params or model.Params()
-    state = mirrored_state(x0, B, tol)
-    if state is None:
+    if mirrored_state(x0, B, tol) is None:
         return ""
-    pb, a, pa = state
-    z = params.p * pa - params.c * params.v * math.cos(a) * pb
+    a, z = plane_coordinates(x0, params)
     curve = barrier_curve(a, z - Z_MARGIN, B, params, tol)
     if not curve.ok:
         return ""

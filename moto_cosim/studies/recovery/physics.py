@@ -13,6 +13,7 @@ from moto_cosim import model
 
 __all__ = [
     'TOL',
+    'mirrored',
     'restoring_acceleration',
     'critical_angle',
     'required_roll_rate',
@@ -84,11 +85,17 @@ def mirrored_state(x0, psi_beta_max, tol):
     is stated for alpha >= 0 only. None when no condition applies: ``x0`` outside
     the limit ``|psi_beta| <= psi_beta_max`` (1/m) or ``|alpha0| < tol`` (rad).
     """
+    pb, a, pa = mirrored(x0)
+    if abs(pb) > psi_beta_max or a < tol:
+        return None
+    return pb, a, pa
+
+
+def mirrored(x0):
+    """``(psi_beta, alpha, psi_alpha)`` of ``x0`` mirrored to ``alpha >= 0`` (no condition)."""
     _, pb, a, pa = (float(v) for v in x0)
     if a < 0:
         pb, a, pa = -pb, -a, -pa
-    if abs(pb) > psi_beta_max or a < tol:
-        return None
     return pb, a, pa
 
 

@@ -18,12 +18,12 @@ from moto_cosim.status import Outcome
 from moto_cosim.studies.recovery import opt as recovery_opt
 from moto_cosim.studies.recovery import resim as recovery_resim
 from moto_cosim.studies.recovery import track as recovery_track
+from moto_cosim.studies.recovery.conditions import plane_coordinates
 from moto_cosim.studies.recovery.physics import TOL
 from moto_cosim.studies.recovery.physics import ruled_out as roll_energy_bound
 
-__all__ = ["controller_outcomes", "recover_point", "run_task", "plane_coordinates",
-           "nearest_proved", "rederive_solution", "run_neighbour_task", "DEFAULT_STOP",
-           "NEIGHBOURS", "FINE_GRID"]
+__all__ = ["controller_outcomes", "recover_point", "run_task", "nearest_proved",
+           "rederive_solution", "run_neighbour_task", "DEFAULT_STOP", "NEIGHBOURS", "FINE_GRID"]
 
 #: Default end of the controllers' runs and of the proofs, s.
 DEFAULT_STOP = 20.0
@@ -154,24 +154,10 @@ def recover_point(problem, x0: Sequence[float], psi_beta_max: float, K: Sequence
 # the neighbour pass: warm starts from the proofs of nearby points
 
 
-def plane_coordinates(x0: Sequence[float], params: model.Params) -> tuple:
-    """``(alpha, z)`` of ``x0`` mirrored to ``alpha >= 0`` (rad, m rad/s).
-
-    ``z = p psi_alpha - c v cos(alpha) psi_beta`` is the coordinate of the
-    barrier (:mod:`moto_cosim.studies.recovery.conditions`) that the steering rate
-    does not move; with beta, which does not act back, and psi_beta, which
-    the steering moves at will, (alpha, z) is what makes two initial states
-    alike for the optimiser.
-    """
-    _, pb, a, pa = (float(v) for v in x0)
-    if a < 0:
-        pb, a, pa = -pb, -a, -pa
-    return a, params.p * pa - params.c * params.v * math.cos(a) * pb
-
-
 def nearest_proved(x0: Sequence[float], proved: Sequence[tuple], params: model.Params,
                    k: int = NEIGHBOURS) -> list:
-    """The ``k`` entries of ``proved`` nearest to ``x0`` in the plane of :func:`plane_coordinates`.
+    """The ``k`` entries of ``proved`` nearest to ``x0`` in the plane of
+    :func:`~moto_cosim.studies.recovery.conditions.plane_coordinates`.
 
     Parameters
     ----------
