@@ -118,19 +118,16 @@ def recover_point(problem, x0: Sequence[float], psi_beta_max: float, K: Sequence
         ``opt_cost``, ``resim`` (the last :class:`recovery_opt.Resim` or
         None).
     """
-    explicit = guesses
-    guesses = [(name, lambda t=t, s=s, u=u: recovery_opt.guess_from_trajectory(
+    attempts = [(name, lambda t=t, s=s, u=u: recovery_opt.guess_from_trajectory(
         problem, t, s, u)) for name, t, s, u in warm_starts]
-    if explicit is not None:
-        guesses += list(explicit)
-    else:
-        for settle in (1.5, 0.5):
-            guesses.append(("decay-%gs" % settle, lambda settle=settle:
-                            recovery_opt.default_guess(problem, x0, settle)))
+    if guesses is None:
+        guesses = [("decay-%gs" % settle, lambda settle=settle:
+                    recovery_opt.default_guess(problem, x0, settle)) for settle in (1.5, 0.5)]
+    attempts += list(guesses)
     if max_attempts is not None:
-        guesses = guesses[:max_attempts]
+        attempts = attempts[:max_attempts]
     iters, last, resim, tried = 0, None, None, 0
-    for name, make in guesses:
+    for name, make in attempts:
         tried += 1
         opt = recovery_opt.solve(problem, x0, psi_beta_max, make())
         iters += opt.iterations
@@ -148,6 +145,26 @@ def recover_point(problem, x0: Sequence[float], psi_beta_max: float, K: Sequence
     return {"optimizer": "not-found", "warm_start": "", "tracker": "", "attempts": tried,
             "opt_status": last.status if last else "", "opt_iterations": iters,
             "opt_cost": last.cost if last else float("nan"), "resim": resim}
+
+
+def _tracker_settings(config: dict):
+    """The proof's tracker of ``config`` (:func:`moto_cosim.studies.recovery.tasks.make_config`)."""
+    tr = dict(config["tracker"])
+    tr["q_weights"] = tuple(tr["q_weights"])  # a list once it has travelled as JSON
+    return recovery_track.TrackerSettings(**tr)
+
+
+def _verdict_columns(res: dict) -> dict:
+    """The columns of a row that :func:`recover_point`'s result ``res`` gives (all but the
+    attempt and iteration counts, which a pass adds up)."""
+    rs = res["resim"]
+    return {"optimizer": res["optimizer"], "warm_start": res["warm_start"],
+            "tracker": res["tracker"], "opt_status": res["opt_status"],
+            "opt_cost": res["opt_cost"],
+            "resim_outcome": rs.outcome if rs else "not-run",
+            "resim_max_abs_psi_beta [1/m]": rs.max_abs_psi_beta if rs else math.nan,
+            "resim_max_abs_alpha [rad]": rs.max_abs_alpha if rs else math.nan,
+            "resim_final_max_abs_x": (max(abs(v) for v in rs.final) if rs else math.nan)}
 
 
 # --------------------------------------------------------------------------
@@ -245,9 +262,7 @@ def run_neighbour_task(config: dict, task) -> dict:
     bound = config["cases"][label]["psi_beta_max"]
     params = model.Params(**config["params"])
     problem = recovery_exec.problem(config)
-    tr = dict(config["tracker"])
-    tr["q_weights"] = tuple(tr["q_weights"])
-    tracker = recovery_track.TrackerSettings(**tr)
+    tracker = _tracker_settings(config)
     t0 = time.perf_counter()
     tried, iters, found = 0, 0, None
     for j, xj, how in neighbours:
@@ -278,13 +293,7 @@ def run_neighbour_task(config: dict, task) -> dict:
     row["opt_wall [s]"] = float(row["opt_wall [s]"]) + wall
     row["wall [s]"] = float(row["wall [s]"]) + wall
     if found is not None:
-        rs = found["resim"]
-        row.update({"optimizer": "recovered", "warm_start": found["warm_start"],
-                    "tracker": found["tracker"], "opt_status": found["opt_status"],
-                    "opt_cost": found["opt_cost"], "resim_outcome": rs.outcome,
-                    "resim_max_abs_psi_beta [1/m]": rs.max_abs_psi_beta,
-                    "resim_max_abs_alpha [rad]": rs.max_abs_alpha,
-                    "resim_final_max_abs_x": max(abs(v) for v in rs.final)})
+        row.update(_verdict_columns(found))
     return row
 
 
@@ -328,25 +337,16 @@ def run_task(config: dict, task) -> dict:
     why = roll_energy_bound(x0, bound, params, tol)
     warm = [(c, ctl[c]["trajectory"]["time"], ctl[c]["trajectory"]["states"],
              ctl[c]["trajectory"]["u"]) for c in kept if ctl[c]["trajectory"] is not None]
-    tr = dict(config["tracker"])
-    tr["q_weights"] = tuple(tr["q_weights"])
     t0 = time.perf_counter()
     res = recover_point(problem, x0, bound, config["K"], warm, stop, tol,
-                                 max_attempts=1 if (why and not kept) else None,
-                                 tracker=recovery_track.TrackerSettings(**tr))
+                        max_attempts=1 if (why and not kept) else None,
+                        tracker=_tracker_settings(config))
     wall = time.perf_counter() - t0
-    rs = res["resim"]
     row = {"point": int(i), "limit": label, "psi_beta_max [1/m]": bound,
            "beta0 [rad]": x0[0], "psi_beta0 [1/m]": x0[1], "alpha0 [rad]": x0[2],
            "alpha0 [deg]": math.degrees(x0[2]), "psi_alpha0 [rad/s]": x0[3],
-           "optimizer": res["optimizer"], "ruled_out_by": why,
-           "warm_start": res["warm_start"], "tracker": res["tracker"],
-           "attempts": res["attempts"], "opt_status": res["opt_status"],
-           "opt_iterations": res["opt_iterations"], "opt_cost": res["opt_cost"],
-           "resim_outcome": rs.outcome if rs else "not-run",
-           "resim_max_abs_psi_beta [1/m]": rs.max_abs_psi_beta if rs else math.nan,
-           "resim_max_abs_alpha [rad]": rs.max_abs_alpha if rs else math.nan,
-           "resim_final_max_abs_x": (max(abs(v) for v in rs.final) if rs else math.nan),
+           "ruled_out_by": why, "attempts": res["attempts"],
+           "opt_iterations": res["opt_iterations"], **_verdict_columns(res),
            "opt_wall [s]": wall}
     for c in controllers:
         row[c] = ctl[c]["outcome"]
