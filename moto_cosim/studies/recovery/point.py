@@ -148,7 +148,7 @@ def recover_point(problem, x0: Sequence[float], psi_beta_max: float, K: Sequence
 
 
 def _tracker_settings(config: dict):
-    """The proof's tracker of ``config`` (:func:`moto_cosim.studies.recovery.tasks.make_config`)."""
+    """The proof's tracker settings of ``config`` (:func:`.tasks.make_config`)."""
     tr = dict(config["tracker"])
     tr["q_weights"] = tuple(tr["q_weights"])  # a list once it has travelled as JSON
     return recovery_track.TrackerSettings(**tr)

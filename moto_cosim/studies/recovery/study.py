@@ -319,53 +319,44 @@ def run_study(n: int = DEFAULT_POINTS, seed: int = DEFAULT_SEED, stop: float = D
             fh.write(json.dumps(kept_rows[key]) + "\n")
     partial = open(partial_path, "a", encoding="utf-8")
     rows = dict(kept_rows)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(labels) * n, initial=len(kept_rows), desc="recovery", unit="pt",
-                   file=sys.stderr)
+    pass_bar = [None]  # the progress bar of the pass that runs
 
     def sink(row):
         partial.write(json.dumps(row) + "\n")
         partial.flush()
         os.fsync(partial.fileno())
         rows[(row["limit"], row["point"])] = row
-        if bar is not None:
-            bar.update(1)
+        if pass_bar[0] is not None:
+            pass_bar[0].update(1)
 
-    n_workers = 1
-    t_run = time.perf_counter()
-    try:
-        if tasks:
-            if serial:
-                n_workers = recovery_exec.run_serial(recovery_point.run_task, config, tasks, sink)
-            else:
-                n_workers = recovery_exec.run_dask(recovery_point.run_task, config, tasks, sink, workers,
-                                                   scheduler)
-    finally:
-        partial.close()
-        if bar is not None:
-            bar.close()
-    # the neighbour pass: the points left open, warm-started from proved neighbours' paths
-    pass2 = _neighbour_tasks(rows, order, points, bounds, params)
-    if pass2:
-        partial = open(partial_path, "a", encoding="utf-8")
-        bar = None
+    def run_pass(fn, pass_tasks, desc, total, initial=0):
+        """``fn`` on ``pass_tasks``, each row to ``sink``; the number of workers (1: none ran)."""
         if progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=len(pass2), desc="neighbour pass", unit="pt", file=sys.stderr)
+            pass_bar[0] = tqdm(total=total, initial=initial, desc=desc, unit="pt",
+                               file=sys.stderr)
         try:
+            if not pass_tasks:
+                return 1
             if serial:
-                recovery_exec.run_serial(recovery_point.run_neighbour_task, config, pass2, sink)
-            else:
-                recovery_exec.run_dask(recovery_point.run_neighbour_task, config, pass2, sink,
-                                       workers, scheduler)
+                return recovery_exec.run_serial(fn, config, pass_tasks, sink)
+            return recovery_exec.run_dask(fn, config, pass_tasks, sink, workers, scheduler)
         finally:
-            partial.close()
-            if bar is not None:
-                bar.close()
+            if pass_bar[0] is not None:
+                pass_bar[0].close()
+                pass_bar[0] = None
+
+    t_run = time.perf_counter()
+    try:
+        n_workers = run_pass(recovery_point.run_task, tasks, "recovery", len(labels) * n,
+                             len(kept_rows))
+        # the neighbour pass: the points left open, warm-started from proved neighbours' paths
+        pass2 = _neighbour_tasks(rows, order, points, bounds, params)
+        if pass2:
+            run_pass(recovery_point.run_neighbour_task, pass2, "neighbour pass", len(pass2))
+    finally:
+        partial.close()
     run_wall = time.perf_counter() - t_run
     ordered = [rows[(lb, i)] for lb in labels for i in range(n)]
     missed, contradictions = {lb: [] for lb in labels}, []
